@@ -1,0 +1,82 @@
+# The openmm-dem C++ plugin: the public API library (with serialization), the Reference platform
+# kernels, the SWIG Python module and the C++ tests, all built against an OpenMM installation such as
+# the PyPI wheel's OpenMM.libs folder.
+cmake_minimum_required(VERSION 3.16)
+project(OpenMMDem LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+    set(CMAKE_BUILD_TYPE Release)
+endif()
+# No build-environment path may leak into the installed libraries' RUNPATH.
+set(CMAKE_INSTALL_RPATH_USE_LINK_PATH OFF)
+set(CMAKE_SKIP_BUILD_RPATH OFF)
+
+set(OPENMM_DIR "" CACHE PATH "OpenMM installation (include/ and lib/), e.g. site-packages/OpenMM.libs")
+if(NOT EXISTS "${OPENMM_DIR}/include/OpenMM.h")
+    message(FATAL_ERROR "OPENMM_DIR='${OPENMM_DIR}' holds no include/OpenMM.h")
+endif()
+find_library(OPENMM_LIBRARY OpenMM PATHS "${OPENMM_DIR}/lib" NO_DEFAULT_PATH REQUIRED)
+option(OPENMMDEM_BUILD_PYTHON "Build the SWIG Python module" ON)
+option(OPENMMDEM_BUILD_TESTS "Build the C++ tests" OFF)
+
+include_directories("${OPENMM_DIR}/include" "${OPENMM_DIR}/include/openmm/reference"
+                    "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include" "${CMAKE_CURRENT_SOURCE_DIR}/serialization/include")
+
+# Public API and serialization proxies.
+add_library(OpenMMDem SHARED
+    openmmapi/src/DemForce.cpp openmmapi/src/DemForceImpl.cpp openmmapi/src/DemIntegrator.cpp
+    serialization/src/DemSerializationProxies.cpp)
+target_link_libraries(OpenMMDem PRIVATE ${OPENMM_LIBRARY})
+set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../OpenMM.libs/lib"
+                      BUILD_RPATH "${OPENMM_DIR}/lib")
+
+# Reference platform kernels (also serve the CPU platform, which shares its PlatformData).
+add_library(OpenMMDemReference SHARED
+    platforms/reference/src/ReferenceDemEngine.cpp platforms/reference/src/ReferenceDemKernels.cpp
+    platforms/reference/src/ReferenceDemKernelFactory.cpp)
+target_include_directories(OpenMMDemReference PRIVATE platforms/reference/src)
+target_link_libraries(OpenMMDemReference PRIVATE OpenMMDem ${OPENMM_LIBRARY})
+set_target_properties(OpenMMDemReference PROPERTIES INSTALL_RPATH "$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib"
+                      BUILD_RPATH "${OPENMM_DIR}/lib;${CMAKE_CURRENT_BINARY_DIR}")
+
+install(TARGETS OpenMMDem LIBRARY DESTINATION lib)
+install(TARGETS OpenMMDemReference LIBRARY DESTINATION lib/plugins)
+
+if(OPENMMDEM_BUILD_PYTHON)
+    find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
+    find_program(SWIG_EXECUTABLE NAMES swig REQUIRED)
+    execute_process(COMMAND "${Python3_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
+                    OUTPUT_VARIABLE NUMPY_INCLUDE OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE NUMPY_FOUND)
+    if(NOT NUMPY_FOUND EQUAL 0)
+        message(FATAL_ERROR "numpy is needed to build the Python module (its headers)")
+    endif()
+    set(SWIG_INTERFACE "${CMAKE_CURRENT_SOURCE_DIR}/../python/src/openmmdem_plugin.i")
+    set(WRAPPER "${CMAKE_CURRENT_BINARY_DIR}/openmmdem_pluginPYTHON_wrap.cxx")
+    add_custom_command(
+        OUTPUT "${WRAPPER}" "${CMAKE_CURRENT_BINARY_DIR}/plugin.py"
+        COMMAND "${SWIG_EXECUTABLE}" -python -c++ -w314,325,453,503 -outdir "${CMAKE_CURRENT_BINARY_DIR}"
+                -o "${WRAPPER}" -I"${OPENMM_DIR}/include" -I"${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include"
+                "${SWIG_INTERFACE}"
+        DEPENDS "${SWIG_INTERFACE}" openmmapi/include/openmmdem/DemForce.h openmmapi/include/openmmdem/DemIntegrator.h
+        COMMENT "SWIG: openmmdem_plugin.i")
+    Python3_add_library(_plugin MODULE WITH_SOABI "${WRAPPER}")
+    target_include_directories(_plugin PRIVATE "${NUMPY_INCLUDE}")
+    target_link_libraries(_plugin PRIVATE OpenMMDem ${OPENMM_LIBRARY})
+    set_target_properties(_plugin PROPERTIES INSTALL_RPATH "$ORIGIN/lib:$ORIGIN/../OpenMM.libs/lib")
+    install(TARGETS _plugin LIBRARY DESTINATION .)
+    install(FILES "${CMAKE_CURRENT_BINARY_DIR}/plugin.py" DESTINATION .)
+endif()
+
+if(OPENMMDEM_BUILD_TESTS)
+    enable_testing()
+    foreach(name TestReferenceDemForce TestReferenceDemIntegrator TestReferenceDemWalls TestDemSerialization)
+        add_executable(${name} tests/${name}.cpp)
+        target_include_directories(${name} PRIVATE platforms/reference/src)
+        target_link_libraries(${name} PRIVATE OpenMMDem OpenMMDemReference ${OPENMM_LIBRARY})
+        set_target_properties(${name} PROPERTIES BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
+        add_test(NAME ${name} COMMAND ${name})
+    endforeach()
+endif()

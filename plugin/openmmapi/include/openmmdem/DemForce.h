@@ -1,0 +1,161 @@
+#ifndef OPENMMDEM_DEMFORCE_H_
+#define OPENMMDEM_DEMFORCE_H_
+
+#include "openmm/Context.h"
+#include "openmm/Force.h"
+#include "openmm/Vec3.h"
+#include <string>
+#include <vector>
+
+namespace OpenMMDem {
+
+/** Contact statistics of a DemForce in a Context (diagnostics). */
+struct DemContactStatistics {
+    int pairContacts = 0, wallFaceContacts = 0, wallEdgeContacts = 0, wallVertexContacts = 0;
+    /** wall contacts dropped because a connected element held the same contact (the paper's
+     * "double contacts on connected parallel elements"), counted since the Context was created */
+    long long duplicateWallContactsRemoved = 0;
+    long long neighborListBuilds = 0;
+    /** largest particle-particle or particle-wall overlap in nm, in the last evaluation */
+    double maxOverlap = 0.0;
+};
+
+/**
+ * Contact forces between spherical granules, and between granules and triangle-mesh walls.
+ *
+ * Units are OpenMM's: nm, ps, Da, kJ/mol.  The Python package (openmmdem) converts from SI.
+ *
+ * Particle–particle contacts: a contact exists while the overlap delta = r_i + r_j - d > 0.
+ * Forces on particle i (n points from j to i, v_n = relative normal velocity, negative approaching):
+ *   - elastic normal spring k*delta (only if includeNormalSpring is true: by default a
+ *     CustomNonbondedForce built alongside carries it, and this force only evaluates k*delta
+ *     for the Coulomb and rolling limits);
+ *   - normal dashpot -eta*v_n with eta = 2*zeta*sqrt(m* k), zeta = -ln(e)/sqrt(pi^2 + ln(e)^2)
+ *     (Eq. 12 of Watson et al.) and m* = m_i m_j/(m_i+m_j).  The contact ends when delta returns to
+ *     zero; the dashpot may then make the normal force slightly tensile (that is what Eq. 12 assumes);
+ *   - tangential spring–slider: a displacement xi accumulated from the relative tangential velocity at
+ *     the contact point, rotated into the current tangent plane each step, F_t = -k_t xi - eta_t v_t,
+ *     capped at mu*max(F_n, 0) (xi rescaled to the cap when sliding);
+ *   - rolling friction after Xu et al. (Eq. 4): a torque of magnitude F_n * arm opposing the relative
+ *     rolling, where arm is the contact-circle radius (RollingContactCircle) or rolling_friction times
+ *     the effective radius (RollingFixedArm), scaled by rolling_friction in the first case; limited so
+ *     that it never reverses the relative spin within a step.
+ * Triangle walls use the same laws with m* = m_i, found by closest-feature tests (face, edge, vertex)
+ * on each triangle, with a local-minimum rule so that a sphere on a seam of a mesh gets exactly one
+ * contact (see WallContacts.h).
+ *
+ * Contact history (tangential springs) advances only from DemIntegrator, once per step; DemForce
+ * requires DemIntegrator in the same Context.
+ */
+class DemForce : public OpenMM::Force {
+public:
+    enum RollingModel {
+        /** arm = rolling_friction * contact-circle radius of the overlap (rolling_friction = 1: Eq. 4 as the paper). */
+        RollingContactCircle = 0,
+        /** arm = rolling_friction * effective radius (a rolling-friction coefficient, as in many codes). */
+        RollingFixedArm = 1
+    };
+    /**
+     * @param stiffness  normal spring constant k in kJ/mol/nm^2 (1 N/m = 602.214 kJ/mol/nm^2)
+     */
+    explicit DemForce(double stiffness = 6.02214076e6);
+    double getStiffness() const { return stiffness; }
+    void setStiffness(double k);
+    /** Tangential spring constant k_t in kJ/mol/nm^2; a value <= 0 means 2/7 of the normal stiffness (the default). */
+    double getTangentialStiffness() const { return tangentialStiffness; }
+    void setTangentialStiffness(double kt) { tangentialStiffness = kt; }
+    /** eta_t / eta_n: tangential dashpot as a fraction of the normal one (default 0). */
+    double getTangentialDampingRatio() const { return tangentialDampingRatio; }
+    void setTangentialDampingRatio(double ratio);
+    RollingModel getRollingModel() const { return rollingModel; }
+    void setRollingModel(RollingModel model) { rollingModel = model; }
+    /** If true this force also computes the elastic normal spring between particles (the "native" path). */
+    bool getIncludeNormalSpring() const { return includeNormalSpring; }
+    void setIncludeNormalSpring(bool include) { includeNormalSpring = include; }
+    /** Neighbour-list factor k_ab: list cutoff a = k_ab * (2 r_max), the paper's a = k_ab b (default 1.5). */
+    double getNeighborListFactor() const { return neighborListFactor; }
+    void setNeighborListFactor(double kab);
+    /** If true, a moving wall's velocity is taken at the contact point; false (default, the paper) at the
+     * element's reference point (incentre). */
+    bool getWallVelocityAtContactPoint() const { return wallVelocityAtContactPoint; }
+    void setWallVelocityAtContactPoint(bool atContact) { wallVelocityAtContactPoint = atContact; }
+
+    // ---- materials ----
+    /** Add a material. restitution in (0, 1], friction >= 0, rollingFriction >= 0. Returns its index. */
+    int addMaterial(double restitution, double friction, double rollingFriction);
+    int getNumMaterials() const { return (int) materials.size(); }
+    void getMaterialParameters(int index, double& restitution, double& friction, double& rollingFriction) const;
+    void setMaterialParameters(int index, double restitution, double friction, double rollingFriction);
+    /** Override the contact parameters of one pair of materials (symmetric). Without an override a pair
+     * uses the geometric mean of the two materials' values. */
+    void setPairParameters(int material1, int material2, double restitution, double friction, double rollingFriction);
+    /** Effective parameters of a pair of materials (the override, or the combining rule). */
+    void getPairParameters(int material1, int material2, double& restitution, double& friction, double& rollingFriction) const;
+    int getNumPairOverrides() const { return (int) pairOverrides.size(); }
+    void getPairOverride(int index, int& material1, int& material2, double& restitution, double& friction, double& rollingFriction) const;
+
+    // ---- particles ----
+    /** Add a particle: radius in nm, material index. Returns its index (must match the System's order). */
+    int addParticle(double radius, int material);
+    int getNumParticles() const { return (int) particles.size(); }
+    void getParticleParameters(int index, double& radius, int& material) const;
+    void setParticleParameters(int index, double radius, int material);
+
+    // ---- triangle meshes ----
+    /**
+     * Add a triangle mesh wall.
+     * @param vertices   reference vertex positions in nm (angle 0 for a rotating mesh)
+     * @param triangles  vertex indices, three per triangle (shared vertices: an indexed mesh)
+     * @param material   material index of the wall
+     * @param stiffness  wall spring constant in kJ/mol/nm^2; <= 0 means the force's stiffness
+     * @return the mesh index
+     */
+    int addMesh(const std::vector<OpenMM::Vec3>& vertices, const std::vector<int>& triangles, int material, double stiffness = 0.0);
+    int getNumMeshes() const { return (int) meshes.size(); }
+    void getMeshParameters(int index, std::vector<OpenMM::Vec3>& vertices, std::vector<int>& triangles, int& material, double& stiffness) const;
+    /**
+     * Make a mesh rotate about the line through origin (nm) along axis.  Its speed in revolutions per
+     * minute is the context parameter getMeshRpmParameterName(index), default rpm.  A positive speed
+     * turns the mesh so that, for axis +y, +x is carried towards +z (a left-handed turn about axis).
+     */
+    void setMeshRotation(int index, const OpenMM::Vec3& origin, const OpenMM::Vec3& axis, double rpm);
+    bool getMeshIsRotating(int index) const;
+    void getMeshRotation(int index, OpenMM::Vec3& origin, OpenMM::Vec3& axis, double& rpm) const;
+    static std::string getMeshRpmParameterName(int index);
+
+    /** Contact statistics of the last force evaluation in a Context (diagnostics). */
+    DemContactStatistics getContactStatistics(OpenMM::Context& context) const;
+    /** Torques (kJ/mol) of the last force evaluation in a Context. */
+    std::vector<OpenMM::Vec3> getTorques(OpenMM::Context& context) const;
+
+    bool usesPeriodicBoundaryConditions() const { return false; }
+
+    struct MaterialInfo { double restitution, friction, rollingFriction; };
+    struct PairOverride { int material1, material2; MaterialInfo params; };
+    struct ParticleInfo { double radius; int material; };
+    struct MeshInfo {
+        std::vector<OpenMM::Vec3> vertices;
+        std::vector<int> triangles;
+        int material;
+        double stiffness;
+        bool rotating = false;
+        OpenMM::Vec3 origin, axis;
+        double rpm = 0.0;
+    };
+protected:
+    OpenMM::ForceImpl* createImpl() const;
+private:
+    void checkMaterial(int material) const;
+    static void checkMaterialValues(double restitution, double friction, double rollingFriction);
+    double stiffness, tangentialStiffness, tangentialDampingRatio, neighborListFactor;
+    RollingModel rollingModel;
+    bool includeNormalSpring, wallVelocityAtContactPoint;
+    std::vector<MaterialInfo> materials;
+    std::vector<PairOverride> pairOverrides;
+    std::vector<ParticleInfo> particles;
+    std::vector<MeshInfo> meshes;
+};
+
+} // namespace OpenMMDem
+
+#endif

@@ -1,0 +1,266 @@
+#include "ReferenceDemKernels.h"
+#include "openmmdem/internal/DemForceImpl.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/ContextImpl.h"
+#include "openmm/reference/ReferencePlatform.h"
+#include <cmath>
+#include <cstdint>
+#include <istream>
+#include <ostream>
+#include <string>
+
+using namespace OpenMMDem;
+using namespace OpenMM;
+
+namespace {
+ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
+    return *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+}
+const std::uint32_t IntegratorMagic = 0x44454d49;  // "DEMI"
+
+template <class T> void writeVector(std::ostream& out, const std::vector<T>& v) {
+    std::uint64_t n = v.size();
+    out.write((const char*) &n, sizeof(n));
+    out.write((const char*) v.data(), sizeof(T) * n);
+}
+template <class T> void readVector(std::istream& in, std::vector<T>& v, size_t expected) {
+    std::uint64_t n = 0;
+    in.read((char*) &n, sizeof(n));
+    if (!in || n != expected)
+        throw OpenMMException("DemIntegrator checkpoint does not match this System");
+    v.resize(n);
+    in.read((char*) v.data(), sizeof(T) * n);
+}
+}
+
+// ---------------------------------------------------------------- force
+
+void ReferenceCalcDemForceKernel::initialize(const System& system, const DemForce& force) {
+    engine.initialize(system, force);
+}
+
+double ReferenceCalcDemForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    std::vector<Vec3>* forces = data.forces;
+    if (!includeForces) {
+        // The engine always produces forces; keep them out of the Context's array.
+        scratchForces.assign(data.forces->size(), Vec3());
+        forces = &scratchForces;
+    }
+    return engine.compute(*data.positions, *data.velocities, *forces, context.getParameters());
+}
+
+// ---------------------------------------------------------------- integrator
+
+void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const DemIntegrator& integrator) {
+    const System& system = context.getSystem();
+    int n = system.getNumParticles();
+    masses.resize(n);
+    inverseMass.resize(n);
+    inverseInertia.assign(n, 0.0);
+    for (int i = 0; i < n; i++) {
+        masses[i] = system.getParticleMass(i);
+        if (!(masses[i] > 0.0))
+            throw OpenMMException("DemIntegrator: particle " + std::to_string(i) + " has mass " + std::to_string(masses[i]) +
+                                  "; every granule needs a positive mass");
+        inverseMass[i] = 1.0 / masses[i];
+    }
+    spins.assign(n, Vec3());
+    cachedForces.assign(n, Vec3());
+    cachedTorques.assign(n, Vec3());
+    predictedVelocities.assign(n, Vec3());
+    predictedSpins.assign(n, Vec3());
+    forcesValid = false;
+    engine = nullptr;
+    int found = 0;
+    for (ForceImpl* impl : context.getForceImpls()) {
+        DemForceImpl* dem = dynamic_cast<DemForceImpl*>(impl);
+        if (dem == nullptr)
+            continue;
+        found++;
+        ReferenceCalcDemForceKernel* kernel = dynamic_cast<ReferenceCalcDemForceKernel*>(&dem->getKernel().getImpl());
+        if (kernel == nullptr)
+            throw OpenMMException("DemIntegrator: the DemForce kernel of this platform is not the Reference one");
+        engine = &kernel->getEngine();
+    }
+    if (found > 1)
+        throw OpenMMException("DemIntegrator supports one DemForce per System, found " + std::to_string(found));
+    if (engine != nullptr) {
+        const std::vector<double>& inertia = engine->getInertia();
+        for (int i = 0; i < n; i++)
+            inverseInertia[i] = 1.0 / inertia[i];
+        engine->setSpins(&spins);
+        engine->setGuardDt(integrator.getStepSize());
+    }
+}
+
+void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator) {
+    context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
+    cachedForces = *platformData(context).forces;
+    if (engine != nullptr)
+        cachedTorques = engine->getTorques();
+}
+
+void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegrator& integrator) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    std::vector<Vec3>& x = *data.positions;
+    std::vector<Vec3>& v = *data.velocities;
+    const double dt = integrator.getStepSize();
+    const Vec3 g = integrator.getGravity();
+    const int n = (int) x.size();
+    const bool predicted = integrator.getDampingScheme() == DemIntegrator::DampingPredicted;
+    if (engine != nullptr) {
+        engine->setGuardDt(dt);
+        engine->setHistoryDt(0.0);
+        engine->setDampingInputs(nullptr, nullptr);
+    }
+    // A NaN spreads to every particle it touches within a step: name the first one before it does.
+    for (int i = 0; i < n; i++)
+        if (!std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i])))
+            throw OpenMMException("DemIntegrator: particle " + std::to_string(i) + " has a non-finite " +
+                                  (!std::isfinite(x[i].dot(x[i])) ? "position" : !std::isfinite(v[i].dot(v[i])) ? "velocity" : "angular velocity") +
+                                  " at step " + std::to_string(data.stepCount) +
+                                  " (the simulation became unstable: reduce the time step, or check the input)");
+    if (forcesValid && maybeChanged)
+        forcesValid = (x == cachedPositions && v == cachedVelocities && context.getParameters() == cachedParameters);
+    maybeChanged = false;
+    if (!forcesValid)
+        evaluateForces(context, integrator);
+
+    // First half kick and drift.
+    for (int i = 0; i < n; i++) {
+        Vec3 a = cachedForces[i] * inverseMass[i] + g;
+        Vec3 alpha = cachedTorques[i] * inverseInertia[i];
+        v[i] += a * (0.5 * dt);
+        spins[i] += alpha * (0.5 * dt);
+        x[i] += v[i] * dt;
+        if (predicted) {
+            predictedVelocities[i] = v[i] + a * (0.5 * dt);
+            predictedSpins[i] = spins[i] + alpha * (0.5 * dt);
+        }
+    }
+    if (engine != nullptr) {
+        engine->advanceMeshAngles(context.getParameters(), dt);
+        engine->setHistoryDt(dt);
+        if (predicted)
+            engine->setDampingInputs(&predictedVelocities, &predictedSpins);
+    }
+    try {
+        evaluateForces(context, integrator);
+    }
+    catch (...) {
+        if (engine != nullptr) {
+            engine->setHistoryDt(0.0);
+            engine->setDampingInputs(nullptr, nullptr);
+        }
+        forcesValid = false;
+        throw;
+    }
+    if (engine != nullptr) {
+        engine->setHistoryDt(0.0);
+        engine->setDampingInputs(nullptr, nullptr);
+        engine->commitHistory();
+    }
+    // Second half kick.
+    for (int i = 0; i < n; i++) {
+        v[i] += (cachedForces[i] * inverseMass[i] + g) * (0.5 * dt);
+        spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
+    }
+    forcesValid = true;
+    cachedPositions = x;
+    cachedVelocities = v;
+    cachedParameters = context.getParameters();
+    data.time += dt;
+    data.stepCount++;
+}
+
+double ReferenceIntegrateDemStepKernel::computeKineticEnergy(ContextImpl& context, const DemIntegrator& integrator) {
+    const std::vector<Vec3>& v = *platformData(context).velocities;
+    double energy = 0.0;
+    for (size_t i = 0; i < v.size(); i++)
+        energy += 0.5 * masses[i] * v[i].dot(v[i]);
+    return energy;
+}
+
+double ReferenceIntegrateDemStepKernel::computeRotationalKineticEnergy(ContextImpl& context) {
+    double energy = 0.0;
+    for (size_t i = 0; i < spins.size(); i++)
+        if (inverseInertia[i] > 0.0)
+            energy += 0.5 * spins[i].dot(spins[i]) / inverseInertia[i];
+    return energy;
+}
+
+void ReferenceIntegrateDemStepKernel::setAngularVelocities(const std::vector<Vec3>& omega) {
+    spins = omega;
+    forcesValid = false;
+}
+
+double ReferenceIntegrateDemStepKernel::getMeshAngle(int mesh) const {
+    if (engine == nullptr)
+        throw OpenMMException("DemIntegrator: the System has no DemForce, so no meshes");
+    return engine->getMeshAngle(mesh);
+}
+
+void ReferenceIntegrateDemStepKernel::setMeshAngle(int mesh, double angle) {
+    if (engine == nullptr)
+        throw OpenMMException("DemIntegrator: the System has no DemForce, so no meshes");
+    engine->setMeshAngle(mesh, angle);
+    forcesValid = false;
+}
+
+void ReferenceIntegrateDemStepKernel::createCheckpoint(ContextImpl& context, std::ostream& out) const {
+    out.write((const char*) &IntegratorMagic, sizeof(IntegratorMagic));
+    char valid = forcesValid;
+    out.write(&valid, 1);
+    writeVector(out, spins);
+    writeVector(out, cachedForces);
+    writeVector(out, cachedTorques);
+    std::vector<Vec3> none;
+    writeVector(out, forcesValid ? cachedPositions : none);
+    writeVector(out, forcesValid ? cachedVelocities : none);
+    std::uint64_t numParameters = cachedParameters.size();
+    out.write((const char*) &numParameters, sizeof(numParameters));
+    for (const auto& p : cachedParameters) {
+        std::uint64_t length = p.first.size();
+        out.write((const char*) &length, sizeof(length));
+        out.write(p.first.data(), length);
+        out.write((const char*) &p.second, sizeof(double));
+    }
+    char hasEngine = engine != nullptr;
+    out.write(&hasEngine, 1);
+    if (engine != nullptr)
+        engine->writeCheckpoint(out);
+}
+
+void ReferenceIntegrateDemStepKernel::loadCheckpoint(ContextImpl& context, std::istream& in) {
+    std::uint32_t magic = 0;
+    in.read((char*) &magic, sizeof(magic));
+    if (!in || magic != IntegratorMagic)
+        throw OpenMMException("This checkpoint was not written by a DemIntegrator Context");
+    char valid = 0, hasEngine = 0;
+    in.read(&valid, 1);
+    size_t n = spins.size();
+    readVector(in, spins, n);
+    readVector(in, cachedForces, n);
+    readVector(in, cachedTorques, n);
+    readVector(in, cachedPositions, valid ? n : 0);
+    readVector(in, cachedVelocities, valid ? n : 0);
+    std::uint64_t numParameters = 0;
+    in.read((char*) &numParameters, sizeof(numParameters));
+    cachedParameters.clear();
+    for (std::uint64_t k = 0; k < numParameters && in; k++) {
+        std::uint64_t length = 0;
+        in.read((char*) &length, sizeof(length));
+        std::string name(length, ' ');
+        in.read(&name[0], length);
+        double value;
+        in.read((char*) &value, sizeof(value));
+        cachedParameters[name] = value;
+    }
+    in.read(&hasEngine, 1);
+    if ((hasEngine != 0) != (engine != nullptr))
+        throw OpenMMException("DemIntegrator checkpoint does not match this System (DemForce present in one only)");
+    if (engine != nullptr)
+        engine->readCheckpoint(in);
+    forcesValid = valid;
+}

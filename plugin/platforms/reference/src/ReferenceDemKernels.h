@@ -1,0 +1,51 @@
+#ifndef OPENMMDEM_REFERENCEDEMKERNELS_H_
+#define OPENMMDEM_REFERENCEDEMKERNELS_H_
+
+#include "openmmdem/DemKernels.h"
+#include "ReferenceDemEngine.h"
+
+namespace OpenMMDem {
+
+class ReferenceCalcDemForceKernel : public CalcDemForceKernel {
+public:
+    ReferenceCalcDemForceKernel(std::string name, const OpenMM::Platform& platform) : CalcDemForceKernel(name, platform) {}
+    void initialize(const OpenMM::System& system, const DemForce& force);
+    double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
+    DemContactStatistics getStatistics() const { return engine.getStatistics(); }
+    void getTorques(std::vector<OpenMM::Vec3>& torques) const { torques = engine.getTorques(); }
+    ReferenceDemEngine& getEngine() { return engine; }
+private:
+    ReferenceDemEngine engine;
+    std::vector<OpenMM::Vec3> scratchForces;
+};
+
+class ReferenceIntegrateDemStepKernel : public IntegrateDemStepKernel {
+public:
+    ReferenceIntegrateDemStepKernel(std::string name, const OpenMM::Platform& platform) : IntegrateDemStepKernel(name, platform) {}
+    void initialize(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    double computeKineticEnergy(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    double computeRotationalKineticEnergy(OpenMM::ContextImpl& context);
+    void getAngularVelocities(std::vector<OpenMM::Vec3>& omega) const { omega = spins; }
+    void setAngularVelocities(const std::vector<OpenMM::Vec3>& omega);
+    double getMeshAngle(int mesh) const;
+    void setMeshAngle(int mesh, double angle);
+    void invalidateForces() { maybeChanged = true; }
+    void createCheckpoint(OpenMM::ContextImpl& context, std::ostream& stream) const;
+    void loadCheckpoint(OpenMM::ContextImpl& context, std::istream& stream);
+private:
+    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    ReferenceDemEngine* engine = nullptr;
+    std::vector<double> inverseMass, inverseInertia, masses;
+    std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
+    // The forces of the end of the last step serve the next one unless the state was changed from
+    // outside.  OpenMM reports every change (including loading a checkpoint, which restores the same
+    // state), so a reported change is checked against the state the forces belong to.
+    std::vector<OpenMM::Vec3> cachedPositions, cachedVelocities;
+    std::map<std::string, double> cachedParameters;
+    bool forcesValid = false, maybeChanged = false;
+};
+
+} // namespace OpenMMDem
+
+#endif

@@ -1,0 +1,35 @@
+"""openmm-dem: the Discrete Element Method for granular flow in moving CAD geometry, on OpenMM.
+
+Granules are OpenMM particles; a ``CustomNonbondedForce`` carries the elastic normal spring between
+them, the C++ ``DemForce`` carries damping, friction with history, rolling friction and triangle-mesh
+walls, and ``DemIntegrator`` integrates translation and rotation and turns moving meshes.  Build scenes
+in SI units with :class:`Scene`; every OpenMM object underneath stays reachable.
+"""
+import os as _os
+
+import openmm as _openmm
+
+_LIB = _os.path.join(_os.path.dirname(__file__), "lib")
+
+
+def _load_platform_kernels():
+    # Reference kernels first: they also register on CPU, and a later CPU library must win.
+    for name in ("libOpenMMDemReference.so",):
+        path = _os.path.join(_LIB, "plugins", name)
+        if not _os.path.exists(path):
+            raise ImportError(f"openmmdem's compiled plugin is missing ({path}); reinstall with 'pip install .'")
+        _openmm.Platform.loadPluginLibrary(path)
+
+
+_load_platform_kernels()
+
+from .plugin import DemContactStatistics, DemForce, DemIntegrator  # noqa: E402
+from . import contact, units  # noqa: E402
+from .materials import Material  # noqa: E402
+from .motion import Rotation, rotate_about_axis  # noqa: E402
+from .scene import Scene  # noqa: E402
+from .simulation import Simulation  # noqa: E402
+
+__version__ = "0.1.0"
+__all__ = ["DemForce", "DemIntegrator", "DemContactStatistics", "Material", "Rotation", "Scene",
+           "Simulation", "contact", "units", "rotate_about_axis"]

@@ -1,0 +1,272 @@
+"""Free volume of cells cut by the bowl wall or the impeller (the V_c of Eq. 18).
+
+A particle centre can only be inside the bowl (r <= R, 0 <= y <= H: analytic cylinder) and
+outside the impeller (its triangle mesh, at the blade-frame reference angle, so the impeller
+stands still for the whole average).  Cells wholly inside the bowl and clear of the
+impeller's bounding box keep their full volume; cells wholly outside get 0; every other
+cell is measured by stratified (jittered) sampling: n_sub^3 sub-cells of edge h = L/n_sub,
+one uniform random point in each, tested with the analytic cylinder and, for the impeller,
+an exact point-in-solid test on each watertight body (trimesh splits the mesh into bodies,
+so overlapping bodies do not cancel): the parity of a vertical ray's crossings, with the
+triangles binned in x-z (:class:`VerticalRayTester`; it agrees with ``trimesh``'s
+``contains`` but is ~20x faster on the ~1e6 samples of the Mi-Pro impeller's cut cells,
+where trimesh's per-ray rtree queries take tens of seconds).
+
+Sampling error (stated and tested): the estimate is unbiased, and only sub-cells that a
+boundary passes through contribute variance, each at most h^6/4.  A smooth surface of area
+S inside a cell crosses at most sqrt(3) S / h^2 sub-cells, so one standard deviation of the
+free volume is at most 0.5 h^2 (sqrt(3) S)^0.5.  With S at most sqrt(2) L^2 (the largest
+plane section of a cube) this is
+
+    sigma_V <= 0.78 / n_sub^2 * V_cell     (1.2 % of the cell at n_sub = 8, 0.3 % at 16)
+
+per cutting surface; a cell cut by k faces of the impeller is within sqrt(k) times that.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grids import BOWL_HEIGHT, BOWL_RADIUS
+
+__all__ = ["ExcludedRegion", "CutCellVolumes", "box_free_volumes", "wedge_free_volumes",
+           "SIGMA_COEFFICIENT"]
+
+SIGMA_COEFFICIENT = 0.78  # sigma_V <= SIGMA_COEFFICIENT / n_sub**2 * V_cell per cut surface
+
+
+class ExcludedRegion:
+    """Where no particle centre can be: outside the bowl cylinder, or inside the impeller.
+
+    impeller_vertices (V, 3) m already placed at the blade-frame reference angle;
+    impeller_triangles (T, 3).  Either may be None (no impeller)."""
+
+    def __init__(self, bowl_radius=BOWL_RADIUS, bowl_height=BOWL_HEIGHT,
+                 impeller_vertices=None, impeller_triangles=None):
+        self.bowl_radius = float(bowl_radius)
+        self.bowl_height = float(bowl_height)
+        self.bodies = []
+        self.lo = self.hi = None
+        if impeller_vertices is not None and len(impeller_triangles):
+            import trimesh
+            mesh = trimesh.Trimesh(np.asarray(impeller_vertices, float),
+                                   np.asarray(impeller_triangles, np.int64), process=True)
+            for body in mesh.split(only_watertight=False):
+                if not body.is_watertight:
+                    warnings.warn("an impeller body is not watertight: its inside is taken by "
+                                  "winding number (slow but robust)")
+                self.bodies.append(body)
+            self._testers = {id(b): VerticalRayTester(b.triangles) for b in self.bodies}
+            self.lo, self.hi = mesh.bounds
+            self.r_max = float(np.max(np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 2])))
+
+    def in_impeller(self, points):
+        """(P,) bool: inside any impeller body."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        out = np.zeros(len(p), bool)
+        for body in self.bodies:
+            lo, hi = body.bounds
+            near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
+            if len(near) == 0:
+                continue
+            if body.is_watertight:
+                out[near] |= self._testers[id(body)](p[near])
+            else:
+                out[near] |= _winding_number(p[near], body.triangles) > 0.5
+        return out
+
+    def excluded(self, points):
+        """(P,) bool: outside the bowl or inside the impeller."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        out = ((np.hypot(p[:, 0], p[:, 2]) > self.bowl_radius) | (p[:, 1] < 0.0)
+               | (p[:, 1] > self.bowl_height))
+        if self.bodies:
+            inner = ~out
+            out[inner] = self.in_impeller(p[inner])
+        return out
+
+    def may_touch_impeller(self, lo, hi):
+        """(C,) bool: boxes lo..hi (C, 3) overlapping the impeller's bounding box."""
+        if self.lo is None:
+            return np.zeros(len(lo), bool)
+        return np.all((hi >= self.lo) & (lo <= self.hi), axis=1)
+
+
+class VerticalRayTester:
+    """Inside test for one closed triangle surface ``tri`` (T, 3, 3): a point is inside when
+    a ray from it towards +y crosses the surface an odd number of times.  Triangles are
+    binned by their x-z bounding boxes on a grid of ``bin_size`` m so each point meets only
+    the few triangles above or below it.  A ray through an edge or vertex exactly is
+    ambiguous; jittered sample points meet that with probability zero."""
+
+    def __init__(self, tri, bin_size=None, max_pairs=4_000_000):
+        tri = np.asarray(tri, float)
+        xz = tri[:, :, [0, 2]]
+        e1, e2 = xz[:, 1] - xz[:, 0], xz[:, 2] - xz[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        keep = np.abs(det) > 1e-30  # faces seen edge-on by a vertical ray never count
+        self.xz0, self.e1, self.e2, self.det = xz[keep, 0], e1[keep], e2[keep], det[keep]
+        self.y = tri[keep][:, :, 1]
+        lo, hi = xz[keep].min(axis=1), xz[keep].max(axis=1)
+        self.lo = lo.min(axis=0) if len(lo) else np.zeros(2)
+        span = (hi.max(axis=0) - self.lo) if len(lo) else np.ones(2)
+        self.bin = float(bin_size or max(span.max() / 64.0, 1e-9))
+        self.n = np.maximum(np.ceil(span / self.bin).astype(int), 1)
+        i0 = np.clip(((lo - self.lo) // self.bin).astype(int), 0, self.n - 1)
+        i1 = np.clip(((hi - self.lo) // self.bin).astype(int), 0, self.n - 1)
+        # Every (bin, triangle) pair of each triangle's bounding box, sorted by bin (CSR).
+        nx, nz = i1[:, 0] - i0[:, 0] + 1, i1[:, 1] - i0[:, 1] + 1
+        t = np.repeat(np.arange(len(lo)), nx * nz)
+        k = np.arange(len(t)) - np.repeat(np.cumsum(nx * nz) - nx * nz, nx * nz)
+        bx, bz = i0[t, 0] + k // nz[t], i0[t, 1] + k % nz[t]
+        b = bx * self.n[1] + bz
+        order = np.argsort(b, kind="stable")
+        self.tri_of = t[order]
+        self.start = np.searchsorted(b[order], np.arange(self.n[0] * self.n[1] + 1))
+        self.max_pairs = int(max_pairs)
+
+    def __call__(self, points):
+        p = np.asarray(points, float).reshape(-1, 3)
+        out = np.zeros(len(p), bool)
+        if len(self.det) == 0:
+            return out
+        q = p[:, [0, 2]] - self.lo
+        ij = np.floor(q / self.bin).astype(int)
+        ok = np.all((ij >= 0) & (ij < self.n), axis=1)
+        idx = np.flatnonzero(ok)
+        b = ij[idx, 0] * self.n[1] + ij[idx, 1]
+        cnt = self.start[b + 1] - self.start[b]
+        step = max(1, int(self.max_pairs / max(cnt.mean() if len(cnt) else 1, 1)))
+        for s in range(0, len(idx), step):
+            pi, bi, ci = idx[s:s + step], b[s:s + step], cnt[s:s + step]
+            pt = np.repeat(pi, ci)
+            k = np.arange(len(pt)) - np.repeat(np.cumsum(ci) - ci, ci)
+            t = self.tri_of[np.repeat(self.start[bi], ci) + k]
+            d = p[pt][:, [0, 2]] - self.xz0[t]
+            u = (d[:, 0] * self.e2[t, 1] - d[:, 1] * self.e2[t, 0]) / self.det[t]
+            v = (self.e1[t, 0] * d[:, 1] - self.e1[t, 1] * d[:, 0]) / self.det[t]
+            hit = (u >= 0) & (v >= 0) & (u + v <= 1)
+            yt = self.y[t, 0] + u * (self.y[t, 1] - self.y[t, 0]) + v * (self.y[t, 2] - self.y[t, 0])
+            hit &= yt > p[pt, 1]
+            out[pi] = np.bincount(np.searchsorted(pi, pt[hit]), minlength=len(pi)) % 2 == 1
+        return out
+
+
+def _winding_number(points, tri):
+    """Generalised winding number of closed-ish triangle soup ``tri`` (T, 3, 3) at points."""
+    out = np.empty(len(points))
+    step = max(1, 2_000_000 // max(len(tri), 1))
+    for s in range(0, len(points), step):
+        a, b, c = (tri[None, :, k, :] - points[s:s + step, None, :] for k in range(3))
+        la, lb, lc = (np.linalg.norm(v, axis=-1) for v in (a, b, c))
+        det = np.einsum("ptk,ptk->pt", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("ptk,ptk->pt", a, b) * lc
+               + np.einsum("ptk,ptk->pt", b, c) * la + np.einsum("ptk,ptk->pt", c, a) * lb)
+        out[s:s + step] = np.abs(np.arctan2(det, den).sum(axis=1)) / (2.0 * math.pi)
+    return out
+
+
+@dataclass
+class CutCellVolumes:
+    """volume: geometric cell volume (m^3); free: volume open to particle centres (m^3);
+    sigma: the stated one-sigma sampling bound of ``free`` (m^3; 0 where exact, not sampled);
+    sampled: bool, cells measured by sampling.  All of the grid's shape."""
+    volume: np.ndarray
+    free: np.ndarray
+    sigma: np.ndarray
+    sampled: np.ndarray
+
+    @property
+    def free_fraction(self):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.free / self.volume
+
+
+def _unit_strata(n_sub, rng, n_cells):
+    """(n_cells, n_sub^3, 3) jittered points in the unit cube."""
+    g = (np.stack(np.meshgrid(*(np.arange(n_sub),) * 3, indexing="ij"), -1).reshape(-1, 3))
+    return (g[None] + rng.random((n_cells, len(g), 3))) / n_sub
+
+
+def _sample(region, todo, make_points, n_sub, rng, chunk):
+    """Free fraction of each cell in ``todo`` (indices), points from make_points(idx, unit)."""
+    frac = np.empty(len(todo))
+    for s in range(0, len(todo), chunk):
+        idx = todo[s:s + chunk]
+        pts = make_points(idx, _unit_strata(n_sub, rng, len(idx)))
+        ex = region.excluded(pts.reshape(-1, 3)).reshape(len(idx), -1)
+        frac[s:s + chunk] = 1.0 - ex.mean(axis=1)
+    return frac
+
+
+def box_free_volumes(lo, hi, region, n_sub=8, seed=0, chunk=128):
+    """Free volumes of axis-aligned boxes lo..hi (..., 3) m in ``region`` (an ExcludedRegion)."""
+    shape = np.shape(lo)[:-1]
+    lo = np.asarray(lo, float).reshape(-1, 3)
+    hi = np.asarray(hi, float).reshape(-1, 3)
+    vol = np.prod(hi - lo, axis=1)
+    # Nearest and farthest horizontal distance of each box from the axis.
+    nx = np.clip(0.0, lo[:, 0], hi[:, 0])
+    nz = np.clip(0.0, lo[:, 2], hi[:, 2])
+    r_near = np.hypot(nx, nz)
+    r_far = np.hypot(np.maximum(abs(lo[:, 0]), abs(hi[:, 0])), np.maximum(abs(lo[:, 2]), abs(hi[:, 2])))
+    y_in = (lo[:, 1] >= 0.0) & (hi[:, 1] <= region.bowl_height)
+    y_out = (hi[:, 1] <= 0.0) | (lo[:, 1] >= region.bowl_height)
+    inside = (r_far <= region.bowl_radius) & y_in & ~region.may_touch_impeller(lo, hi)
+    outside = (r_near >= region.bowl_radius) | y_out
+    free = np.where(inside, vol, 0.0)
+    todo = np.flatnonzero(~inside & ~outside)
+    rng = np.random.default_rng(seed)
+    frac = _sample(region, todo, lambda i, u: lo[i, None] + u * (hi[i] - lo[i])[:, None],
+                   n_sub, rng, chunk)
+    free[todo] = frac * vol[todo]
+    sampled = np.zeros(len(vol), bool)
+    sampled[todo] = True
+    sigma = np.where(sampled, SIGMA_COEFFICIENT / n_sub ** 2 * vol, 0.0)
+    return CutCellVolumes(vol.reshape(shape), free.reshape(shape), sigma.reshape(shape),
+                          sampled.reshape(shape))
+
+
+def wedge_free_volumes(grid, region, n_sub=8, seed=0, chunk=128):
+    """Free volumes (grid.shape) of a VerticalGrid's folded cells, each summed over its
+    ``grid.n_copies`` symmetric copies."""
+    w, nr, ny = grid.shape
+    dpsi, fold = math.radians(grid.wedge_deg), math.radians(grid.fold_deg)
+    iw, ir, iy = (a.ravel() for a in np.meshgrid(np.arange(w), np.arange(nr), np.arange(ny), indexing="ij"))
+    r0, r1 = grid.r_edges[ir], grid.r_edges[ir + 1]
+    y0, y1 = grid.y_edges[iy], grid.y_edges[iy + 1]
+    one = 0.5 * dpsi * (r1 ** 2 - r0 ** 2) * (y1 - y0)
+    vol = one * grid.n_copies
+    y_lo, y_hi = np.maximum(y0, 0.0), np.minimum(y1, region.bowl_height)
+    clip = np.clip((y_hi - y_lo) / (y1 - y0), 0.0, 1.0) * np.clip(
+        (np.minimum(r1, region.bowl_radius) ** 2 - np.minimum(r0, region.bowl_radius) ** 2)
+        / (r1 ** 2 - r0 ** 2), 0.0, 1.0)
+    exact = clip * vol  # the bowl cuts wedge cells along their own edges: analytic
+    touch = np.zeros(len(vol), bool)
+    if region.lo is not None:
+        touch = (r0 < region.r_max) & (y0 < region.hi[1]) & (y1 > region.lo[1]) & (exact > 0)
+    free = exact.copy()
+    todo = np.flatnonzero(touch)
+    rng = np.random.default_rng(seed)
+
+    def points(i, u):
+        out = []
+        for c in range(grid.n_copies):
+            psi = (iw[i, None] + u[..., 0]) * dpsi + c * fold
+            theta = grid.blade_angle - psi
+            r = np.sqrt(r0[i, None] ** 2 + u[..., 1] * (r1[i, None] ** 2 - r0[i, None] ** 2))
+            y = y0[i, None] + u[..., 2] * (y1 - y0)[i, None]
+            out.append(np.stack([r * np.cos(theta), y, r * np.sin(theta)], -1))
+        return np.concatenate(out, axis=1)
+
+    frac = _sample(region, todo, points, n_sub, rng, chunk) if len(todo) else np.empty(0)
+    free[todo] = frac * vol[todo]
+    sampled = np.zeros(len(vol), bool)
+    sampled[todo] = True
+    # The copies share their jitter, so their errors may add: bound on the sum of copies.
+    sigma = np.where(sampled, SIGMA_COEFFICIENT / n_sub ** 2 * vol, 0.0)
+    return CutCellVolumes(vol.reshape(w, nr, ny), free.reshape(w, nr, ny), sigma.reshape(w, nr, ny),
+                          sampled.reshape(w, nr, ny))

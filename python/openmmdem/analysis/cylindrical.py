@@ -1,0 +1,35 @@
+"""Cylindrical components about the bowl axis (the y axis through the origin).
+
+The paper's Eq. 17: with a = atan2(z, x), the tangential component of a horizontal vector is
+v_t = v_z cos(a) - v_x sin(a), positive in the impeller's direction (+x carried towards +z);
+the radial component is v_r = v_x cos(a) + v_z sin(a), positive away from the axis.
+"""
+import numpy as np
+
+__all__ = ["radial_distance", "polar_angle", "tangential_component", "radial_component"]
+
+
+def radial_distance(positions):
+    """Distance (m) of ``positions`` (..., 3) from the y axis."""
+    p = np.asarray(positions)
+    return np.hypot(p[..., 0], p[..., 2])
+
+
+def polar_angle(positions):
+    """a = atan2(z, x) in (-pi, pi] rad; increases in the impeller's direction."""
+    p = np.asarray(positions)
+    return np.arctan2(p[..., 2], p[..., 0])
+
+
+def tangential_component(positions, vectors):
+    """Eq. 17: v_t = v_z cos(a) - v_x sin(a) (units of ``vectors``)."""
+    a = polar_angle(positions)
+    v = np.asarray(vectors)
+    return v[..., 2] * np.cos(a) - v[..., 0] * np.sin(a)
+
+
+def radial_component(positions, vectors):
+    """v_r = v_x cos(a) + v_z sin(a) (units of ``vectors``), outward positive."""
+    a = polar_angle(positions)
+    v = np.asarray(vectors)
+    return v[..., 0] * np.cos(a) + v[..., 2] * np.sin(a)

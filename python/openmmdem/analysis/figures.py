@@ -1,0 +1,202 @@
+"""Pictures of the analysis results (PNG), matplotlib's object API with the Agg canvas (no
+pyplot state, no display needed).  Each function takes result objects and a path, writes
+one PNG and returns the path."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.figure import Figure
+
+from .nearwall import PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED
+
+__all__ = ["plot_horizontal_sections", "plot_vertical_sections", "plot_packing_horizontal",
+           "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots"]
+
+MM = 1e3
+
+
+def _save(fig, path, dpi=110):
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def _grid_axes(n, ncols=4, size=3.0, aspect_equal=True):
+    nrows = int(math.ceil(n / ncols))
+    fig = Figure(figsize=(size * ncols + 1.0, size * nrows + 0.4))
+    fig.subplots_adjust(left=0.05, right=0.86, bottom=0.06, top=0.9, wspace=0.35, hspace=0.45)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    if aspect_equal:
+        for ax in axes[:n]:
+            ax.set_aspect("equal")
+    return fig, axes[:n]
+
+
+def _impeller_xz(ax, impeller, y, color="0.35", lw=1.0, zorder=0):
+    """Outline of the impeller's cross-section at height ``y`` (m) in the x-z plane.
+    impeller: (vertices, triangles) in the blade frame."""
+    if impeller is None:
+        return
+    from trimesh.intersections import mesh_plane
+    import trimesh
+    seg = mesh_plane(trimesh.Trimesh(*impeller, process=False), [0.0, 1.0, 0.0], [0.0, y, 0.0])
+    if len(seg):
+        ax.add_collection(LineCollection(seg[:, :, [0, 2]] * MM, colors=color, linewidths=lw, zorder=zorder))
+
+
+def _bowl_circle(ax, radius):
+    a = np.linspace(0, 2 * math.pi, 200)
+    ax.plot(radius * MM * np.cos(a), radius * MM * np.sin(a), "k-", lw=0.8)
+
+
+def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036):
+    """Fig. 9: blade-relative (v_x, v_z) vectors in every horizontal slab, coloured by speed.
+    impeller: (vertices, triangles) in the blade frame, its section at mid-slab outlined."""
+    g = avg.grid
+    fig, axes = _grid_axes(g.n_slabs)
+    X, Z = np.meshgrid(g.x_centres * MM, g.z_centres * MM, indexing="ij")
+    # A floor on the arrow scale, so a field at rest does not blow round-off up to arrows.
+    vmax = max(np.nanmax(avg.speed()) if np.isfinite(avg.speed()).any() else 0.0, 1e-3)
+    for s, ax in enumerate(axes):
+        y0, y1 = g.y_edges[s], g.y_edges[s + 1]
+        _impeller_xz(ax, impeller, 0.5 * (y0 + y1))
+        _bowl_circle(ax, bowl_radius)
+        u, w = avg.mean["v_x"][s], avg.mean["v_z"][s]
+        ok = np.isfinite(u)
+        q = ax.quiver(X[ok], Z[ok], u[ok], w[ok], np.hypot(u[ok], w[ok]), cmap="viridis",
+                      clim=(0, vmax), angles="xy", scale_units="xy", scale=vmax / (g.cell_size * MM))
+        ax.set_title(f"{y0 * MM:.1f}-{y1 * MM:.1f} mm", fontsize=9)
+        ax.set_xlim(-bowl_radius * MM * 1.05, bowl_radius * MM * 1.05)
+        ax.set_ylim(-bowl_radius * MM * 1.05, bowl_radius * MM * 1.05)
+        ax.set_xlabel("x (mm)", fontsize=8)
+        ax.set_ylabel("z (mm)", fontsize=8)
+    fig.colorbar(q, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="blade-relative speed (m/s)")
+    fig.suptitle("Blade-relative velocity, horizontal sections (impeller turns +x to +z)")
+    return _save(fig, path)
+
+
+def plot_vertical_sections(avg, path):
+    """Fig. 10: (v_r, v_y) vectors in every folded wedge, coloured by their magnitude."""
+    g = avg.grid
+    fig, axes = _grid_axes(g.n_wedges, size=2.8, aspect_equal=True)
+    R, Yc = np.meshgrid(g.r_centres * MM, g.y_centres * MM, indexing="ij")
+    mag = np.hypot(avg.mean["v_r"], avg.mean["v_y"])
+    vmax = max(np.nanmax(mag) if np.isfinite(mag).any() else 0.0, 1e-3)
+    e = g.wedge_edges_deg
+    for k, ax in enumerate(axes):
+        u, w = avg.mean["v_r"][k], avg.mean["v_y"][k]
+        ok = np.isfinite(u)
+        q = ax.quiver(R[ok], Yc[ok], u[ok], w[ok], mag[k][ok], cmap="viridis", clim=(0, vmax),
+                      angles="xy", scale_units="xy", scale=vmax / (g.radial_size * MM))
+        ax.set_title(f"{e[k]:.0f}-{e[k + 1]:.0f} deg behind blade", fontsize=8)
+        ax.set_xlim(0, g.radius * MM)
+        ax.set_ylim(0, g.y_edges[-1] * MM)
+        ax.set_xlabel("r (mm)", fontsize=8)
+        ax.set_ylabel("y (mm)", fontsize=8)
+    fig.colorbar(q, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="|(v_r, v_y)| (m/s)")
+    fig.suptitle("Radial and vertical velocity, vertical sections (symmetric copies pooled)")
+    return _save(fig, path)
+
+
+def plot_packing_horizontal(pd, grid, path, impeller=None, bowl_radius=0.036):
+    """Fig. 12: Eq. 18 packing density in every horizontal slab."""
+    fig, axes = _grid_axes(grid.n_slabs)
+    for s, ax in enumerate(axes):
+        m = ax.pcolormesh(grid.x_edges * MM, grid.z_edges * MM, pd.density[s].T, vmin=0, vmax=0.75,
+                          cmap="magma")
+        _bowl_circle(ax, bowl_radius)
+        _impeller_xz(ax, impeller, grid.y_centres[s], color="c", lw=0.8, zorder=3)
+        ax.set_title(f"{grid.y_edges[s] * MM:.1f}-{grid.y_edges[s + 1] * MM:.1f} mm", fontsize=9)
+        ax.set_xlabel("x (mm)", fontsize=8)
+        ax.set_ylabel("z (mm)", fontsize=8)
+    fig.colorbar(m, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="packing density (Eq. 18)")
+    fig.suptitle(f"Packing density, horizontal sections (bed mean {pd.mean:.3f})")
+    return _save(fig, path)
+
+
+def plot_packing_vertical(pd, grid, path):
+    """Fig. 13: Eq. 18 packing density in every folded wedge."""
+    fig, axes = _grid_axes(grid.n_wedges, size=2.8)
+    e = grid.wedge_edges_deg
+    for k, ax in enumerate(axes):
+        m = ax.pcolormesh(grid.r_edges * MM, grid.y_edges * MM, pd.density[k].T, vmin=0, vmax=0.75,
+                          cmap="magma")
+        ax.set_title(f"{e[k]:.0f}-{e[k + 1]:.0f} deg behind blade", fontsize=8)
+        ax.set_xlabel("r (mm)", fontsize=8)
+        ax.set_ylabel("y (mm)", fontsize=8)
+    fig.colorbar(m, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="packing density (Eq. 18)")
+    fig.suptitle("Packing density, vertical sections")
+    return _save(fig, path)
+
+
+def plot_tangential_profile(profile, path, omega=None, tip_radius=0.033):
+    """Fig. 11: mean tangential velocity (Eq. 17) against radius at each height; with
+    ``omega`` (rad/s) the impeller's own speed omega*r up to the tip is drawn for scale."""
+    fig = Figure(figsize=(6.5, 4.5), layout="constrained")
+    ax = fig.subplots()
+    for k, h in enumerate(profile.heights):
+        ax.plot(profile.r_centres * MM, profile.v_t[k], "o-", ms=3, label=f"{h * MM:.0f} mm")
+    if omega is not None:
+        r = np.linspace(0, tip_radius, 50)
+        ax.plot(r * MM, omega * r, "k--", lw=0.8, label="impeller, omega r")
+    ax.set_xlabel("radial distance (mm)")
+    ax.set_ylabel("tangential velocity (m/s)")
+    ax.legend(title="height", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_near_wall(nw, path):
+    """Fig. 7 companion: the camera cell's mean tangential velocity per save point, its
+    time-window means, and the paper's simulated and measured values."""
+    fig = Figure(figsize=(6.5, 4.0), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(nw.time, nw.frame_mean, lw=0.8, color="0.5", label="window mean per save point")
+    ax.axhline(nw.crossing_mean, color="C0", label=f"this run, per crossing {nw.crossing_mean:.3f} m/s")
+    ax.axhline(nw.mean, color="C0", ls=":", label=f"this run, per sample {nw.mean:.3f} m/s")
+    ax.axhline(PAPER_NEAR_WALL_SIMULATED, color="C1", ls="--",
+               label=f"paper simulation {PAPER_NEAR_WALL_SIMULATED} m/s")
+    ax.axhline(PAPER_NEAR_WALL_MEASURED, color="C2", ls="--",
+               label=f"paper camera {PAPER_NEAR_WALL_MEASURED} m/s")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("tangential velocity (m/s)")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_height=0.065):
+    """Fig. 8: particles coloured by speed, side (x-y) and top (x-z) projections.
+
+    snapshots: list of (time s, positions (N, 3) m, velocities (N, 3) m/s, impeller angle
+    rad); impeller_mesh: a :class:`~openmmdem.analysis.io.Mesh`, drawn at each angle."""
+    n = len(snapshots)
+    fig = Figure(figsize=(3.2 * n + 1.0, 6.4))
+    fig.subplots_adjust(left=0.06, right=0.86, bottom=0.08, top=0.93, wspace=0.35, hspace=0.3)
+    axes = fig.subplots(2, n, squeeze=False)
+    vmax = max(np.linalg.norm(v, axis=1).max() for _, _, v, _ in snapshots) or 1.0
+    for k, (t, p, v, a) in enumerate(snapshots):
+        speed = np.linalg.norm(v, axis=1)
+        for row, (i, j, lab) in enumerate([(0, 1, "y"), (0, 2, "z")]):
+            ax = axes[row, k]
+            # Painter's order: the side view is seen from +z, the top view from +y.
+            order = np.argsort(p[:, 2]) if row == 0 else np.argsort(p[:, 1])
+            sc = ax.scatter(p[order, i] * MM, p[order, j] * MM, c=speed[order], s=1.5,
+                            cmap="turbo", vmin=0, vmax=vmax, linewidths=0)
+            if impeller_mesh is not None:
+                tri = impeller_mesh.vertices_at(a)[impeller_mesh.triangles]
+                ax.add_collection(PolyCollection(tri[:, :, [i, j]] * MM, facecolors="none",
+                                                 edgecolors="k", linewidths=0.2))
+            if row == 0:
+                ax.set_xlim(-bowl_radius * MM, bowl_radius * MM)
+                ax.set_ylim(0, bowl_height * MM)
+                ax.set_title(f"t = {t:.3f} s", fontsize=9)
+            else:
+                _bowl_circle(ax, bowl_radius)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (mm)", fontsize=8)
+            ax.set_ylabel(f"{lab} (mm)", fontsize=8)
+    fig.colorbar(sc, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="speed (m/s)")
+    return _save(fig, path)

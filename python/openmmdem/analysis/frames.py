@@ -1,0 +1,98 @@
+"""The blade-relative frame of section 3.7.
+
+Each save point is turned back about the impeller axis by the impeller's turn since the
+reference save point (the first one analysed), positions *and* velocity vectors, so the
+impeller stands still in the result.  The blade-relative velocity then subtracts the
+impeller's own velocity omega x r at the particle (Eq. 7: speed omega*r, tangential).
+
+omega comes from the recorded mesh angles (central differences in time of the unwrapped
+impeller angle, so a speed schedule such as the paper's jog is followed); only when a run
+has no impeller angles (or a single save point) does it fall back on the ``rpm`` parameter.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..motion import angular_velocity_vector, rotate_about_axis
+from .io import AnalysisError, Frames
+
+__all__ = ["ImpellerMotion", "BladeFrames", "impeller_motion", "to_blade_frame", "blade_centre_angle"]
+
+
+@dataclass
+class ImpellerMotion:
+    """Impeller angle (F,) rad (unwrapped) and angular speed omega (F,) rad/s at every save
+    point of a run; ``source`` says where omega came from ("mesh_angles" or "rpm parameter")."""
+    time: np.ndarray
+    angle: np.ndarray
+    omega: np.ndarray
+    axis: np.ndarray
+    origin: np.ndarray
+    source: str
+
+
+def impeller_motion(run):
+    """The :class:`ImpellerMotion` of a :class:`~openmmdem.analysis.io.Run`."""
+    imp = run.impeller
+    axis = np.array([0.0, 1.0, 0.0]) if imp is None else imp.axis
+    origin = np.zeros(3) if imp is None else imp.origin
+    if imp is not None and run.n_frames > 1:
+        angle = np.unwrap(run.mesh_angles[:, run.impeller_index])
+        omega = np.gradient(angle, run.time)
+        return ImpellerMotion(run.time, angle, omega, axis, origin, "mesh_angles")
+    if run.rpm is None:
+        raise AnalysisError("cannot find the impeller's speed: no rotating mesh with recorded "
+                            "angles and no 'rpm' run parameter")
+    omega = np.full(run.n_frames, 2.0 * math.pi * run.rpm / 60.0)
+    if imp is not None:
+        angle = run.mesh_angles[:, run.impeller_index].astype(float)
+    else:
+        angle = omega * (run.time - run.time[0])
+    return ImpellerMotion(run.time, angle, omega, axis, origin, "rpm parameter")
+
+
+@dataclass
+class BladeFrames:
+    """Save points seen from the impeller at ``reference_angle`` (rad).
+
+    positions (F, N, 3) m and velocities (F, N, 3) m/s turned into the blade frame;
+    relative_velocities (F, N, 3) m/s = velocities - omega x r; omega (F,) rad/s.
+    """
+    time: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    relative_velocities: np.ndarray
+    omega: np.ndarray
+    reference_angle: float
+
+
+def to_blade_frame(frames: Frames, motion: ImpellerMotion, reference_angle: float) -> BladeFrames:
+    """Turn a chunk of save points into the blade frame of ``reference_angle`` (rad)."""
+    pos = np.empty_like(frames.positions)
+    vel = np.empty_like(frames.velocities)
+    rel = np.empty_like(frames.velocities)
+    angle = motion.angle[frames.index]
+    omega = motion.omega[frames.index]
+    for k in range(len(frames)):
+        back = reference_angle - angle[k]
+        pos[k] = rotate_about_axis(frames.positions[k], back, motion.axis, motion.origin)
+        vel[k] = rotate_about_axis(frames.velocities[k], back, motion.axis, (0.0, 0.0, 0.0))
+        # omega x r is the same vector field in every frame turned about the axis.
+        w = angular_velocity_vector(omega[k] * 60.0 / (2.0 * math.pi), motion.axis)
+        rel[k] = vel[k] - np.cross(w, pos[k] - motion.origin)
+    return BladeFrames(frames.time, pos, vel, rel, omega, float(reference_angle))
+
+
+def blade_centre_angle(vertices, triangles, n_blades=3):
+    """Polar angle (rad) of a blade of an ``n_blades``-fold impeller mesh, at its vertices'
+    position: the triangle-area weighted circular mean of n_blades * angle of the triangle
+    centroids, divided by n_blades.  An axisymmetric hub adds nothing to that mean, so this
+    is the angle of the blades' surface "centre of area", in (-pi/n, pi/n]."""
+    v = np.asarray(vertices, float)[np.asarray(triangles)]
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+    c = v.mean(axis=1)
+    s = np.sum(area * np.exp(1j * n_blades * np.arctan2(c[:, 2], c[:, 0])))
+    return float(np.angle(s) / n_blades) if abs(s) > 0 else 0.0

@@ -1,0 +1,77 @@
+"""Tangential velocity against radial distance at chosen heights (Fig. 11, Eq. 17).
+
+The velocity is the absolute one (not blade-relative), so no frame turning is needed: Eq. 17
+is unchanged when position and velocity are turned together about the axis.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cylindrical import radial_distance, tangential_component
+from .grids import BOWL_RADIUS
+
+__all__ = ["TangentialProfile", "ProfileAccumulator", "PAPER_HEIGHTS"]
+
+PAPER_HEIGHTS = (0.006, 0.018, 0.030, 0.042, 0.054)  # m, the heights of Fig. 11
+
+
+@dataclass
+class TangentialProfile:
+    """heights (H,) m, band m (each height is [h - band/2, h + band/2)); r_edges (R+1,) and
+    r_centres (R,) m; count (H, R) samples; v_t (H, R) mean tangential velocity m/s and
+    mean_radius (H, R) m of those samples, both NaN where count < min_samples."""
+    heights: np.ndarray
+    band: float
+    r_edges: np.ndarray
+    r_centres: np.ndarray
+    count: np.ndarray
+    v_t: np.ndarray
+    mean_radius: np.ndarray
+    min_samples: int
+
+
+class ProfileAccumulator:
+    """Streams absolute (lab or blade frame) positions and velocities into radial bins.
+
+    heights: band centres (m); band: band height (m, default one cell, 4.5 mm); dr: radial
+    bin width (m, default 2 mm, one particle diameter); min_samples: bins with fewer samples
+    (particle x save point) are left NaN, as the paper leaves out radii "where either no or
+    too few particles were located".
+    """
+
+    def __init__(self, heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, radius=BOWL_RADIUS,
+                 min_samples=10):
+        self.heights = np.asarray(heights, float)
+        self.band = float(band)
+        n_r = max(1, int(np.ceil(radius / dr - 1e-9)))
+        self.r_edges = np.arange(n_r + 1) * dr
+        self.min_samples = int(min_samples)
+        shape = (len(self.heights), n_r)
+        self.count = np.zeros(shape)
+        self.sum_vt = np.zeros(shape)
+        self.sum_r = np.zeros(shape)
+
+    def add(self, positions, velocities):
+        """positions, velocities (F, N, 3) in m and m/s."""
+        y = positions[..., 1].ravel()
+        r = radial_distance(positions).ravel()
+        vt = tangential_component(positions, velocities).ravel()
+        n_r = len(self.r_edges) - 1
+        ir = np.floor(r / (self.r_edges[1] - self.r_edges[0])).astype(np.int64)
+        inr = ir < n_r
+        for k, h in enumerate(self.heights):
+            sel = inr & (y >= h - self.band / 2) & (y < h + self.band / 2)
+            self.count[k] += np.bincount(ir[sel], minlength=n_r)
+            self.sum_vt[k] += np.bincount(ir[sel], weights=vt[sel], minlength=n_r)
+            self.sum_r[k] += np.bincount(ir[sel], weights=r[sel], minlength=n_r)
+
+    def result(self) -> TangentialProfile:
+        ok = self.count >= max(self.min_samples, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vt = np.where(ok, self.sum_vt / self.count, np.nan)
+            rm = np.where(ok, self.sum_r / self.count, np.nan)
+        e = self.r_edges
+        return TangentialProfile(self.heights.copy(), self.band, e.copy(), 0.5 * (e[1:] + e[:-1]),
+                                 self.count.astype(np.int64), vt, rm, self.min_samples)

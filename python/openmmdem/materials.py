@@ -1,0 +1,50 @@
+"""Materials of granules and walls."""
+import math
+
+
+__all__ = ["Material"]
+
+
+class Material:
+    """Contact properties of a granule or wall material (SI units).
+
+    Parameters
+    ----------
+    density : float
+        kg/m^3 (used for granules' masses; ignored for walls).
+    restitution : float
+        Normal coefficient of restitution e in (0, 1] (Eq. 10); sets the dashpot through Eq. 12.
+    friction : float
+        Coulomb sliding friction coefficient mu >= 0; 0 switches the tangential spring off.
+    rolling_friction : float
+        Rolling-friction coefficient >= 0; 0 switches rolling friction off.  With the scene's default
+        ``rolling_model="contact_circle"`` the torque is ``rolling_friction * |F_n| * a`` where a is the
+        radius of the contact circle of the overlap (the paper's Eq. 4 with its delta = a when the
+        coefficient is 1); with ``"fixed_arm"`` it is ``rolling_friction * |F_n| * R_eff``, the usual
+        dimensionless rolling-friction coefficient.
+    name : str, optional
+    """
+
+    def __init__(self, density=1000.0, restitution=0.9, friction=0.3, rolling_friction=0.0, name=None):
+        density = float(density)
+        if not math.isfinite(density) or density <= 0:
+            raise ValueError(f"density must be positive and finite (kg/m^3), got {density}")
+        restitution = float(restitution)
+        if not (0.0 < restitution <= 1.0):
+            raise ValueError(f"restitution must be in (0, 1], got {restitution}")
+        friction = float(friction)
+        if not math.isfinite(friction) or friction < 0:
+            raise ValueError(f"friction must be >= 0 and finite, got {friction}")
+        rolling_friction = float(rolling_friction)
+        if not math.isfinite(rolling_friction) or rolling_friction < 0:
+            raise ValueError(f"rolling_friction must be >= 0 and finite, got {rolling_friction}")
+        self.density = density
+        self.restitution = restitution
+        self.friction = friction
+        self.rolling_friction = rolling_friction
+        self.name = name
+
+    def __repr__(self):
+        label = f"{self.name!r}, " if self.name else ""
+        return (f"Material({label}density={self.density}, restitution={self.restitution}, "
+                f"friction={self.friction}, rolling_friction={self.rolling_friction})")

@@ -1,0 +1,287 @@
+"""A DEM scene in SI units, turned into an OpenMM System with the terms the scene needs and no more."""
+import math
+
+import numpy as np
+import openmm
+
+from . import contact
+from .materials import Material
+from .motion import Rotation
+from .plugin import DemForce
+from .units import si, to_openmm
+
+__all__ = ["Scene"]
+
+_ROLLING_MODELS = {"contact_circle": DemForce.RollingContactCircle, "fixed_arm": DemForce.RollingFixedArm}
+_NORMAL_FORCE = ("custom", "native")
+_WALL_VELOCITY = ("reference_point", "contact_point")
+
+# Energy of the elastic normal spring between particles; k is a global parameter so a script can
+# change it, and the law itself is one expression a user can replace (e.g. a Hertzian one).
+SPRING_ENERGY = "0.5*dem_k*delta^2*step(delta); delta = radius1 + radius2 - r"
+
+
+def _array3(name, values, n):
+    arr = np.asarray(si(values, "length") if name == "positions" else values, dtype=float)
+    if arr.ndim == 1 and arr.shape == (3,) and n in (None, 1):
+        arr = arr.reshape(1, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3 or (n is not None and arr.shape[0] != n):
+        want = f"({n}, 3)" if n is not None else "(N, 3)"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+    if bad.size:
+        raise ValueError(f"{name} of particle {int(bad[0])} is not finite: {arr[bad[0]].tolist()}")
+    return arr
+
+
+class Scene:
+    """Particles, materials and meshes of a DEM simulation, in SI units.
+
+    Parameters
+    ----------
+    stiffness : float
+        Normal spring constant k in N/m (Table 2: 1e4), for particle pairs and (unless a mesh sets its
+        own) walls.
+    gravity : 3-vector
+        Body acceleration in m/s^2 (y is vertical: (0, -9.81, 0)).
+    tangential_stiffness : float, optional
+        k_t in N/m; default 2/7 k (the ratio that makes tangential and normal oscillations of a solid
+        sphere share one period).
+    tangential_damping_ratio : float
+        Tangential dashpot as a fraction of the normal one (default 0: a pure spring-slider, as the paper).
+    rolling_model : {"contact_circle", "fixed_arm"}
+        Lever of the rolling-friction torque; see :class:`Material`.
+    normal_force : {"custom", "native"}
+        Who computes the particle-particle elastic spring: a ``CustomNonbondedForce`` (default: the law
+        is one editable expression) or DemForce itself in the same pass as the other terms.
+    neighbor_list_factor : float
+        The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
+    wall_velocity : {"reference_point", "contact_point"}
+        Where a moving element's velocity is taken (the paper: its reference point).
+    """
+
+    def __init__(self, stiffness=1e4, gravity=(0.0, -9.81, 0.0), tangential_stiffness=None,
+                 tangential_damping_ratio=0.0, rolling_model="contact_circle", normal_force="custom",
+                 neighbor_list_factor=1.5, wall_velocity="reference_point"):
+        stiffness = float(si(stiffness, "stiffness"))
+        if not math.isfinite(stiffness) or stiffness <= 0:
+            raise ValueError(f"stiffness must be positive and finite (N/m), got {stiffness}")
+        self.stiffness = stiffness
+        gravity = np.asarray(si(gravity, "acceleration"), dtype=float)
+        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+            raise ValueError(f"gravity must be a finite 3-vector in m/s^2, got {gravity.tolist()}")
+        self.gravity = gravity
+        if tangential_stiffness is not None:
+            tangential_stiffness = float(si(tangential_stiffness, "stiffness"))
+            if not math.isfinite(tangential_stiffness) or tangential_stiffness <= 0:
+                raise ValueError(f"tangential_stiffness must be positive (N/m), got {tangential_stiffness}")
+        self.tangential_stiffness = tangential_stiffness
+        if not (float(tangential_damping_ratio) >= 0):
+            raise ValueError(f"tangential_damping_ratio must be >= 0, got {tangential_damping_ratio}")
+        self.tangential_damping_ratio = float(tangential_damping_ratio)
+        if rolling_model not in _ROLLING_MODELS:
+            raise ValueError(f"rolling_model must be one of {sorted(_ROLLING_MODELS)}, got {rolling_model!r}")
+        self.rolling_model = rolling_model
+        if normal_force not in _NORMAL_FORCE:
+            raise ValueError(f"normal_force must be one of {_NORMAL_FORCE}, got {normal_force!r}")
+        self.normal_force = normal_force
+        if not (float(neighbor_list_factor) > 1.0):
+            raise ValueError(f"neighbor_list_factor (k_ab) must be > 1, got {neighbor_list_factor}")
+        self.neighbor_list_factor = float(neighbor_list_factor)
+        if wall_velocity not in _WALL_VELOCITY:
+            raise ValueError(f"wall_velocity must be one of {_WALL_VELOCITY}, got {wall_velocity!r}")
+        self.wall_velocity = wall_velocity
+        self.materials = []
+        self._pairs = {}
+        self._positions, self._radii, self._material_ids = [], [], []
+        self._velocities, self._spins = [], []
+        self.meshes = []  # dicts: mesh (trimesh, metres), material, motion, stiffness, name
+
+    # ------------------------------------------------------------------ contents
+    def _material_index(self, material):
+        if not isinstance(material, Material):
+            raise TypeError(f"material must be an openmmdem.Material, got {type(material).__name__}")
+        for i, m in enumerate(self.materials):
+            if m is material:
+                return i
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None):
+        """Add spheres; returns their indices.
+
+        positions (N, 3) m; radius m (scalar or (N,)); velocities (N, 3) m/s; angular_velocities (N, 3) rad/s.
+        """
+        positions = _array3("positions", positions, None)
+        n = positions.shape[0]
+        radius = np.asarray(si(radius, "length"), dtype=float)
+        radius = np.full(n, float(radius)) if radius.ndim == 0 else radius
+        if radius.shape != (n,):
+            raise ValueError(f"radius must be a scalar or have shape ({n},), got {radius.shape}")
+        bad = np.flatnonzero(~(np.isfinite(radius) & (radius > 0)))
+        if bad.size:
+            raise ValueError(f"radius of particle {int(bad[0])} must be positive and finite, got {radius[bad[0]]}")
+        mat = self._material_index(material)
+        v = np.zeros((n, 3)) if velocities is None else _array3("velocities", si(velocities, "velocity"), n)
+        w = np.zeros((n, 3)) if angular_velocities is None else _array3(
+            "angular_velocities", si(angular_velocities, "angular_velocity"), n)
+        start = self.num_particles
+        self._positions.append(positions)
+        self._radii.append(radius)
+        self._material_ids.append(np.full(n, mat, dtype=int))
+        self._velocities.append(v)
+        self._spins.append(w)
+        return np.arange(start, start + n)
+
+    def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None):
+        """Override the contact parameters of one pair of materials (unset ones: geometric means)."""
+        a, b = self._material_index(material1), self._material_index(material2)
+        base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
+                for f in ("restitution", "friction", "rolling_friction")]
+        values = [base[k] if v is None else float(v) for k, v in enumerate((restitution, friction, rolling_friction))]
+        Material(restitution=values[0], friction=values[1], rolling_friction=values[2])  # validates
+        self._pairs[(min(a, b), max(a, b))] = tuple(values)
+
+    def add_mesh(self, mesh, material, motion=None, stiffness=None, name=None, check=True):
+        """Add a triangle-mesh wall (a trimesh.Trimesh or a path to STL/OBJ/PLY, in metres); returns its index.
+
+        ``motion`` is None (static) or a :class:`Rotation`.  ``check`` runs the mesh test (errors for
+        degenerate, duplicate or flipped triangles; a warning for an open mesh).
+        """
+        from .geometry import check_mesh, load_mesh
+
+        mesh = load_mesh(mesh)
+        label = name or f"mesh {len(self.meshes)}"
+        if check:
+            check_mesh(mesh, name=label)
+        if motion is not None and not isinstance(motion, Rotation):
+            raise TypeError(f"motion must be None or an openmmdem.Rotation, got {type(motion).__name__}")
+        if stiffness is not None:
+            stiffness = float(si(stiffness, "stiffness"))
+            if not math.isfinite(stiffness) or stiffness <= 0:
+                raise ValueError(f"mesh stiffness must be positive (N/m), got {stiffness}")
+        self._material_index(material)
+        self.meshes.append({"mesh": mesh, "material": material, "motion": motion, "stiffness": stiffness,
+                            "name": label})
+        return len(self.meshes) - 1
+
+    # ------------------------------------------------------------------ arrays
+    @property
+    def num_particles(self):
+        return int(sum(len(r) for r in self._radii))
+
+    def _cat(self, parts, shape):
+        return np.concatenate(parts) if parts else np.zeros(shape)
+
+    @property
+    def positions(self):
+        return self._cat(self._positions, (0, 3))
+
+    @property
+    def velocities(self):
+        return self._cat(self._velocities, (0, 3))
+
+    @property
+    def angular_velocities(self):
+        return self._cat(self._spins, (0, 3))
+
+    @property
+    def radii(self):
+        return self._cat(self._radii, (0,))
+
+    @property
+    def material_indices(self):
+        return self._cat(self._material_ids, (0,)).astype(int)
+
+    @property
+    def masses(self):
+        """Particle masses in kg."""
+        dens = np.array([m.density for m in self.materials])
+        return contact.sphere_mass(self.radii, dens[self.material_indices]) if self.num_particles else np.zeros(0)
+
+    def critical_timestep(self):
+        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k), m* the smallest effective mass
+        (half the lightest particle between particles, the lightest particle against a wall)."""
+        if self.num_particles == 0:
+            raise ValueError("the scene has no particles")
+        m = float(np.min(self.masses))
+        limits = [contact.critical_timestep(m / 2.0, self.stiffness)]
+        for entry in self.meshes:
+            limits.append(contact.critical_timestep(m, entry["stiffness"] or self.stiffness))
+        return min(limits)
+
+    def default_timestep(self, C=0.1):
+        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text)."""
+        if self.num_particles == 0:
+            raise ValueError("the scene has no particles")
+        k = max([self.stiffness] + [e["stiffness"] or self.stiffness for e in self.meshes])
+        return contact.timestep(float(np.min(self.masses)), k, C)
+
+    # ------------------------------------------------------------------ OpenMM objects
+    def create_system(self):
+        """Return (system, dem_force, spring_force): the OpenMM objects for this scene.
+
+        ``spring_force`` is the ``CustomNonbondedForce`` carrying the elastic normal spring, or None with
+        ``normal_force="native"``.
+        """
+        n = self.num_particles
+        if n == 0:
+            raise ValueError("the scene has no particles: add some with add_particles() first")
+        radii_nm = to_openmm(self.radii, "length")
+        masses_da = to_openmm(self.masses, "mass")
+        k = to_openmm(self.stiffness, "stiffness")
+        system = openmm.System()
+        for m in masses_da:
+            system.addParticle(float(m))
+        dem = DemForce(k)
+        if self.tangential_stiffness is not None:
+            dem.setTangentialStiffness(to_openmm(self.tangential_stiffness, "stiffness"))
+        dem.setTangentialDampingRatio(self.tangential_damping_ratio)
+        dem.setRollingModel(_ROLLING_MODELS[self.rolling_model])
+        dem.setNeighborListFactor(self.neighbor_list_factor)
+        dem.setWallVelocityAtContactPoint(self.wall_velocity == "contact_point")
+        dem.setIncludeNormalSpring(self.normal_force == "native")
+        for mat in self.materials:
+            dem.addMaterial(mat.restitution, mat.friction, mat.rolling_friction)
+        for (a, b), (e, mu, mur) in self._pairs.items():
+            dem.setPairParameters(a, b, e, mu, mur)
+        for r, mat in zip(radii_nm, self.material_indices):
+            dem.addParticle(float(r), int(mat))
+        for entry in self.meshes:
+            mesh = entry["mesh"]
+            stiffness = to_openmm(entry["stiffness"], "stiffness") if entry["stiffness"] else 0.0
+            index = dem.addMeshFlat(to_openmm(np.asarray(mesh.vertices, float), "length").ravel().tolist(),
+                                    np.asarray(mesh.faces, dtype=float).ravel().tolist(),
+                                    self._material_index(entry["material"]), stiffness)
+            motion = entry["motion"]
+            if motion is not None:
+                o = to_openmm(motion.origin, "length")
+                dem.setMeshRotationXYZ(index, *o.tolist(), *motion.axis.tolist(), motion.rpm)
+        system.addForce(dem)
+        spring = None
+        if self.normal_force == "custom":
+            spring = openmm.CustomNonbondedForce(SPRING_ENERGY)
+            spring.setName("DemNormalSpring")
+            spring.addGlobalParameter("dem_k", k)
+            spring.addPerParticleParameter("radius")
+            for r in radii_nm:
+                spring.addParticle([float(r)])
+            spring.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffNonPeriodic)
+            spring.setCutoffDistance(2.0 * float(np.max(radii_nm)))
+            system.addForce(spring)
+        return system, dem, spring
+
+    def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
+                   properties=None):
+        """Build the System and a Context; returns a :class:`Simulation`.
+
+        timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
+            particle and the stiffest spring.  A step above Eq. 13's critical step is an error.
+        platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
+        threads : CPU threads (CPU platform).
+        damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
+        """
+        from .simulation import Simulation
+
+        return Simulation(self, timestep=timestep, platform=platform, threads=threads, C=C, damping=damping,
+                          properties=properties)

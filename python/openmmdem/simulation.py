@@ -1,0 +1,206 @@
+"""A running DEM scene: an OpenMM Context with SI views of its state."""
+import math
+import os
+
+import numpy as np
+import openmm
+from openmm import unit
+
+from .plugin import DemForce, DemIntegrator
+from .units import from_openmm, si, to_openmm
+
+__all__ = ["Simulation"]
+
+_DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
+
+
+def _platform(name):
+    names = [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]
+    if name not in names:
+        raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
+    return openmm.Platform.getPlatformByName(name)
+
+
+class Simulation:
+    """The OpenMM objects of a :class:`Scene` and SI views of their state.
+
+    ``sim.context``, ``sim.system``, ``sim.integrator``, ``sim.dem_force`` and ``sim.spring_force`` are
+    the plain OpenMM objects; everything else here is in SI units.
+    """
+
+    def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
+                 properties=None):
+        self.scene = scene
+        if damping not in _DAMPING:
+            raise ValueError(f"damping must be one of {sorted(_DAMPING)}, got {damping!r}")
+        critical = scene.critical_timestep()
+        if timestep is None:
+            timestep = scene.default_timestep(C)
+        timestep = float(si(timestep, "time"))
+        if not math.isfinite(timestep) or timestep <= 0:
+            raise ValueError(f"timestep must be positive and finite (s), got {timestep}")
+        if timestep > critical:
+            raise ValueError(
+                f"timestep {timestep:.4g} s exceeds the critical step 2*sqrt(m*/k) = {critical:.4g} s of the "
+                f"stiffest contact (Eq. 13): the integration would be unstable; use at most "
+                f"{0.1 * critical / 2:.4g} s (C = 0.1 of sqrt(m*/k)) for accurate contacts")
+        self.timestep = timestep
+        self.system, self.dem_force, self.spring_force = scene.create_system()
+        g = to_openmm(scene.gravity, "acceleration")
+        self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())
+        self.integrator.setDampingScheme(_DAMPING[damping])
+        props = dict(properties or {})
+        if threads is not None:
+            threads = int(threads)
+            if threads < 1:
+                raise ValueError(f"threads must be >= 1, got {threads}")
+            if platform != "CPU":
+                raise ValueError(f"threads applies to the CPU platform, not {platform!r}")
+            props["Threads"] = str(threads)
+        self.platform_name = platform
+        self.context = openmm.Context(self.system, self.integrator, _platform(platform), props)
+        self.context.setPositions(to_openmm(scene.positions, "length"))
+        self.context.setVelocities(to_openmm(scene.velocities, "velocity"))
+        self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())
+        self.radii = scene.radii
+        self.masses = scene.masses
+
+    # ------------------------------------------------------------------ running
+    def step(self, n):
+        """Advance ``n`` steps."""
+        n = int(n)
+        if n < 0:
+            raise ValueError(f"the number of steps must not be negative, got {n}")
+        self.integrator.step(n)
+
+    def steps_for(self, seconds):
+        seconds = float(si(seconds, "time"))
+        if not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f"duration must be >= 0 (s), got {seconds}")
+        return int(round(seconds / self.timestep))
+
+    def run(self, seconds):
+        """Advance by ``seconds`` of simulated time (rounded to whole steps)."""
+        self.step(self.steps_for(seconds))
+
+    # ------------------------------------------------------------------ state, SI
+    def _state(self, **kw):
+        return self.context.getState(**kw)
+
+    @property
+    def time(self):
+        """Simulated time in s."""
+        return self._state().getTime().value_in_unit(unit.picosecond) / 1e12
+
+    @property
+    def step_count(self):
+        return self._state().getStepCount()
+
+    @property
+    def positions(self):
+        """(N, 3) m."""
+        return from_openmm(self._state(getPositions=True).getPositions(asNumpy=True).value_in_unit(unit.nanometer), "length")
+
+    @positions.setter
+    def positions(self, values):
+        self.context.setPositions(to_openmm(np.asarray(values, float).reshape(-1, 3), "length"))
+
+    @property
+    def velocities(self):
+        """(N, 3) m/s."""
+        v = self._state(getVelocities=True).getVelocities(asNumpy=True)
+        return from_openmm(v.value_in_unit(unit.nanometer / unit.picosecond), "velocity")
+
+    @velocities.setter
+    def velocities(self, values):
+        self.context.setVelocities(to_openmm(np.asarray(values, float).reshape(-1, 3), "velocity"))
+
+    @property
+    def angular_velocities(self):
+        """(N, 3) rad/s."""
+        return from_openmm(np.asarray(self.integrator.getAngularVelocitiesFlat()).reshape(-1, 3), "angular_velocity")
+
+    @angular_velocities.setter
+    def angular_velocities(self, values):
+        w = to_openmm(np.asarray(values, float).reshape(-1, 3), "angular_velocity")
+        self.integrator.setAngularVelocitiesFlat(w.ravel())
+
+    @property
+    def forces(self):
+        """(N, 3) N: all forces on each particle at the current state (gravity excluded)."""
+        f = self._state(getForces=True).getForces(asNumpy=True)
+        return from_openmm(f.value_in_unit(unit.kilojoule_per_mole / unit.nanometer), "force")
+
+    @property
+    def torques(self):
+        """(N, 3) N m: contact torques of the last force evaluation."""
+        return from_openmm(np.asarray(self.dem_force.getTorquesFlat(self.context)).reshape(-1, 3), "torque")
+
+    @property
+    def kinetic_energy(self):
+        """Translational kinetic energy in J."""
+        return 0.5 * float(np.sum(self.masses[:, None] * self.velocities**2))
+
+    @property
+    def rotational_kinetic_energy(self):
+        """Rotational kinetic energy in J (I = 2/5 m r^2)."""
+        inertia = 0.4 * self.masses * self.radii**2
+        return 0.5 * float(np.sum(inertia[:, None] * self.angular_velocities**2))
+
+    @property
+    def contact_statistics(self):
+        """Counts of the last evaluation; ``max_overlap`` in m."""
+        s = self.dem_force.getContactStatistics(self.context)
+        return {"pair_contacts": s.pairContacts, "wall_face_contacts": s.wallFaceContacts,
+                "wall_edge_contacts": s.wallEdgeContacts, "wall_vertex_contacts": s.wallVertexContacts,
+                "duplicate_wall_contacts_removed": s.duplicateWallContactsRemoved,
+                "neighbor_list_builds": s.neighborListBuilds,
+                "max_overlap": from_openmm(s.maxOverlap, "length")}
+
+    # ------------------------------------------------------------------ meshes
+    def _rotating(self, mesh_index):
+        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
+            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        if not self.dem_force.getMeshIsRotating(mesh_index):
+            raise ValueError(f"mesh {mesh_index} has no motion; give it motion=Rotation(...) in add_mesh")
+
+    def set_rpm(self, mesh_index, rpm):
+        """Change a rotating mesh's speed (revolutions per minute) from the next step on."""
+        self._rotating(mesh_index)
+        rpm = float(rpm)
+        if not math.isfinite(rpm):
+            raise ValueError(f"rpm must be finite, got {rpm}")
+        self.context.setParameter(DemForce.getMeshRpmParameterName(mesh_index), rpm)
+
+    def rpm(self, mesh_index):
+        self._rotating(mesh_index)
+        return self.context.getParameter(DemForce.getMeshRpmParameterName(mesh_index))
+
+    def mesh_angle(self, mesh_index):
+        """Angle (rad) a mesh has turned through, in the package's sense (0 for a static mesh)."""
+        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
+            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        return self.integrator.getMeshAngle(mesh_index)
+
+    @property
+    def mesh_angles(self):
+        return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, path):
+        """Write a checkpoint (positions, velocities, spins, friction history, mesh angles, speeds).
+
+        The file is written under a temporary name and renamed, so a crash never leaves half a checkpoint.
+        """
+        data = self.context.createCheckpoint()
+        tmp = f"{path}.tmp"
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+    def load_checkpoint(self, path):
+        """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene."""
+        with open(path, "rb") as f:
+            self.context.loadCheckpoint(f.read())

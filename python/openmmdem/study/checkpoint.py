@@ -1,0 +1,75 @@
+"""Periodic checkpoints of the main run, and resuming from the last one.
+
+A checkpoint is two files in the run directory: ``checkpoint-<frames>.chk`` (the Context's own
+checkpoint: positions, velocities, spins, contact history, mesh angles and speeds, through
+:meth:`Simulation.save_checkpoint`) and ``checkpoint.json`` (which ``.chk`` is current, how many
+frames the output files held then, the run's parameters and the running statistics).  The
+``.chk`` is written first and ``checkpoint.json`` replaced after it, both atomically, so a kill at
+any moment leaves a consistent pair; the previous ``.chk`` is removed last.
+
+Bit-for-bit resume.  Loading a checkpoint makes the integrator recompute the forces of the next
+step from the loaded state (the Context tells the integrator its state changed, which discards
+the cached forces the checkpoint restored); a run that had simply gone on would have used its
+cached ones, so a resumed run would drift from an uninterrupted one by round-off.  To make the two
+identical, the running simulation loads every checkpoint it writes, right after writing it: both
+then take the same path.  (That recomputation sees no damping predictor for one step, a change of
+order 1e-5 m/s in contact velocities once per checkpoint.)
+"""
+import json
+import os
+from pathlib import Path
+
+from .output import write_json
+
+__all__ = ["Checkpointer", "CHECKPOINT_STATE", "load_state", "ResumeError"]
+
+CHECKPOINT_STATE = "checkpoint.json"
+
+
+class ResumeError(ValueError):
+    """A run directory cannot be resumed (no checkpoint, or other parameters)."""
+
+
+def load_state(run_dir):
+    """The ``checkpoint.json`` of ``run_dir`` as a dict, or None when there is none."""
+    path = Path(run_dir) / CHECKPOINT_STATE
+    if not path.is_file():
+        return None
+    with open(path) as f:
+        state = json.load(f)
+    if not (Path(run_dir) / state["file"]).is_file():
+        raise ResumeError(f"{path} names {state['file']}, which is missing")
+    return state
+
+
+class Checkpointer:
+    """Writes checkpoints every ``every_frames`` saved frames of the main run into ``run_dir``."""
+
+    def __init__(self, run_dir, every_frames):
+        self.run_dir = Path(run_dir)
+        self.every_frames = max(1, int(every_frames))
+        self.last = None
+
+    def due(self, frames_written):
+        return frames_written % self.every_frames == 0
+
+    def save(self, sim, frames_written, extra):
+        """Write a checkpoint for the state after ``frames_written`` frames, then reload it (see
+        the module's note).  ``extra``: JSON-able dict stored with it."""
+        name = f"checkpoint-{int(frames_written):07d}.chk"
+        sim.save_checkpoint(str(self.run_dir / name))
+        sim.load_checkpoint(str(self.run_dir / name))
+        previous = load_state(self.run_dir) if (self.run_dir / CHECKPOINT_STATE).is_file() else None
+        write_json(self.run_dir / CHECKPOINT_STATE,
+                   dict(extra, file=name, frames_written=int(frames_written), step=sim.step_count))
+        if previous is not None and previous["file"] != name:
+            try:
+                os.remove(self.run_dir / previous["file"])
+            except FileNotFoundError:
+                pass
+        self.last = frames_written
+
+    @staticmethod
+    def restore(sim, run_dir, state):
+        """Load the checkpoint ``state`` names into ``sim``."""
+        sim.load_checkpoint(str(Path(run_dir) / state["file"]))

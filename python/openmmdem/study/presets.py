@@ -1,0 +1,182 @@
+"""Parameters of the Mi-Pro study (Watson et al., Table 2 and section 3.5), in SI units.
+
+``PAPER`` is Table 2 exactly plus the procedure of section 3.5.  ``QUICK`` is the default of
+``openmmdem mipro``: the same particles, contact law, time step and speeds, made small enough to
+finish in a few minutes on two cores (Reference platform).  What it trades away:
+
+- 4,000 particles instead of 18,000, so the settled bed is about 8 mm deep instead of about 30 mm:
+  it stays below the 18 mm blade tops, so the blades plough through the bed rather than lift
+  it over themselves, and the roping of the paper's deep bed is weaker;
+- the jog turns one blade pitch (+120 deg, then -120 deg) at 60 RPM instead of a full turn each
+  way: every point of the bed is still swept once by a blade in each direction;
+- a 1 s main run (about four impeller turns at 250 RPM) instead of 10 s, so the paper's 5 s
+  steady-state window is never reached: the analysis then averages over the whole run;
+- a save every 5 ms instead of 1 ms (files about five times smaller) and a shorter settle
+  (a looser kinetic-energy threshold and a 0.4 s limit).
+
+Everything else (r, rho, e, mu, k, time step, 250 RPM) is Table 2's.  Time step: Table 2's
+5.41e-6 s is C = 0.2 in Eq. 14 on the particle mass (the paper's text says C = 0.1; see
+:func:`openmmdem.contact.timestep`); both presets use Table 2's value.
+"""
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+__all__ = ["MiproParameters", "PAPER", "QUICK", "PRESETS", "TABLE2_KEYS", "preset"]
+
+# Every Table 2 entry and the key it has in the parameters (and in summary.json / frames.h5).
+TABLE2_KEYS = {
+    "particle_radius": "Particle radius r_p (m)",
+    "n_particles": "Number of particles",
+    "friction_particle_particle": "Particle-particle friction coefficient",
+    "friction_particle_geometry": "Particle-geometry friction coefficient",
+    "particle_density": "Particle density rho_p (kg/m^3)",
+    "restitution": "Coefficient of restitution e",
+    "timestep": "Simulation time step (s)",
+    "stiffness": "Spring constant k (N/m)",
+    "rpm": "Impeller speed (RPM)",
+}
+
+
+@dataclass(frozen=True)
+class MiproParameters:
+    """One Mi-Pro run, SI units throughout (m, kg, s, N/m, RPM, degrees for the jog angle).
+
+    Table 2: ``particle_radius``, ``n_particles``, ``friction_particle_particle``,
+    ``friction_particle_geometry``, ``particle_density``, ``restitution``, ``timestep``,
+    ``stiffness``, ``rpm``.  Section 3.5: ``duration`` (main run, s), ``save_every`` (s),
+    ``jog_rpm``, ``jog_angle_deg``, and the settle (``settle_speed``: the settle ends when the
+    kinetic energy falls below 1/2 M settle_speed^2, M the total particle mass, i.e. when the
+    RMS speed is below it; ``settle_max``: time limit in s, with a warning; ``settle_check``:
+    how often the energy is looked at, s).  Not in the paper: ``rolling_friction`` (0: the
+    paper gives none), the fill (``fill_gap``, ``fill_jitter``, ``fill_footprint``, ``seed``),
+    the mesh resolutions, and ``normal_force`` ("native": DemForce computes the same linear
+    spring as the editable CustomNonbondedForce, "custom", in one pass and ~50x faster on
+    Reference).
+    """
+    name: str = "paper"
+    # --- Table 2
+    particle_radius: float = 1e-3
+    n_particles: int = 18_000
+    friction_particle_particle: float = 0.3
+    friction_particle_geometry: float = 0.3
+    particle_density: float = 1750.0
+    restitution: float = 0.9
+    timestep: float = 5.41e-6
+    stiffness: float = 1e4
+    rpm: float = 250.0
+    # --- section 3.5
+    duration: float = 10.0
+    save_every: float = 1e-3
+    jog_rpm: float = 60.0
+    jog_angle_deg: float = 360.0
+    settle_speed: float = 0.005
+    settle_max: float = 2.0
+    settle_check: float = 0.005
+    # --- not given by the paper
+    rolling_friction: float = 0.0
+    gravity: float = 9.81
+    bowl_triangles: int = 428
+    impeller_triangles: int = 868
+    fill_gap: float = 1.05
+    fill_jitter: float = 0.5
+    fill_footprint: str = "circle"
+    seed: int = 0
+    normal_force: str = "native"
+    trades_away: tuple = field(default=(), compare=False)
+
+    def __post_init__(self):
+        positive = ("particle_radius", "particle_density", "timestep", "stiffness", "save_every",
+                    "settle_check", "gravity")
+        for key in positive:
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{key} must be positive and finite, got {v}")
+        for key in ("duration", "settle_max", "settle_speed", "friction_particle_particle",
+                    "friction_particle_geometry", "rolling_friction", "jog_angle_deg", "jog_rpm"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key} must be >= 0 and finite, got {v}")
+        if not (isinstance(self.n_particles, int) and self.n_particles >= 1):
+            raise ValueError(f"n_particles must be a positive integer, got {self.n_particles}")
+        if not 0.0 < self.restitution <= 1.0:
+            raise ValueError(f"restitution must be in (0, 1], got {self.restitution}")
+        if not math.isfinite(self.rpm):
+            raise ValueError(f"rpm must be finite, got {self.rpm}")
+        if self.normal_force not in ("native", "custom"):
+            raise ValueError(f"normal_force must be 'native' or 'custom', got {self.normal_force!r}")
+        if self.save_every < self.timestep:
+            raise ValueError(f"save_every ({self.save_every} s) is shorter than the time step "
+                             f"({self.timestep} s)")
+
+    # ------------------------------------------------------------------ derived
+    def steps(self, seconds):
+        """Whole time steps in ``seconds`` (rounded)."""
+        return int(round(seconds / self.timestep))
+
+    @property
+    def save_steps(self):
+        """Time steps between saves."""
+        return max(1, self.steps(self.save_every))
+
+    @property
+    def n_saves(self):
+        """Save points of the main run after its first (which is at t = 0)."""
+        return int(round(self.duration / (self.save_steps * self.timestep)))
+
+    @property
+    def jog_steps(self):
+        """Steps of each jog leg: the angle at ``jog_rpm`` (0 if either is 0)."""
+        if self.jog_rpm == 0 or self.jog_angle_deg == 0:
+            return 0
+        return self.steps(self.jog_angle_deg / (360.0 * self.jog_rpm / 60.0))
+
+    @property
+    def particle_mass(self):
+        return 4.0 / 3.0 * math.pi * self.particle_radius ** 3 * self.particle_density
+
+    @property
+    def C(self):
+        """Eq. 14's C of the time step on the particle mass."""
+        return self.timestep / math.sqrt(self.particle_mass / self.stiffness)
+
+    def replace(self, **changes):
+        """A copy with ``changes`` (None values are ignored: "keep the preset's")."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self):
+        """Plain JSON-able dict: every field plus the derived step counts and C."""
+        d = dataclasses.asdict(self)
+        d["trades_away"] = list(self.trades_away)
+        d.update(save_every_steps=self.save_steps, jog_steps=self.jog_steps, n_saves=self.n_saves,
+                 C=self.C, particle_mass=self.particle_mass)
+        d["units"] = {"particle_radius": "m", "particle_density": "kg/m^3", "timestep": "s",
+                      "stiffness": "N/m", "rpm": "rev/min", "duration": "s", "save_every": "s",
+                      "jog_rpm": "rev/min", "jog_angle_deg": "deg", "settle_speed": "m/s",
+                      "settle_max": "s", "settle_check": "s", "gravity": "m/s^2",
+                      "particle_mass": "kg"}
+        return d
+
+
+PAPER = MiproParameters()
+
+QUICK = MiproParameters(
+    name="quick", n_particles=4_000, jog_angle_deg=120.0, duration=1.0, save_every=5e-3,
+    settle_speed=0.02, settle_max=0.4,
+    trades_away=(
+        "4,000 particles instead of 18,000: an ~8 mm bed, below the 18 mm blade tops",
+        "jog of +-120 deg (one blade pitch) at 60 RPM instead of +-360 deg",
+        "1 s main run instead of 10 s: the paper's 5 s steady-state window is not reached",
+        "a save every 5 ms instead of 1 ms",
+        "settle until the RMS speed is below 0.02 m/s or 0.4 s (paper preset: 0.005 m/s, 2 s)",
+    ))
+
+PRESETS = {"paper": PAPER, "quick": QUICK}
+
+
+def preset(name, **overrides):
+    """The preset ``name`` ("quick" or "paper") with ``overrides`` (None: keep)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name].replace(**overrides)

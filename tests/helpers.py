@@ -1,0 +1,70 @@
+"""Small scenes shared by the physics tests (SI units)."""
+import math
+
+import numpy as np
+import trimesh
+
+import openmmdem as dem
+
+
+def two_sphere_collision(restitution, density2=1750.0, friction=0.0, C=0.05, phase=0.0, v_rel=0.2,
+                         tangential=0.0, damping="predicted", radius=1e-3, stiffness=1e4, normal_force="custom"):
+    """Two spheres approaching along x (and sliding along y); returns (sim, m1, m2, dt).
+
+    ``phase`` in [0, 1) shifts the initial gap by that fraction of one step's travel, so that the
+    contact starts at a different point within a step.
+    """
+    a = dem.Material(density=1750.0, restitution=restitution, friction=friction)
+    b = dem.Material(density=density2, restitution=restitution, friction=friction)
+    scene = dem.Scene(stiffness=stiffness, gravity=(0, 0, 0), normal_force=normal_force)
+    m1 = dem.contact.sphere_mass(radius, 1750.0)
+    m2 = dem.contact.sphere_mass(radius, density2)
+    mstar = m1 * m2 / (m1 + m2)
+    dt = C * math.sqrt(mstar / stiffness)
+    gap = 0.05 * radius + phase * v_rel * dt
+    # centre-of-mass frame: momenta +p and -p
+    v1 = v_rel * m2 / (m1 + m2)
+    v2 = -v_rel * m1 / (m1 + m2)
+    u1 = tangential * m2 / (m1 + m2)
+    u2 = -tangential * m1 / (m1 + m2)
+    # offset along y so that the spheres meet head-on although they also slide past each other
+    t_meet = gap / v_rel
+    scene.add_particles([[-radius - gap / 2, -u1 * t_meet, 0]], radius=radius, material=a, velocities=[[v1, u1, 0]])
+    scene.add_particles([[radius + gap / 2, -u2 * t_meet, 0]], radius=radius, material=b, velocities=[[v2, u2, 0]])
+    if a is not b:
+        scene.set_pair(a, b, restitution=restitution, friction=friction)
+    sim = scene.simulation(timestep=dt, damping=damping)
+    return sim, m1, m2, dt
+
+
+def run_until_separated(sim, separation_check, chunk=20, max_steps=200000):
+    """Step until the contact has started and ended; returns the number of steps taken."""
+    touched = False
+    steps = 0
+    while steps < max_steps:
+        sim.step(chunk)
+        steps += chunk
+        apart = separation_check(sim)
+        if not apart:
+            touched = True
+        elif touched:
+            return steps
+    raise RuntimeError("contact did not end")
+
+
+def pair_apart(sim):
+    x = sim.positions
+    return np.linalg.norm(x[1] - x[0]) > sim.radii[0] + sim.radii[1]
+
+
+def square_floor(size=0.1, n=1, y=0.0):
+    """A flat square floor of 2*n*n triangles in the plane y (normal +y), centred on the origin."""
+    s = np.linspace(-size / 2, size / 2, n + 1)
+    xx, zz = np.meshgrid(s, s, indexing="ij")
+    vertices = np.column_stack([xx.ravel(), np.full(xx.size, y), zz.ravel()])
+    faces = []
+    for i in range(n):
+        for j in range(n):
+            a, b, c, d = i * (n + 1) + j, (i + 1) * (n + 1) + j, (i + 1) * (n + 1) + j + 1, i * (n + 1) + j + 1
+            faces += [[a, d, c], [a, c, b]]
+    return trimesh.Trimesh(vertices=vertices, faces=np.array(faces), process=False)
