@@ -59,6 +59,9 @@ template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, 
 
 const std::uint32_t CheckpointMagic = 0x44454d31;  // "DEM1"
 
+// Elements whose normals differ by less than about 0.1 degree count as parallel.
+const double ParallelCosine = 1.0 - 1.5e-7;
+
 } // namespace
 
 void ReferenceDemEngine::initialize(const System& system, const DemForce& force) {
@@ -466,20 +469,25 @@ void ReferenceDemEngine::findWallContacts(int i, const Vec3& x, std::vector<Wall
             continue;
         // An edge or vertex contact is only real if no element sharing that edge or vertex is strictly
         // closer: then the sphere touches the mesh there, not a seam between two elements.
-        bool closerNeighbor = false;
+        bool closerNeighbor = false, parallel = false;
         if (isEdge(feature)) {
             int other = mesh.edgeNeighbor[3 * t + (feature - Edge0)];
-            if (other >= 0 && closestDistanceSquared(mesh.elements[other], x) < D - tol2)
+            if (other >= 0 && closestDistanceSquared(mesh.elements[other], x) < D - tol2) {
                 closerNeighbor = true;
+                parallel = std::fabs(mesh.elements[other].normal.dot(e.normal)) > ParallelCosine;
+            }
         }
         else if (isVertex(feature)) {
             int vertex = mesh.triangles[3 * t + (feature - Vertex0)];
             for (int f = mesh.fanStart[vertex]; f < mesh.fanStart[vertex + 1] && !closerNeighbor; f++)
-                if (mesh.fan[f] != t && closestDistanceSquared(mesh.elements[mesh.fan[f]], x) < D - tol2)
+                if (mesh.fan[f] != t && closestDistanceSquared(mesh.elements[mesh.fan[f]], x) < D - tol2) {
                     closerNeighbor = true;
+                    parallel = std::fabs(mesh.elements[mesh.fan[f]].normal.dot(e.normal)) > ParallelCosine;
+                }
         }
         if (closerNeighbor) {
-            dropped++;
+            if (parallel)
+                dropped++;  // the same contact seen through a connected parallel element
             continue;
         }
         // The same contact point found through two connected elements: keep the closer one.
@@ -488,10 +496,12 @@ void ReferenceDemEngine::findWallContacts(int i, const Vec3& x, std::vector<Wall
             if (w.mesh == m) {
                 Vec3 dp = w.point - q;
                 if (dp.dot(dp) <= tol2) {
+                    // the same point through two elements that share it (an edge or a vertex)
+                    if (std::fabs(meshes[m].elements[w.triangle].normal.dot(e.normal)) > ParallelCosine)
+                        dropped++;
                     if (D < w.distance2 || (D == w.distance2 && t < w.triangle))
                         w = {m, t, feature, q, D};
                     merged = true;
-                    dropped++;
                     break;
                 }
             }
