@@ -126,7 +126,7 @@ def test_oblique_impact_in_gross_sliding(e):
     assert abs(w[0, 2]) == pytest.approx(dw_expected, rel=0.01)
     assert w[0, 2] == pytest.approx(w[1, 2], rel=1e-9)   # equal spheres spin alike
     # still sliding at the end: the contact point's relative velocity never reversed
-    slip = (v[1, 1] - v[0, 1]) + r * (w[0, 2] + w[1, 2])
+    slip = (v[1, 1] - v[0, 1]) - r * (w[0, 2] + w[1, 2])
     assert slip * (v0[1, 1] - v0[0, 1]) > 0
 
 

@@ -21,6 +21,32 @@ def _platform(name):
     return openmm.Platform.getPlatformByName(name)
 
 
+def _warn_about_initial_overlaps(scene, tolerance=0.01):
+    """Warn when spheres start overlapping by more than ``tolerance`` of the smaller diameter: the
+    springs then push them apart, releasing energy the user probably did not mean to put in."""
+    import warnings
+
+    from scipy.spatial import cKDTree
+
+    x, r = scene.positions, scene.radii
+    if len(r) < 2:
+        return
+    pairs = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if len(pairs) == 0:
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    overlap = r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)
+    fraction = overlap / (2.0 * np.minimum(r[i], r[j]))
+    bad = fraction > tolerance
+    if np.any(bad):
+        worst = int(np.argmax(fraction))
+        warnings.warn(
+            f"{int(bad.sum())} pairs of particles overlap initially by more than {tolerance:.0%} of the smaller "
+            f"diameter; the largest, particles {int(i[worst])} and {int(j[worst])}, by {fraction[worst]:.1%}: "
+            f"their springs will push them apart (the fill functions of openmmdem.study place spheres without overlap)",
+            RuntimeWarning, stacklevel=3)
+
+
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
@@ -45,6 +71,7 @@ class Simulation:
                 f"stiffest contact (Eq. 13): the integration would be unstable; use at most "
                 f"{0.1 * critical / 2:.4g} s (C = 0.1 of sqrt(m*/k)) for accurate contacts")
         self.timestep = timestep
+        _warn_about_initial_overlaps(scene)
         self.system, self.dem_force, self.spring_force = scene.create_system()
         g = to_openmm(scene.gravity, "acceleration")
         self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())
