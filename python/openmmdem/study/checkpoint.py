@@ -7,13 +7,12 @@ frames the output files held then, the run's parameters and the running statisti
 ``.chk`` is written first and ``checkpoint.json`` replaced after it, both atomically, so a kill at
 any moment leaves a consistent pair; the previous ``.chk`` is removed last.
 
-Bit-for-bit resume.  Loading a checkpoint makes the integrator recompute the forces of the next
-step from the loaded state (the Context tells the integrator its state changed, which discards
-the cached forces the checkpoint restored); a run that had simply gone on would have used its
-cached ones, so a resumed run would drift from an uninterrupted one by round-off.  To make the two
-identical, the running simulation loads every checkpoint it writes, right after writing it: both
-then take the same path.  (That recomputation sees no damping predictor for one step, a change of
-order 1e-5 m/s in contact velocities once per checkpoint.)
+Bit-for-bit resume.  A resumed run must continue exactly as the uninterrupted one would have.
+The Reference integrator keeps its cached forces through a load when the state is unchanged, so
+this holds as it is; as a guard for platforms whose integrator would recompute them after a load
+(which changes the next step by round-off and, with the damping predictor, by ~1e-5 m/s), the
+running simulation also loads every checkpoint right after writing it, so the continuing and the
+resumed run always take the same path.  The cost is one load per checkpoint.
 """
 import json
 import os
@@ -28,6 +27,14 @@ CHECKPOINT_STATE = "checkpoint.json"
 
 class ResumeError(ValueError):
     """A run directory cannot be resumed (no checkpoint, or other parameters)."""
+
+
+def _read(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (FileNotFoundError, ValueError):
+        return None
 
 
 def load_state(run_dir):
@@ -54,12 +61,12 @@ class Checkpointer:
         return frames_written % self.every_frames == 0
 
     def save(self, sim, frames_written, extra):
-        """Write a checkpoint for the state after ``frames_written`` frames, then reload it (see
-        the module's note).  ``extra``: JSON-able dict stored with it."""
+        """Write a checkpoint for the state after ``frames_written`` frames, then load it back
+        (see the module's note).  ``extra``: JSON-able dict stored with it."""
         name = f"checkpoint-{int(frames_written):07d}.chk"
         sim.save_checkpoint(str(self.run_dir / name))
         sim.load_checkpoint(str(self.run_dir / name))
-        previous = load_state(self.run_dir) if (self.run_dir / CHECKPOINT_STATE).is_file() else None
+        previous = _read(self.run_dir / CHECKPOINT_STATE)
         write_json(self.run_dir / CHECKPOINT_STATE,
                    dict(extra, file=name, frames_written=int(frames_written), step=sim.step_count))
         if previous is not None and previous["file"] != name:

@@ -63,8 +63,9 @@ def guarded_step(sim, n, flush=None):
         if flush is not None:
             flush()
         match = re.search(r"particle (\d+)", text)
+        what = re.search(r"non-finite (angular velocity|position|velocity)", text)
         raise InstabilityError(
-            "a particle position became non-finite", step=_step(sim), time=_time(sim),
+            f"the plugin found a non-finite {what.group(1) if what else 'value'}", step=_step(sim), time=_time(sim),
             particle=int(match.group(1)) if match else None, timestep=sim.timestep,
             suggested_timestep=_suggest(sim)) from exc
 

@@ -11,14 +11,12 @@
 - ``summary.json``: written by the procedure at the end (see :func:`write_json`).
 """
 import json
-import math
 import os
 import struct
 from pathlib import Path
 
 import h5py
 import numpy as np
-import openmm
 from openmm import app, unit
 
 from ..units import from_openmm
@@ -101,10 +99,12 @@ class FramesWriter:
         m = len(sim.mesh_angles)
         if append:
             self.f = h5py.File(self.path, "r+")
-            if self.f["positions"].shape[1] != n or self.f["mesh_angles"].shape[1] != m:
+            held = self.f["positions"].shape[1]
+            if held != n or self.f["mesh_angles"].shape[1] != m:
                 self.f.close()
-                raise ValueError(f"{self.path} holds another system ({self.f['positions'].shape[1]} particles)")
+                raise ValueError(f"{self.path} holds another system ({held} particles, not {n})")
             self.truncate(self.count if keep is None else keep)
+            self.f.attrs["parameters"] = json.dumps(parameters, default=_json_default)
             return
         self.f = h5py.File(self.path, "w")
         f = self.f
@@ -112,11 +112,11 @@ class FramesWriter:
         f.attrs["format"] = "openmmdem frames 1"
         f.attrs["time_origin"] = "time is counted from the start of the main run (impeller at its rpm)"
         comp = dict(compression="gzip", compression_opts=4, shuffle=True)
-        self._grow("time", (), np.float64, "s", chunk=1024)
-        self._grow("step", (), np.int64, "1", chunk=1024)
+        self._grow("time", (), np.float64, "s", chunk=1024, **comp)
+        self._grow("step", (), np.int64, "1", chunk=1024, **comp)
         for name, units in _PER_PARTICLE.items():
             self._grow(name, (n, 3), np.float64, units, chunk=1, **comp)
-        self._grow("mesh_angles", (m,), np.float64, "rad", chunk=1024)
+        self._grow("mesh_angles", (m,), np.float64, "rad", chunk=1024, **comp)
         self._static("radii", sim.radii, "m")
         self._static("masses", sim.masses, "kg")
         self._static("materials", sim.scene.material_indices.astype(np.int32), "1")

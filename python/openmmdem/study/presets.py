@@ -4,9 +4,10 @@
 ``openmmdem mipro``: the same particles, contact law, time step and speeds, made small enough to
 finish in a few minutes on two cores (Reference platform).  What it trades away:
 
-- 4,000 particles instead of 18,000, so the settled bed is about 8 mm deep instead of about 30 mm:
-  it stays below the 18 mm blade tops, so the blades plough through the bed rather than lift
-  it over themselves, and the roping of the paper's deep bed is weaker;
+- 4,000 particles instead of 18,000, so the settled bed is about 1 cm deep (measured: median
+  particle height 4 mm, 99 % below 11 mm) instead of about 3 cm: it lies below the 18 mm blade
+  tops, so the blades plough through it rather than lift a deep bed over themselves, and the
+  roping of the paper's bed is weaker (at 250 RPM the quick bed still climbs the wall, to ~2 cm);
 - the jog turns one blade pitch (+120 deg, then -120 deg) at 60 RPM instead of a full turn each
   way: every point of the bed is still swept once by a blade in each direction;
 - a 1 s main run (about four impeller turns at 250 RPM) instead of 10 s, so the paper's 5 s
@@ -165,7 +166,7 @@ QUICK = MiproParameters(
     name="quick", n_particles=4_000, jog_angle_deg=120.0, duration=1.0, save_every=5e-3,
     settle_speed=0.02, settle_max=0.4,
     trades_away=(
-        "4,000 particles instead of 18,000: an ~8 mm bed, below the 18 mm blade tops",
+        "4,000 particles instead of 18,000: a ~1 cm bed, below the 18 mm blade tops",
         "jog of +-120 deg (one blade pitch) at 60 RPM instead of +-360 deg",
         "1 s main run instead of 10 s: the paper's 5 s steady-state window is not reached",
         "a save every 5 ms instead of 1 ms",

@@ -1,0 +1,308 @@
+"""The ``openmmdem`` command: the Mi-Pro study, the paper's validation runs, the analysis.
+
+    openmmdem mipro [--preset quick|paper] [--particles N] [--rpm R] [--duration S] ...
+    openmmdem drop [--out DIR]
+    openmmdem timestep-study [--out DIR]
+    openmmdem analyze RUN_DIR [...]
+
+Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
+unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
+"""
+import argparse
+import datetime
+import sys
+import warnings
+from pathlib import Path
+
+__all__ = ["main"]
+
+_EPILOG_MIPRO = """\
+presets (every entry of the paper's Table 2 is the same in both, except the number of particles):
+  paper  Table 2 and section 3.5 exactly: 18,000 particles of r = 1 mm, rho = 1750 kg/m^3,
+         e = 0.9, mu = 0.3 (particle-particle and particle-geometry), k = 1e4 N/m,
+         dt = 5.41e-6 s, 250 RPM; settle, jog +-360 deg at 60 RPM, 10 s main run, a save every
+         1 ms.  Hours on two cores.
+  quick  (default) a few minutes on two cores (Reference).  It trades away:
+{quick}
+
+A run directory holds trajectory.dcd (OpenMM DCDReporter) with topology.cif (load both with
+mdtraj.load("trajectory.dcd", top="topology.cif"): nm), frames.h5 (SI, every save), summary.json,
+and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted.
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump) and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class _BadArguments(Exception):
+    pass
+
+
+def _positive(kind):
+    def parse(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+        return v
+    return parse
+
+
+def _non_negative(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {text}")
+    return v
+
+
+def _floats(text):
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
+
+
+def _parser():
+    from .study.presets import QUICK
+
+    p = _Parser(prog="openmmdem", description="DEM of granular flow on OpenMM: the Mi-Pro study of "
+                "Watson et al., its validation runs and its analysis (SI units throughout).")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    m = sub.add_parser("mipro", help="the Mi-Pro granulator run of section 3.5 (settle, jog, main run)",
+                       description="Fill the Mi-Pro bowl, settle, jog the impeller, run at the chosen "
+                       "speed saving frames, then analyse the run (when openmmdem.analysis is there).",
+                       epilog=_EPILOG_MIPRO.format(quick="\n".join(f"         - {t}" for t in QUICK.trades_away)),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    m.add_argument("--preset", default="quick", metavar="quick|paper",
+                   help="parameter set (default quick; see below)")
+    m.add_argument("--particles", type=_positive(int), metavar="N",
+                   help="number of particles (paper: 18000; quick: %d)" % QUICK.n_particles)
+    m.add_argument("--rpm", type=float, metavar="R", help="impeller speed of the main run in revolutions "
+                   "per minute (default 250, Table 2; negative turns backwards)")
+    m.add_argument("--duration", type=_non_negative, metavar="S",
+                   help="main-run length in seconds of simulated time (paper 10, quick %g)" % QUICK.duration)
+    m.add_argument("--save-every", type=_positive(float), metavar="S",
+                   help="seconds of simulated time between saved frames, rounded to whole time steps "
+                   "(paper 0.001, quick %g)" % QUICK.save_every)
+    m.add_argument("--platform", default="Reference", metavar="Reference|CPU|OpenCL",
+                   help="OpenMM platform (default Reference)")
+    m.add_argument("--threads", type=_positive(int), metavar="T", help="CPU threads (CPU platform only)")
+    m.add_argument("--out", metavar="DIR", help="run directory (default runs/mipro-PRESET-DATE-TIME)")
+    m.add_argument("--resume", action="store_true",
+                   help="continue the run in --out DIR from its last checkpoint (same parameters; "
+                   "--duration may be longer)")
+    m.add_argument("--dry-run", action="store_true",
+                   help="write DIR/summary.json with the resolved parameters (SI) and exit")
+    m.add_argument("--seed", type=int, metavar="SEED", help="seed of the fill's random jitter (default 0)")
+    m.add_argument("--checkpoint-every", type=_positive(float), default=0.1, metavar="S",
+                   help="seconds of simulated main run between checkpoints (default 0.1)")
+    m.add_argument("--normal-force", choices=("native", "custom"), default=None,
+                   help="who computes the elastic normal spring: native (default, DemForce, fast) or "
+                   "custom (an editable CustomNonbondedForce, same law, ~50x slower on Reference)")
+    m.add_argument("--no-analysis", action="store_true", help="skip the analysis after the run")
+    m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
+    m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
+
+    d = sub.add_parser("drop", help="the drop test of Fig. 4: restitution against damping (Table 1)",
+                       description="A 1 mm sphere (641 kg/m^3, k = 1e4 N/m, dt = 3.42e-6 s) dropped from "
+                       "0.03 m onto a floor for each e; writes drop.png, drop.csv, drop.json.")
+    d.add_argument("--out", default="runs/validation", metavar="DIR", help="output folder (default runs/validation)")
+    d.add_argument("--restitution", type=_floats, metavar="E1,E2,...",
+                   help="requested restitution coefficients (default 0.1,0.2,...,1.0)")
+    d.add_argument("--timestep", type=_positive(float), metavar="S", help="time step in s (default 3.42e-6, Table 1)")
+    d.add_argument("--height", type=_positive(float), metavar="M", help="drop height in m (default 0.03)")
+    d.add_argument("--platform", default="Reference", metavar="NAME", help="OpenMM platform (default Reference)")
+
+    t = sub.add_parser("timestep-study", help="the time-step study of Fig. 5: energy error against C",
+                       description="An undamped 1 mm sphere dropped from 0.042 m for each C of Eq. 14 "
+                       "(dt = C sqrt(m/k)); writes timestep_study.png, .csv, .json.")
+    t.add_argument("--out", default="runs/validation", metavar="DIR", help="output folder (default runs/validation)")
+    t.add_argument("--C", dest="Cs", type=_floats, metavar="C1,C2,...",
+                   help="values of C (default 0.02,0.05,0.1,0.15,0.2,0.3,0.4,0.5,0.6,0.8,1.0)")
+    t.add_argument("--height", type=_positive(float), metavar="M", help="drop height in m (default 0.042)")
+    t.add_argument("--platform", default="Reference", metavar="NAME", help="OpenMM platform (default Reference)")
+
+    sub.add_parser("analyze", help="analyse a run directory (openmmdem analyze RUN_DIR --help)",
+                   add_help=False)
+    return p
+
+
+def _platforms():
+    import openmm
+
+    return [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]
+
+
+def _check_platform(name, threads=None):
+    if name not in _platforms():
+        raise _BadArguments(f"unknown OpenMM platform {name!r}; this machine has {', '.join(_platforms())}")
+    if threads is not None and name != "CPU":
+        raise _BadArguments("--threads applies to the CPU platform only")
+
+
+# ------------------------------------------------------------------------------ mipro
+
+def _mipro(a):
+    from .study.fill import FillError, fill_block
+    from .study.guards import InstabilityError
+    from .study.presets import preset
+    from .study.procedure import REGION, RunOptions, dry_run, run_mipro
+    from .study.checkpoint import ResumeError
+
+    try:
+        params = preset(a.preset, n_particles=a.particles, rpm=a.rpm, duration=a.duration,
+                        save_every=a.save_every, seed=a.seed, normal_force=a.normal_force)
+        fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
+                   jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+    except (ValueError, FillError) as exc:
+        raise _BadArguments(str(exc)) from None
+    _check_platform(a.platform, a.threads)
+    if a.resume and not a.out:
+        raise _BadArguments("--resume needs --out DIR (the run directory to continue)")
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(a.out or f"runs/mipro-{params.name}-{stamp}")
+    options = RunOptions(platform=a.platform, threads=a.threads, checkpoint_every=a.checkpoint_every,
+                         progress=False if a.quiet else None)
+    if a.dry_run:
+        if (out / "frames.h5").exists() and not a.overwrite:
+            raise _BadArguments(f"{out} already holds a run; a dry run would overwrite its summary.json")
+        dry_run(params, out, options)
+        print(f"resolved parameters written to {out / 'summary.json'}")
+        return 0
+    print(f"openmmdem mipro: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
+          f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
+    if params.trades_away:
+        print("this preset trades away: " + "; ".join(params.trades_away))
+    try:
+        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite)
+    except ResumeError as exc:
+        raise _BadArguments(str(exc)) from None
+    except InstabilityError as exc:
+        print(f"openmmdem mipro: {exc}", file=sys.stderr)
+        print(f"openmmdem mipro: the files in {out} hold every frame saved before it", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"\nopenmmdem mipro: interrupted; continue with: openmmdem mipro --resume --out {out} "
+              "(and the same options)", file=sys.stderr)
+        return 130
+    print(f"done in {summary['wall_time_s']:.1f} s wall ({summary['particle_steps_per_second']:.3g} "
+          f"particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
+          f"{100 * summary['mean_overlap_fraction']:.3g}%; {summary['particles_outside_bowl']} particles "
+          "outside the bowl")
+    for key in ("trajectory", "topology", "frames", "summary"):
+        print(f"  {key:10s} {summary['files'][key]}")
+    if not a.no_analysis:
+        _analyse(out)
+    return 0
+
+
+def _analyse(out):
+    """Run openmmdem.analysis on ``out`` if that package is there; a failure is only a message."""
+    try:
+        from .analysis import analyze_run
+    except Exception as exc:  # ImportError, or a broken module: the run itself is done
+        print(f"analysis skipped (openmmdem.analysis is not available: {exc})")
+        return
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            report = analyze_run(out)
+        for w in caught:
+            print(f"  analysis note: {w.message}")
+    except Exception as exc:
+        print(f"analysis skipped ({type(exc).__name__}: {exc})")
+        return
+    print(f"analysis: {len(report.files)} files in {report.out}")
+
+
+# ------------------------------------------------------------------------------ validation
+
+def _drop(a):
+    from .study import validation as v
+
+    _check_platform(a.platform)
+    kw = {} if a.restitution is None else {"restitutions": a.restitution}
+    for e in kw.get("restitutions", []):
+        if not 0 < e <= 1:
+            raise _BadArguments(f"restitution must be in (0, 1], got {e}")
+    try:
+        result = v.drop_test(timestep=a.timestep, drop_height=a.height, platform=a.platform, **kw)
+    except ValueError as exc:
+        raise _BadArguments(str(exc)) from None
+    paths = v.write_results(result, a.out, "drop")
+    png = v.plot_drop_test(result, Path(a.out) / "drop.png")
+    print(f"{'e':>5} {'eta N s/m':>10} {'theory':>7} {'Eq.10':>7} {'Eq.11':>7} {'Eq.11 g off':>11}")
+    for r in result["rows"]:
+        print(f"{r['e_requested']:5.2f} {r['eta']:10.4g} {r['e_theory']:7.4f} {r['e_velocity']:7.4f} "
+              f"{r['e_height']:7.4f} {r['e_height_gravity_off']:11.4f}")
+    print(f"wrote {png}, {paths[0]}, {paths[1]}")
+    return 0
+
+
+def _timestep(a):
+    from .study import validation as v
+
+    _check_platform(a.platform)
+    kw = {} if a.Cs is None else {"Cs": a.Cs}
+    for C in kw.get("Cs", []):
+        if not C > 0:
+            raise _BadArguments(f"C must be positive, got {C}")
+    try:
+        result = v.timestep_study(drop_height=a.height, platform=a.platform, **kw)
+    except ValueError as exc:
+        raise _BadArguments(str(exc)) from None
+    paths = v.write_results(result, a.out, "timestep_study")
+    png = v.plot_timestep_study(result, Path(a.out) / "timestep_study.png")
+    print(f"{'C':>6} {'dt s':>10} {'error %':>9}")
+    for r in result["rows"]:
+        print(f"{r['C']:6.3f} {r['timestep']:10.3g} {r['error_percent']:9.4f}")
+    print(f"wrote {png}, {paths[0]}, {paths[1]}")
+    return 0
+
+
+def _analyze(argv):
+    try:
+        from .analysis import main as analysis_main
+    except Exception as exc:
+        print(f"openmmdem analyze: error: openmmdem.analysis is not available ({exc})", file=sys.stderr)
+        return 2
+    return analysis_main(argv)
+
+
+# ------------------------------------------------------------------------------ entry point
+
+def main(argv=None):
+    """Run the command line ``argv`` (default sys.argv[1:]); returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "analyze":
+        return _analyze(argv[1:])
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        if args.command == "mipro":
+            return _mipro(args)
+        if args.command == "drop":
+            return _drop(args)
+        if args.command == "timestep-study":
+            return _timestep(args)
+    except _BadArguments as exc:
+        print(f"openmmdem {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,391 @@
+"""The simulation procedure of section 3.5, as functions a script can call one by one.
+
+1. :func:`build_scene`: the bowl, the impeller and the block of particles above the blades.
+2. :func:`settle`: fall under gravity until the kinetic energy is below the preset's threshold
+   (1/2 M settle_speed^2) or the time limit passes (then a :class:`SettleWarning`).
+3. :func:`jog`: the impeller turns +jog_angle then -jog_angle at jog_rpm (paper: 360 deg, 60 RPM).
+4. :func:`main_run`: the impeller at ``rpm`` for ``duration`` s, a frame saved every
+   ``save_every`` s (the first at t = 0, when the impeller starts), checkpoints as it goes.
+
+:func:`run_mipro` does all of it in a run directory (and resumes one); :func:`dry_run` only
+resolves and checks the parameters.  Times are s, lengths m, speeds RPM.
+"""
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import openmm
+
+from .. import __version__
+from ..materials import Material
+from ..motion import Rotation
+from ..scene import Scene
+from .checkpoint import CHECKPOINT_STATE, Checkpointer, ResumeError, load_state
+from .fill import FillRegion, fill_block
+from .guards import InstabilityError, StabilityMonitor, guarded_step, outside_container, pair_overlaps
+from .output import (DCD, FRAMES, SUMMARY, TOPOLOGY, DcdWriter, FramesWriter, read_frame,
+                     write_json, write_topology)
+from .presets import TABLE2_KEYS, MiproParameters
+from .progress import Progress
+
+__all__ = ["RunOptions", "SettleWarning", "build_scene", "make_simulation", "settle", "jog",
+           "main_run", "run_mipro", "dry_run", "BOWL", "IMPELLER"]
+
+BOWL, IMPELLER = 0, 1                      # mesh indices in the scene
+REGION = FillRegion()                      # the geometry's default dimensions (36 x 65 mm, 18 mm blades)
+TIP_RADIUS = 0.033
+
+
+class SettleWarning(UserWarning):
+    """The settle reached its time limit before the kinetic energy fell below the threshold."""
+
+
+@dataclass
+class RunOptions:
+    """How (not what) to run: platform ("Reference", "CPU", "OpenCL"), threads (CPU),
+    checkpoint_every (s of simulated main run between checkpoints), monitor_every (steps between
+    stability checks), max_overlap (fraction of the diameter that counts as unstable), progress
+    (True, False, None = on a terminal only)."""
+    platform: str = "Reference"
+    threads: int = None
+    checkpoint_every: float = 0.1
+    monitor_every: int = 100
+    max_overlap: float = 0.2
+    progress: bool = None
+
+
+# ------------------------------------------------------------------------------ the scene
+
+def build_scene(params: MiproParameters):
+    """The Mi-Pro scene of ``params``: bowl (mesh 0, static), impeller (mesh 1, at rest), and
+    ``n_particles`` filled above the blades.  Raises :class:`~openmmdem.study.fill.FillError`."""
+    from ..geometry import mipro_bowl, mipro_impeller
+
+    positions = fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
+                           jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+    granule = Material(params.particle_density, params.restitution, params.friction_particle_particle,
+                       params.rolling_friction, name="granule")
+    wall = Material(params.particle_density, params.restitution, params.friction_particle_geometry,
+                    params.rolling_friction, name="wall")
+    scene = Scene(stiffness=params.stiffness, gravity=(0.0, -params.gravity, 0.0),
+                  normal_force=params.normal_force)
+    scene.add_particles(positions, params.particle_radius, granule)
+    # Table 2 gives the particle-geometry friction on its own: set the pair, not a geometric mean.
+    scene.set_pair(granule, wall, restitution=params.restitution,
+                   friction=params.friction_particle_geometry, rolling_friction=params.rolling_friction)
+    scene.add_mesh(mipro_bowl(params.bowl_triangles), wall, name="bowl")
+    scene.add_mesh(mipro_impeller(params.impeller_triangles), wall, motion=Rotation(0.0), name="impeller")
+    return scene
+
+
+def make_simulation(params, options=RunOptions()):
+    """Scene and Simulation with Table 2's time step on ``options.platform``."""
+    scene = build_scene(params)
+    return scene.simulation(timestep=params.timestep, platform=options.platform,
+                            threads=options.threads)
+
+
+# ------------------------------------------------------------------------------ stepping
+
+class _Stepper:
+    """Steps a simulation in chunks, checking stability and updating a progress bar."""
+
+    def __init__(self, sim, monitor, flush=None):
+        self.sim, self.monitor, self.flush = sim, monitor, flush
+        self.steps = 0
+        self.wall = 0.0
+
+    def advance(self, n, progress=None, done0=0.0, steps0=0):
+        """Advance ``n`` steps; ``progress`` shows ``done0`` + the simulated time of these."""
+        left = int(n)
+        k = 0
+        while left > 0:
+            chunk = min(left, self.monitor.every)
+            t0 = time.perf_counter()
+            guarded_step(self.sim, chunk, flush=self.flush)
+            self.wall += time.perf_counter() - t0
+            self.monitor.check(self.sim)
+            left -= chunk
+            k += chunk
+            self.steps += chunk
+            if progress is not None:
+                progress.update(done0 + k * self.sim.timestep, steps0 + k)
+
+
+def settle(sim, params, stepper, progress=None):
+    """Let the particles fall with the impeller at rest until the kinetic energy is below
+    1/2 M settle_speed^2 J or ``settle_max`` s have passed (then a :class:`SettleWarning`).
+
+    Particles released at rest start below any threshold, so the energy only counts once the
+    highest one has had time to fall freely to the floor (sqrt(2 h / g), h its lowest point's
+    height).  Returns a dict: time (s), kinetic_energy and threshold (J), reached (bool), steps,
+    min_time (s)."""
+    sim.set_rpm(IMPELLER, 0.0)
+    threshold = 0.5 * float(np.sum(sim.masses)) * params.settle_speed ** 2
+    y = sim.positions[:, 1] - sim.radii
+    min_time = math.sqrt(2.0 * max(float(y.max()), 0.0) / params.gravity)
+    check = max(1, params.steps(params.settle_check))
+    limit = params.steps(params.settle_max)
+    done = 0
+    ke = sim.kinetic_energy
+    reached = False
+    with Progress(params.settle_max, "settle", len(sim.radii), progress) as bar:
+        while done < limit:
+            n = min(check, limit - done)
+            stepper.advance(n, bar, done * sim.timestep, done)
+            done += n
+            ke = sim.kinetic_energy
+            if ke < threshold and done * sim.timestep >= min_time:
+                reached = True
+                break
+    if not reached and limit > 0:
+        warnings.warn(f"the settle stopped at its {params.settle_max:g} s limit with kinetic energy "
+                      f"{ke:.3g} J, above the threshold {threshold:.3g} J (RMS speed "
+                      f"{params.settle_speed:g} m/s)", SettleWarning, stacklevel=2)
+    return {"time": done * sim.timestep, "steps": done, "kinetic_energy": ke, "threshold": threshold,
+            "reached": bool(reached or limit == 0), "min_time": min_time}
+
+
+def jog(sim, params, stepper, progress=None):
+    """Turn the impeller +jog_angle_deg then -jog_angle_deg at jog_rpm (the same number of steps
+    each way, so it ends at its starting angle), then stop it.  Returns a dict."""
+    n = params.jog_steps
+    with Progress(2 * n * sim.timestep, "jog", len(sim.radii), progress) as bar:
+        for leg, sign in enumerate((1.0, -1.0)):
+            sim.set_rpm(IMPELLER, sign * params.jog_rpm)
+            stepper.advance(n, bar, leg * n * sim.timestep, leg * n)
+    sim.set_rpm(IMPELLER, 0.0)
+    return {"angle_deg": params.jog_angle_deg, "rpm": params.jog_rpm, "steps_each_way": n,
+            "time": 2 * n * sim.timestep, "final_angle": float(sim.mesh_angle(IMPELLER))}
+
+
+# ------------------------------------------------------------------------------ main run
+
+class _Stats:
+    """Running statistics of the saved frames (kept in checkpoints so a resume continues them)."""
+
+    def __init__(self, d=None):
+        d = d or {}
+        self.max_overlap = d.get("max_overlap", 0.0)           # plugin, pairs and walls, fraction of d
+        self.max_pair_overlap = d.get("max_pair_overlap", 0.0)
+        self.pair_overlap_sum = d.get("pair_overlap_sum", 0.0)  # sum of fractions over contacts
+        self.pair_contacts = d.get("pair_contacts", 0)
+        self.max_outside = d.get("max_outside", 0)
+
+    def add(self, sim, frame):
+        diameter = 2.0 * float(np.min(sim.radii))
+        self.max_overlap = max(self.max_overlap, sim.contact_statistics["max_overlap"] / diameter)
+        _, depth = pair_overlaps(frame.positions, sim.radii)
+        if depth.size:
+            frac = depth / diameter
+            self.max_pair_overlap = max(self.max_pair_overlap, float(frac.max()))
+            self.pair_overlap_sum += float(frac.sum())
+            self.pair_contacts += int(frac.size)
+        out = outside_container(frame.positions, REGION.bowl_radius, REGION.bowl_height).size
+        self.max_outside = max(self.max_outside, int(out))
+
+    def to_dict(self):
+        return dict(vars(self))
+
+
+def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame, main_start_step,
+             progress=None, on_frame=None, extra=None):
+    """Frames ``start_frame`` .. ``n_saves`` of the main run (the impeller at ``rpm``).
+
+    frames, dcd: :class:`FramesWriter`, :class:`DcdWriter`; checkpointer: :class:`Checkpointer`
+    (or None); stats: running statistics; on_frame(index, sim): called after each frame is
+    written (and checkpointed).  Returns the number of frames written in all."""
+    n_total = params.n_saves + 1
+    step_s = params.save_steps * sim.timestep
+
+    def save(index):
+        t = (sim.step_count - main_start_step) * sim.timestep
+        frame = read_frame(sim, t)
+        frames.append(frame)
+        dcd.append(frame)
+        stats.add(sim, frame)
+        written = index + 1
+        if checkpointer is not None and ((index % checkpointer.every_frames) == 0 or written == n_total):
+            checkpointer.save(sim, written, dict(extra or {}, stats=stats.to_dict(),
+                                                 main_start_step=main_start_step))
+        if on_frame is not None:
+            on_frame(index, sim)
+
+    if start_frame == 0:
+        sim.set_rpm(IMPELLER, params.rpm)
+        save(0)
+        start_frame = 1
+    with Progress(params.duration, "main run", len(sim.radii), progress) as bar:
+        for index in range(start_frame, n_total):
+            stepper.advance(params.save_steps, bar, (index - 1) * step_s, (index - 1) * params.save_steps)
+            save(index)
+    return n_total
+
+
+# ------------------------------------------------------------------------------ run directory
+
+def _parameters(params):
+    return params.to_dict()
+
+
+def _resume_check(old, new):
+    """Refuse to resume with other physics; ``duration`` may grow (it extends the run)."""
+    free = {"duration", "n_saves", "trades_away"}
+    diff = sorted(k for k in set(old) | set(new) if k not in free and old.get(k) != new.get(k))
+    if diff:
+        raise ResumeError("cannot resume with other parameters: " +
+                          ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in diff))
+
+
+def _table2(params):
+    return {k: getattr(params, k) for k in TABLE2_KEYS}
+
+
+def _run_info(options):
+    return {"platform": options.platform, "threads": options.threads,
+            "checkpoint_every": options.checkpoint_every, "monitor_every": options.monitor_every,
+            "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__}
+
+
+def dry_run(params, out, options=RunOptions()):
+    """Resolve the parameters, check that the block fits, and write ``summary.json`` in ``out``
+    without simulating.  Returns the summary dict."""
+    out = Path(out)
+    fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
+               jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+    settle_steps = params.steps(params.settle_max)
+    main_steps = params.n_saves * params.save_steps
+    summary = {"status": "dry run", "parameters": _parameters(params), "table2": _table2(params),
+               "run": _run_info(options),
+               "planned_steps": {"settle_at_most": settle_steps, "jog": 2 * params.jog_steps,
+                                 "main": main_steps},
+               "planned_particle_steps_at_most":
+                   params.n_particles * (settle_steps + 2 * params.jog_steps + main_steps)}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / SUMMARY, summary)
+    return summary
+
+
+def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, on_frame=None,
+              log=print):
+    """Run the whole procedure in the run directory ``out`` and return the summary dict.
+
+    resume : continue from the last checkpoint in ``out`` (the same parameters; ``duration``
+        may be longer); without a checkpoint the run starts over.
+    overwrite : allow a fresh run into a directory that already holds one.
+    on_frame(index, sim) : called after each saved frame (tests, live plots).
+    log : where one-line messages go (None: nowhere).
+
+    The files are closed (and so complete) whatever happens; ``summary.json`` records the
+    status ("complete", "unstable", "interrupted" or "failed").
+    """
+    log = log or (lambda *a, **k: None)
+    out = Path(out)
+    new = _parameters(params)
+    state = load_state(out) if resume else None
+    if state is not None:
+        _resume_check(state["parameters"], new)
+        if state["run"]["platform"] != options.platform:
+            raise ResumeError(f"the checkpoint was written on {state['run']['platform']}, "
+                              f"not {options.platform}: resume on the same platform")
+    elif not resume and not overwrite and (out / FRAMES).exists():
+        raise ResumeError(f"{out} already holds a run: use --resume to continue it, or another --out")
+    if resume and state is None:
+        log(f"no checkpoint in {out}: starting the run from the beginning")
+    out.mkdir(parents=True, exist_ok=True)
+
+    t_start = time.perf_counter()
+    sim = make_simulation(params, options)
+    n = params.n_particles
+    frames = dcd = None
+    stats = _Stats()
+
+    def flush():
+        for w in (frames, dcd):
+            if w is not None:
+                w.close()
+
+    monitor = StabilityMonitor(every=options.monitor_every, max_overlap=options.max_overlap,
+                               rpm=max(abs(params.rpm), abs(params.jog_rpm)), tip_radius=TIP_RADIUS,
+                               container=(REGION.bowl_radius, REGION.bowl_height), flush=flush)
+    stepper = _Stepper(sim, monitor, flush)
+    summary = {"status": "failed", "parameters": new, "table2": _table2(params), "run": _run_info(options),
+               "resumed_from_frame": None}
+    status = "failed"
+    try:
+        if state is None:
+            log(f"settling {n} particles (until RMS speed < {params.settle_speed:g} m/s, at most "
+                f"{params.settle_max:g} s)")
+            phases = {"settle": settle(sim, params, stepper, options.progress)}
+            log(f"jogging the impeller +-{params.jog_angle_deg:g} deg at {params.jog_rpm:g} RPM")
+            phases["jog"] = jog(sim, params, stepper, options.progress)
+            main_start_step = sim.step_count
+            write_topology(out / TOPOLOGY, sim.positions)
+            stats, start = _Stats(), 0
+            frames = FramesWriter(out / FRAMES, sim, new)
+            dcd = DcdWriter(out / DCD, sim, params.save_steps)
+        else:
+            Checkpointer.restore(sim, out, state)
+            phases, main_start_step = state["phases"], state["main_start_step"]
+            stats, start = _Stats(state["stats"]), state["frames_written"]
+            summary["resumed_from_frame"] = start
+            log(f"resuming {out} at frame {start} (t = {(sim.step_count - main_start_step) * sim.timestep:.4g} s)")
+            frames = FramesWriter(out / FRAMES, sim, new, append=True, keep=start)
+            dcd = DcdWriter(out / DCD, sim, params.save_steps, append=True, keep=start)
+            if not (out / TOPOLOGY).exists():
+                write_topology(out / TOPOLOGY, sim.positions)
+        every = max(1, int(round(options.checkpoint_every / (params.save_steps * params.timestep))))
+        checkpointer = Checkpointer(out, every)
+        extra = {"parameters": new, "run": _run_info(options), "phases": phases}
+        log(f"main run: {params.duration:g} s at {params.rpm:g} RPM, a frame every {params.save_every:g} s")
+        t_main = time.perf_counter()
+        steps_before = stepper.steps
+        written = main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start, main_start_step,
+                           options.progress, on_frame, extra)
+        phases = dict(phases, main={"frames": written, "wall_s": time.perf_counter() - t_main,
+                                    "steps": stepper.steps - steps_before})
+        summary["phases"] = phases
+        status = "complete"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    except Exception as exc:
+        status = "unstable" if isinstance(exc, InstabilityError) else "failed"
+        summary["error"] = str(exc)
+        raise
+    finally:
+        flush()
+        summary["status"] = status
+        summary.update(_final(sim, stats, stepper, n,
+                              time.perf_counter() - t_start))
+        summary["files"] = {k: str(out / v) for k, v in
+                            (("frames", FRAMES), ("trajectory", DCD), ("topology", TOPOLOGY),
+                             ("checkpoint", CHECKPOINT_STATE), ("summary", SUMMARY))}
+        write_json(out / SUMMARY, summary)
+    return summary
+
+
+def _final(sim, stats, stepper, n, wall):
+    """The end-of-run numbers of summary.json (guarded: the state may be broken)."""
+    d = {"wall_time_s": wall, "steps": stepper.steps, "stepping_wall_time_s": stepper.wall,
+         "particle_steps_per_second": n * stepper.steps / stepper.wall if stepper.wall > 0 else None,
+         "max_overlap_fraction": stats.max_overlap,
+         "max_pair_overlap_fraction": stats.max_pair_overlap,
+         "mean_overlap_fraction": (stats.pair_overlap_sum / stats.pair_contacts
+                                   if stats.pair_contacts else 0.0),
+         "max_particles_outside_bowl": stats.max_outside,
+         "overlap_note": "fractions of the particle diameter at the saved frames: max_overlap_fraction "
+                         "is the plugin's largest overlap (pairs and walls); mean_overlap_fraction and "
+                         "max_pair_overlap_fraction are over touching particle pairs"}
+    try:
+        pos = sim.positions
+        d["particles_outside_bowl"] = int(outside_container(pos, REGION.bowl_radius, REGION.bowl_height).size)
+        d["final_kinetic_energy_J"] = sim.kinetic_energy
+        d["final_rotational_kinetic_energy_J"] = sim.rotational_kinetic_energy
+        d["final_time_s"] = sim.time
+    except Exception as exc:  # pragma: no cover - a broken state still gets a summary
+        d["final_state_error"] = str(exc)
+    return d
