@@ -168,7 +168,7 @@ def test_dcd_through_mdtraj_equals_frames_h5(tiny_run):
 
 
 def test_analysis_loader_reads_the_dcd_too(tiny_run):
-    io = pytest.importorskip("openmmdem.analysis.io")
+    from openmmdem.analysis import io
     out, _ = tiny_run
     run = io.load_run(out, source="dcd")
     with h5py.File(out / "frames.h5", "r") as f:
@@ -343,3 +343,26 @@ def test_timestep_study_error_small_at_small_C(tmp_path):
     assert abs(small["error_percent"]) < 0.1 and abs(large["error_percent"]) > abs(small["error_percent"])
     assert res["parameters"]["drop_height"] == 0.042
     assert validation.plot_timestep_study(res, tmp_path / "ts.png").stat().st_size > 1000
+
+
+def test_openmmdem_analyze_on_a_tiny_real_run(tiny_run, tmp_path):
+    """The analysis of a real (tiny) run: every figure, every array and analysis.json."""
+    import json
+    import shutil
+
+    from openmmdem import cli
+
+    out, _ = tiny_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    assert cli.main(["analyze", str(run)]) == 0
+    figures = ["fig07_near_wall", "fig08_snapshots", "fig09_horizontal_sections", "fig10_vertical_sections",
+               "fig11_tangential_profile", "fig12_packing_horizontal", "fig13_packing_vertical"]
+    for name in figures:
+        assert (run / f"{name}.png").stat().st_size > 5000, name
+    for name in ["horizontal_sections", "vertical_sections", "tangential_profile", "near_wall"]:
+        assert (run / f"{name}.npz").is_file(), name
+    summary = json.loads((run / "analysis.json").read_text())
+    for key in ("near_wall_tangential_velocity", "mean_packing_density", "tangential_profile"):
+        assert key in summary
+    assert 0.0 < summary["mean_packing_density"] < 0.74
