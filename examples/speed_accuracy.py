@@ -15,10 +15,13 @@ the cost, with the finest setting as the reference:
   speed against the paper's 0.1-1 % guidance, and the time step it forces;
 - wall velocity: the element's velocity at its reference point (the paper) or at the contact point;
 - precision: Reference (double) against the CPU platform's single-precision CustomNonbondedForce, and
-  the custom against the native (fused, double-precision) path, on a resting bed with ~1e-7 m overlaps.
+  the custom against the native (fused, double-precision) path, on a resting bed with ~1e-7 m overlaps;
+- mipro: the near-wall tangential velocity and packing density of a small Mi-Pro bed against the time
+  step, the mesh resolution (0.5x to 4x the paper's element counts) and the wall-velocity choice.
 """
 import argparse
 import csv
+import json
 import math
 import os
 import sys
@@ -213,6 +216,45 @@ def precision_study(quick):
     return rows
 
 
+def mipro_study(quick):
+    """The Mi-Pro bed itself: near-wall tangential velocity (the paper's camera cell, Fig. 7) and mean
+    packing density against the time step, the mesh resolution and where a moving element's velocity
+    is taken, each with its cost.  Small bed, short run: the numbers compare settings with each other."""
+    import tempfile
+
+    from openmmdem.analysis import analyze_run
+    from openmmdem.study.presets import preset
+    from openmmdem.study.procedure import RunOptions, run_mipro
+
+    base = dict(n_particles=300 if quick else 2000, duration=0.01 if quick else 0.5,
+                save_every=0.005 if quick else 0.005, jog_angle_deg=0.0, settle_max=0.05 if quick else 0.3)
+    m = dem.contact.sphere_mass(R, RHO)
+    settings = [("reference", {})]
+    if not quick:
+        settings += [(f"C={C}", {"timestep": dem.contact.timestep(m, K, C)}) for C in (0.1, 0.5)]
+        settings += [(f"mesh x{f}", {"bowl_triangles": int(428 * f), "impeller_triangles": int(868 * f)})
+                     for f in (0.5, 2, 4)]
+        settings += [("contact-point wall velocity", {"wall_velocity": "contact_point"})]
+    rows = []
+    for label, change in settings:
+        params = preset("quick", **{**base, **change})
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            summary = run_mipro(params, out, RunOptions(progress=False), log=None)
+            wall = time.perf_counter() - t0
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                analyze_run(out)
+            with open(os.path.join(out, "analysis.json")) as f:
+                a = json.load(f)
+        rows.append({"study": "mipro", "setting": label, "N": params.n_particles, "C": params.C,
+                     "bowl_triangles": params.bowl_triangles, "impeller_triangles": params.impeller_triangles,
+                     "near_wall_v_t": a["near_wall_tangential_velocity"], "mean_packing": a["mean_packing_density"],
+                     "max_overlap_frac_d": summary["max_overlap_fraction"],
+                     "particle_steps_per_s": summary["particle_steps_per_second"], "wall_s": wall})
+    return rows
+
+
 def print_table(rows):
     if not rows:
         return
@@ -258,7 +300,7 @@ def main(argv=None):
     parser.add_argument("--out", default=None, help="folder for CSV files and the Pareto plot")
     args = parser.parse_args(argv)
     studies = [("timestep", timestep_study), ("skin", skin_study), ("stiffness", stiffness_study),
-               ("wall velocity", wall_velocity_study), ("precision", precision_study)]
+               ("wall velocity", wall_velocity_study), ("precision", precision_study), ("mipro", mipro_study)]
     all_rows = []
     for name, study in studies:
         t0 = time.perf_counter()

@@ -16,7 +16,7 @@ def test_speed_accuracy_quick(tmp_path, capsys):
     module = load("speed_accuracy")
     assert module.main(["--quick", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for study in ("timestep", "skin", "stiffness", "wall velocity", "precision"):
+    for study in ("timestep", "skin", "stiffness", "wall velocity", "precision", "mipro"):
         assert f"== {study}" in out
     assert (tmp_path / "pareto_timestep.png").stat().st_size > 1000
     import csv

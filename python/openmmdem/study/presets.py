@@ -84,6 +84,7 @@ class MiproParameters:
     fill_footprint: str = "circle"
     seed: int = 0
     normal_force: str = "native"
+    wall_velocity: str = "reference_point"
     trades_away: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
@@ -104,6 +105,8 @@ class MiproParameters:
             raise ValueError(f"restitution must be in (0, 1], got {self.restitution}")
         if not math.isfinite(self.rpm):
             raise ValueError(f"rpm must be finite, got {self.rpm}")
+        if self.wall_velocity not in ("reference_point", "contact_point"):
+            raise ValueError(f"wall_velocity must be 'reference_point' or 'contact_point', got {self.wall_velocity!r}")
         if self.normal_force not in ("native", "custom"):
             raise ValueError(f"normal_force must be 'native' or 'custom', got {self.normal_force!r}")
         if self.save_every < self.timestep:

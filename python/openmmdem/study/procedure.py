@@ -71,7 +71,7 @@ def build_scene(params: MiproParameters):
     wall = Material(params.particle_density, params.restitution, params.friction_particle_geometry,
                     params.rolling_friction, name="wall")
     scene = Scene(stiffness=params.stiffness, gravity=(0.0, -params.gravity, 0.0),
-                  normal_force=params.normal_force)
+                  normal_force=params.normal_force, wall_velocity=params.wall_velocity)
     scene.add_particles(positions, params.particle_radius, granule)
     # Table 2 gives the particle-geometry friction on its own: set the pair, not a geometric mean.
     scene.set_pair(granule, wall, restitution=params.restitution,
