@@ -33,17 +33,31 @@ target_link_libraries(OpenMMDem PRIVATE ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../OpenMM.libs/lib"
                       BUILD_RPATH "${OPENMM_DIR}/lib")
 
-# Reference platform kernels (also serve the CPU platform, which shares its PlatformData).
+# Reference platform kernels, with the contact engine both platforms share (platforms/common); they
+# would also serve the CPU platform, which shares its PlatformData, but the CPU library below replaces
+# them there.
 add_library(OpenMMDemReference SHARED
-    platforms/reference/src/ReferenceDemEngine.cpp platforms/reference/src/ReferenceDemKernels.cpp
+    platforms/common/src/DemEngine.cpp platforms/reference/src/ReferenceDemKernels.cpp
     platforms/reference/src/ReferenceDemKernelFactory.cpp)
-target_include_directories(OpenMMDemReference PRIVATE platforms/reference/src)
+target_include_directories(OpenMMDemReference PRIVATE platforms/reference/src platforms/common/src)
 target_link_libraries(OpenMMDemReference PRIVATE OpenMMDem ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDemReference PROPERTIES INSTALL_RPATH "$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib"
                       BUILD_RPATH "${OPENMM_DIR}/lib;${CMAKE_CURRENT_BINARY_DIR}")
 
+# CPU platform kernels: the Reference kernels' engine on the CPU platform's thread pool.  They derive
+# from the Reference kernel classes, so this library links the Reference one (found beside it).
+find_library(OPENMM_CPU_LIBRARY OpenMMCPU PATHS "${OPENMM_DIR}/lib/plugins" "${OPENMM_DIR}/lib" NO_DEFAULT_PATH REQUIRED)
+add_library(OpenMMDemCPU SHARED
+    platforms/cpu/src/CpuDemKernels.cpp platforms/cpu/src/CpuDemKernelFactory.cpp)
+target_include_directories(OpenMMDemCPU PRIVATE platforms/cpu/src platforms/reference/src platforms/common/src
+                           "${OPENMM_DIR}/include/openmm/cpu")
+target_link_libraries(OpenMMDemCPU PRIVATE OpenMMDemReference OpenMMDem ${OPENMM_CPU_LIBRARY} ${OPENMM_LIBRARY})
+set_target_properties(OpenMMDemCPU PROPERTIES
+    INSTALL_RPATH "$ORIGIN:$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib:$ORIGIN/../../../OpenMM.libs/lib/plugins"
+    BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
+
 install(TARGETS OpenMMDem LIBRARY DESTINATION lib)
-install(TARGETS OpenMMDemReference LIBRARY DESTINATION lib/plugins)
+install(TARGETS OpenMMDemReference OpenMMDemCPU LIBRARY DESTINATION lib/plugins)
 
 if(OPENMMDEM_BUILD_PYTHON)
     find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
@@ -74,9 +88,14 @@ if(OPENMMDEM_BUILD_TESTS)
     enable_testing()
     foreach(name TestReferenceDemForce TestReferenceDemIntegrator TestReferenceDemWalls TestDemSerialization)
         add_executable(${name} tests/${name}.cpp)
-        target_include_directories(${name} PRIVATE platforms/reference/src)
+        target_include_directories(${name} PRIVATE platforms/reference/src platforms/common/src)
         target_link_libraries(${name} PRIVATE OpenMMDem OpenMMDemReference ${OPENMM_LIBRARY})
         set_target_properties(${name} PROPERTIES BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
         add_test(NAME ${name} COMMAND ${name})
     endforeach()
+    add_executable(TestCpuDemForce tests/TestCpuDemForce.cpp)
+    target_compile_definitions(TestCpuDemForce PRIVATE OPENMM_CPU_PLUGIN="${OPENMM_CPU_LIBRARY}")
+    target_link_libraries(TestCpuDemForce PRIVATE OpenMMDem OpenMMDemReference OpenMMDemCPU ${OPENMM_LIBRARY})
+    set_target_properties(TestCpuDemForce PROPERTIES BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
+    add_test(NAME TestCpuDemForce COMMAND TestCpuDemForce)
 endif()

@@ -13,8 +13,9 @@ _LIB = _os.path.join(_os.path.dirname(__file__), "lib")
 
 
 def _load_platform_kernels():
-    # Reference kernels first: they also register on CPU, and a later CPU library must win.
-    for name in ("libOpenMMDemReference.so",):
+    # Reference kernels first: they also register on CPU, and the CPU library (multithreaded, on the CPU
+    # platform's thread pool) must come later, because the last registration wins.
+    for name in ("libOpenMMDemReference.so", "libOpenMMDemCPU.so"):
         path = _os.path.join(_LIB, "plugins", name)
         if not _os.path.exists(path):
             raise ImportError(f"openmmdem's compiled plugin is missing ({path}); reinstall with 'pip install .'")

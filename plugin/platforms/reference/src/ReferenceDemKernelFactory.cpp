@@ -24,7 +24,9 @@ public:
 extern "C" OPENMM_EXPORT void registerPlatforms() {
 }
 
-extern "C" OPENMM_EXPORT void registerKernelFactories() {
+// The work is in a static function: both DemForce platform libraries export registerKernelFactories,
+// and a call to that name could bind to the other library's copy (ELF symbol interposition).
+static void registerReferenceFactories() {
     // The CPU platform derives from ReferencePlatform and keeps its state in the same PlatformData, so
     // these kernels serve it too until it has kernels of its own (loaded after this library: the last
     // registration wins).
@@ -38,6 +40,10 @@ extern "C" OPENMM_EXPORT void registerKernelFactories() {
     }
 }
 
+extern "C" OPENMM_EXPORT void registerKernelFactories() {
+    registerReferenceFactories();
+}
+
 extern "C" OPENMM_EXPORT void registerDemReferenceKernelFactories() {
-    registerKernelFactories();
+    registerReferenceFactories();
 }

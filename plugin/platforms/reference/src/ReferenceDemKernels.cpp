@@ -1,8 +1,10 @@
 #include "ReferenceDemKernels.h"
+#include "DemParallel.h"
 #include "openmmdem/internal/DemForceImpl.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferencePlatform.h"
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <istream>
@@ -114,13 +116,35 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         engine->setHistoryDt(0.0);
         engine->setDampingInputs(nullptr, nullptr);
     }
-    // A NaN spreads to every particle it touches within a step: name the first one before it does.
-    for (int i = 0; i < n; i++)
-        if (!std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i])))
+    // A NaN spreads to every particle it touches within a step: name the first one before it does.  A
+    // state set from outside is checked here; the state a step leaves is checked at its end (below).
+    const int T = numThreadsOf(threads);
+    std::atomic<int> firstBad(n);
+    auto findNonFinite = [&](int begin, int end) {
+        for (int i = begin; i < end; i++)
+            if (!std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i]))) {
+                int current = firstBad.load();
+                while (i < current && !firstBad.compare_exchange_weak(current, i)) {
+                }
+                break;
+            }
+    };
+    auto reportNonFinite = [&]() {
+        int i = firstBad.load();
+        if (i < n)
             throw OpenMMException("DemIntegrator: particle " + std::to_string(i) + " has a non-finite " +
                                   (!std::isfinite(x[i].dot(x[i])) ? "position" : !std::isfinite(v[i].dot(v[i])) ? "velocity" : "angular velocity") +
                                   " at step " + std::to_string(data.stepCount) +
                                   " (the simulation became unstable: reduce the time step, or check the input)");
+    };
+    if (!forcesValid || maybeChanged) {
+        runOnThreads(threads, [&](int t) {
+            int begin, end;
+            blockOf(n, t, T, begin, end);
+            findNonFinite(begin, end);
+        });
+        reportNonFinite();
+    }
     if (forcesValid && maybeChanged)
         forcesValid = (x == cachedPositions && v == cachedVelocities && context.getParameters() == cachedParameters);
     maybeChanged = false;
@@ -128,17 +152,21 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         evaluateForces(context, integrator);
 
     // First half kick and drift.
-    for (int i = 0; i < n; i++) {
-        Vec3 a = cachedForces[i] * inverseMass[i] + g;
-        Vec3 alpha = cachedTorques[i] * inverseInertia[i];
-        v[i] += a * (0.5 * dt);
-        spins[i] += alpha * (0.5 * dt);
-        x[i] += v[i] * dt;
-        if (predicted) {
-            predictedVelocities[i] = v[i] + a * (0.5 * dt);
-            predictedSpins[i] = spins[i] + alpha * (0.5 * dt);
+    runOnThreads(threads, [&](int t) {
+        int begin, end;
+        blockOf(n, t, T, begin, end);
+        for (int i = begin; i < end; i++) {
+            Vec3 a = cachedForces[i] * inverseMass[i] + g;
+            Vec3 alpha = cachedTorques[i] * inverseInertia[i];
+            v[i] += a * (0.5 * dt);
+            spins[i] += alpha * (0.5 * dt);
+            x[i] += v[i] * dt;
+            if (predicted) {
+                predictedVelocities[i] = v[i] + a * (0.5 * dt);
+                predictedSpins[i] = spins[i] + alpha * (0.5 * dt);
+            }
         }
-    }
+    });
     if (engine != nullptr) {
         engine->advanceMeshAngles(context.getParameters(), dt);
         engine->setHistoryDt(dt);
@@ -161,17 +189,28 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         engine->setDampingInputs(nullptr, nullptr);
         engine->commitHistory();
     }
-    // Second half kick.
-    for (int i = 0; i < n; i++) {
-        v[i] += (cachedForces[i] * inverseMass[i] + g) * (0.5 * dt);
-        spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
-    }
+    // Second half kick; keep the state the cached forces belong to.
+    cachedPositions.resize(n);
+    cachedVelocities.resize(n);
+    runOnThreads(threads, [&](int t) {
+        int begin, end;
+        blockOf(n, t, T, begin, end);
+        for (int i = begin; i < end; i++) {
+            v[i] += (cachedForces[i] * inverseMass[i] + g) * (0.5 * dt);
+            spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
+            cachedPositions[i] = x[i];
+            cachedVelocities[i] = v[i];
+        }
+        findNonFinite(begin, end);
+    });
     forcesValid = true;
-    cachedPositions = x;
-    cachedVelocities = v;
     cachedParameters = context.getParameters();
     data.time += dt;
     data.stepCount++;
+    if (firstBad.load() < n) {
+        forcesValid = false;
+        reportNonFinite();
+    }
 }
 
 double ReferenceIntegrateDemStepKernel::computeKineticEnergy(ContextImpl& context, const DemIntegrator& integrator) {

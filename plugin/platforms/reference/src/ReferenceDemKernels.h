@@ -2,7 +2,8 @@
 #define OPENMMDEM_REFERENCEDEMKERNELS_H_
 
 #include "openmmdem/DemKernels.h"
-#include "ReferenceDemEngine.h"
+#include "DemEngine.h"
+#include "openmm/internal/ThreadPool.h"
 
 namespace OpenMMDem {
 
@@ -13,9 +14,9 @@ public:
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     DemContactStatistics getStatistics() const { return engine.getStatistics(); }
     void getTorques(std::vector<OpenMM::Vec3>& torques) const { torques = engine.getTorques(); }
-    ReferenceDemEngine& getEngine() { return engine; }
+    DemEngine& getEngine() { return engine; }
 private:
-    ReferenceDemEngine engine;
+    DemEngine engine;
     std::vector<OpenMM::Vec3> scratchForces;
 };
 
@@ -33,9 +34,12 @@ public:
     void invalidateForces() { maybeChanged = true; }
     void createCheckpoint(OpenMM::ContextImpl& context, std::ostream& stream) const;
     void loadCheckpoint(OpenMM::ContextImpl& context, std::istream& stream);
+protected:
+    /** The threads of the per-particle loops: none (serial) on Reference, the CPU platform's pool on CPU. */
+    OpenMM::ThreadPool* threads = nullptr;
 private:
     void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
-    ReferenceDemEngine* engine = nullptr;
+    DemEngine* engine = nullptr;
     std::vector<double> inverseMass, inverseInertia, masses;
     std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
     // The forces of the end of the last step serve the next one unless the state was changed from

@@ -1,8 +1,12 @@
-#include "ReferenceDemEngine.h"
+#include "DemEngine.h"
+#include "DemParallel.h"
 #include "openmm/OpenMMException.h"
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <fstream>
 #include <istream>
 #include <ostream>
 #include <utility>
@@ -30,13 +34,6 @@ CellKey keyOf(std::int64_t x, std::int64_t y, std::int64_t z) {
     return ((x + CellOffset) << 42) | ((y + CellOffset) << 21) | (z + CellOffset);
 }
 
-/** Rotate p about the line (origin, axis) by angle in the package's sense (+x towards +z for +y). */
-Vec3 rotatePoint(const Vec3& p, const Vec3& origin, const Vec3& axis, double angle) {
-    Vec3 r = p - origin;
-    double c = std::cos(angle), s = -std::sin(angle);
-    return origin + r * c + axis.cross(r) * s + axis * (axis.dot(r) * (1.0 - c));
-}
-
 template <class T> void writeVector(std::ostream& out, const std::vector<T>& v) {
     std::uint64_t n = v.size();
     out.write((const char*) &n, sizeof(n));
@@ -62,20 +59,84 @@ const std::uint32_t CheckpointMagic = 0x44454d31;  // "DEM1"
 // Elements whose normals differ by less than about 0.1 degree count as parallel.
 const double ParallelCosine = 1.0 - 1.5e-7;
 
+double now() {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/** Insertion sort of a short list (neighbours of one particle): cheaper than std::sort at this size. */
+void sortShort(int* a, int n) {
+    for (int k = 1; k < n; k++) {
+        int v = a[k], m = k - 1;
+        while (m >= 0 && a[m] > v) {
+            a[m + 1] = a[m];
+            m--;
+        }
+        a[m + 1] = v;
+    }
+}
+
 } // namespace
 
-void ReferenceDemEngine::initialize(const System& system, const DemForce& force) {
+DemEngine::~DemEngine() {
+    if (!profile.enabled || profile.evaluations == 0)
+        return;
+    std::ofstream out(profile.path, std::ios::app);
+    out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
+        << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
+        << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
+        << ", \"build_s\": " << profile.build << ", \"pairs_s\": " << profile.pairs
+        << ", \"walls_s\": " << profile.walls << ", \"first_s\": " << profile.first << "}\n";
+}
+
+int DemEngine::threadCount() const {
+    return numThreadsOf(pool);
+}
+
+void DemEngine::setThreadPool(ThreadPool* threads) {
+    pool = threads;
+    int T = threadCount();
+    perThread.resize(T);
+    for (int t = 0; t < T; t++) {
+        perThread[t].force.assign(t == 0 ? 0 : numParticles, Vec3());
+        perThread[t].torque.assign(t == 0 ? 0 : numParticles, Vec3());
+    }
+    if (listsBuilt)
+        setPartitions();
+}
+
+void DemEngine::setPartitions() {
+    // Pair phase: blocks of about equal numbers of list entries.  Wall phase: each particle costs the
+    // reduction of the per-thread buffers plus its candidate triangles.
+    int T = threadCount();
+    wallWeight.resize(numParticles + 1);
+    for (int i = 0; i <= numParticles; i++)
+        wallWeight[i] = (long long) i + 8LL * wallStart[i];
+    splitByWeight(pairStart, numParticles, T, pairSplit);
+    splitByWeight(wallWeight, numParticles, T, wallSplit);
+}
+
+void DemEngine::resetScratch(ThreadScratch& s) const {
+    s.energy = 0.0;
+    s.wallEnergy = 0.0;
+    s.pairContacts = s.face = s.edge = s.vertex = 0;
+    s.dropped = 0;
+    s.maxOverlap = 0.0;
+}
+
+void DemEngine::initialize(const System& system, const DemForce& force) {
     numParticles = force.getNumParticles();
     numMaterials = force.getNumMaterials();
     radius.resize(numParticles);
     mass.resize(numParticles);
     inertia.resize(numParticles);
+    inverseInertia.resize(numParticles);
     material.resize(numParticles);
     maxRadius = 0.0;
     for (int i = 0; i < numParticles; i++) {
         force.getParticleParameters(i, radius[i], material[i]);
         mass[i] = system.getParticleMass(i);
         inertia[i] = 0.4 * mass[i] * radius[i] * radius[i];
+        inverseInertia[i] = 1.0 / inertia[i];
         maxRadius = std::max(maxRadius, radius[i]);
     }
     pairMaterials.resize(numMaterials * numMaterials);
@@ -137,7 +198,6 @@ void ReferenceDemEngine::initialize(const System& system, const DemForce& force)
         for (int t = 0; t < numTriangles; t++)
             for (int k = 0; k < 3; k++)
                 mesh.fan[fill[mesh.triangles[3 * t + k]]++] = t;
-        mesh.current = mesh.reference;
         meshes.push_back(mesh);
         updateMeshElements(meshes.back(), 0.0);
     }
@@ -148,21 +208,28 @@ void ReferenceDemEngine::initialize(const System& system, const DemForce& force)
     wallHistoryTrial.assign(numParticles * MaxWallContacts, WallHistory());
     listsBuilt = false;
     stats = DemContactStatistics();
+    const char* path = std::getenv("OPENMMDEM_PROFILE");
+    profile = Profile();
+    if (path != nullptr && path[0] != 0) {
+        profile.enabled = true;
+        profile.path = path;
+    }
+    setThreadPool(pool);
 }
 
 // ---------------------------------------------------------------- meshes
 
-double ReferenceDemEngine::meshAngle(const Mesh& mesh) const {
+double DemEngine::meshAngle(const Mesh& mesh) const {
     return mesh.angleBase + (double) mesh.stepsSinceBase * mesh.omegaBase * mesh.dtBase;
 }
 
-double ReferenceDemEngine::getMeshAngle(int m) const {
+double DemEngine::getMeshAngle(int m) const {
     if (m < 0 || m >= (int) meshes.size())
         throw OpenMMException("DemIntegrator: mesh index out of range: " + std::to_string(m));
     return meshAngle(meshes[m]);
 }
 
-void ReferenceDemEngine::setMeshAngle(int m, double angle) {
+void DemEngine::setMeshAngle(int m, double angle) {
     if (m < 0 || m >= (int) meshes.size())
         throw OpenMMException("DemIntegrator: mesh index out of range: " + std::to_string(m));
     if (!meshes[m].rotating && angle != 0.0)
@@ -171,7 +238,7 @@ void ReferenceDemEngine::setMeshAngle(int m, double angle) {
     meshes[m].stepsSinceBase = 0;
 }
 
-Vec3 ReferenceDemEngine::meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const {
+Vec3 DemEngine::meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const {
     if (!mesh.rotating)
         return Vec3();
     double rpm = parameters.at(mesh.rpmParameter);
@@ -179,7 +246,7 @@ Vec3 ReferenceDemEngine::meshAngularVelocity(const Mesh& mesh, const std::map<st
     return mesh.axis * (-2.0 * M_PI * rpm / 60.0 * 1e-12);
 }
 
-void ReferenceDemEngine::advanceMeshAngles(const std::map<std::string, double>& parameters, double dt) {
+void DemEngine::advanceMeshAngles(const std::map<std::string, double>& parameters, double dt) {
     for (Mesh& mesh : meshes) {
         if (!mesh.rotating)
             continue;
@@ -194,33 +261,59 @@ void ReferenceDemEngine::advanceMeshAngles(const std::map<std::string, double>& 
     }
 }
 
-void ReferenceDemEngine::updateMeshElements(Mesh& mesh, double angle) {
+void DemEngine::updateMeshElements(Mesh& mesh, double angle) {
     if (mesh.elementsValid && angle == mesh.elementsAngle)
         return;
-    if (mesh.rotating)
-        for (size_t v = 0; v < mesh.reference.size(); v++)
-            mesh.current[v] = rotatePoint(mesh.reference[v], mesh.origin, mesh.axis, angle);
     int numTriangles = (int) mesh.triangles.size() / 3;
-    mesh.elements.resize(numTriangles);
-    for (int t = 0; t < numTriangles; t++)
-        mesh.elements[t] = makeElement(mesh.current[mesh.triangles[3 * t]], mesh.current[mesh.triangles[3 * t + 1]],
-                                       mesh.current[mesh.triangles[3 * t + 2]]);
+    if (mesh.referenceElements.empty()) {
+        mesh.referenceElements.resize(numTriangles);
+        for (int t = 0; t < numTriangles; t++)
+            mesh.referenceElements[t] = makeElement(mesh.reference[mesh.triangles[3 * t]], mesh.reference[mesh.triangles[3 * t + 1]],
+                                                    mesh.reference[mesh.triangles[3 * t + 2]]);
+    }
+    if (!mesh.rotating || angle == 0.0)
+        mesh.elements = mesh.referenceElements;
+    else {
+        // Rotate the element vectors of angle 0 about the axis (the package's sense: +x towards +z for
+        // +y): the same elements as building them from rotated nodes up to round-off, without a square root or a division, and
+        // always from the reference, so nothing drifts.
+        mesh.elements.resize(numTriangles);
+        const Vec3 o = mesh.origin, a = mesh.axis;
+        const double c = std::cos(angle), s = -std::sin(angle);
+        auto direction = [&](const Vec3& d) { return d * c + a.cross(d) * s + a * (a.dot(d) * (1.0 - c)); };
+        for (int t = 0; t < numTriangles; t++) {
+            const Element& r = mesh.referenceElements[t];
+            Element& e = mesh.elements[t];
+            for (int k = 0; k < 3; k++) {
+                e.node[k] = o + direction(r.node[k] - o);
+                e.side[k] = direction(r.side[k]);
+                e.edgeNormal[k] = direction(r.edgeNormal[k]);
+            }
+            e.normal = direction(r.normal);
+            e.reference = o + direction(r.reference - o);
+        }
+    }
     mesh.elementsAngle = angle;
     mesh.elementsValid = true;
 }
 
 // ---------------------------------------------------------------- neighbour lists
 
-bool ReferenceDemEngine::needsRebuild(const std::vector<Vec3>& x) const {
-    if (!listsBuilt)
-        return true;
+double DemEngine::maxDisplacement2(const std::vector<Vec3>& x, int begin, int end) const {
     double maxDisp2 = 0.0;
-    for (int i = 0; i < numParticles; i++) {
-        Vec3 d = x[i] - positionsAtBuild[i];
-        double d2 = d.dot(d);
-        if (!(d2 <= maxDisp2))
-            maxDisp2 = d2;  // also catches NaN, which the caller reports
+    bool finite = true;
+    const Vec3* p = x.data();
+    const Vec3* q = positionsAtBuild.data();
+    for (int i = begin; i < end; i++) {
+        double dx = p[i][0] - q[i][0], dy = p[i][1] - q[i][1], dz = p[i][2] - q[i][2];
+        double d2 = dx * dx + dy * dy + dz * dz;
+        maxDisp2 = std::max(maxDisp2, d2);
+        finite &= std::isfinite(d2);
     }
+    return finite ? maxDisp2 : INFINITY;  // a NaN forces a rebuild, which names the particle
+}
+
+bool DemEngine::displacementNeedsRebuild(double maxDisp2) const {
     if (!std::isfinite(maxDisp2))
         return true;
     double maxDisp = std::sqrt(maxDisp2);
@@ -237,68 +330,95 @@ bool ReferenceDemEngine::needsRebuild(const std::vector<Vec3>& x) const {
     return false;
 }
 
-void ReferenceDemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
+void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     for (int i = 0; i < numParticles; i++)
         if (!std::isfinite(x[i].dot(x[i])))
             throw OpenMMException("DemForce: particle " + std::to_string(i) +
                                   " has a non-finite position (the simulation became unstable: reduce the time step)");
+    const int T = threadCount();
     double cutoff = neighborListFactor * 2.0 * maxRadius;
     skin = cutoff - 2.0 * maxRadius;
 
-    // Sort particles by cell, then look for neighbours in the 27 cells around each one.
-    std::vector<std::pair<CellKey, int>> sorted(numParticles);
-    std::vector<std::int64_t> cells(3 * numParticles);
+    // Sort particles by cell, then look for neighbours in the 27 cells around each one: 9 runs of three
+    // consecutive keys (z is the low part of a key), one binary search each.
+    sortedCells.resize(numParticles);
+    cells.resize(3 * numParticles);
     for (int i = 0; i < numParticles; i++) {
         cellOf(x[i], cutoff, &cells[3 * i]);
-        sorted[i] = {keyOf(cells[3 * i], cells[3 * i + 1], cells[3 * i + 2]), i};
+        sortedCells[i] = {keyOf(cells[3 * i], cells[3 * i + 1], cells[3 * i + 2]), i};
     }
-    std::sort(sorted.begin(), sorted.end());
-    std::vector<int> newStart(numParticles + 1, 0), newIndex;
-    std::vector<int> found;
+    std::sort(sortedCells.begin(), sortedCells.end());
     double cutoff2 = cutoff * cutoff;
-    for (int i = 0; i < numParticles; i++) {
-        found.clear();
-        const std::int64_t* c = &cells[3 * i];
-        for (int dx = -1; dx <= 1; dx++)
-            for (int dy = -1; dy <= 1; dy++)
-                for (int dz = -1; dz <= 1; dz++) {
-                    CellKey key = keyOf(c[0] + dx, c[1] + dy, c[2] + dz);
-                    auto it = std::lower_bound(sorted.begin(), sorted.end(), std::make_pair(key, -1));
-                    for (; it != sorted.end() && it->first == key; ++it) {
+    runOnThreads(pool, [&](int t) {
+        ThreadScratch& s = perThread[t];
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        s.entries.clear();
+        s.counts.resize(end - begin);
+        for (int i = begin; i < end; i++) {
+            s.found.clear();
+            const std::int64_t* c = &cells[3 * i];
+            for (int dx = -1; dx <= 1; dx++)
+                for (int dy = -1; dy <= 1; dy++) {
+                    CellKey first = keyOf(c[0] + dx, c[1] + dy, c[2] - 1), last = first + 2;
+                    auto it = std::lower_bound(sortedCells.begin(), sortedCells.end(), std::make_pair(first, -1));
+                    for (; it != sortedCells.end() && it->first <= last; ++it) {
                         int j = it->second;
                         if (j <= i)
                             continue;
                         Vec3 d = x[i] - x[j];
                         double reach = radius[i] + radius[j] + skin;
                         if (d.dot(d) < std::min(cutoff2, reach * reach))
-                            found.push_back(j);
+                            s.found.push_back(j);
                     }
                 }
-        std::sort(found.begin(), found.end());
-        newIndex.insert(newIndex.end(), found.begin(), found.end());
-        newStart[i + 1] = (int) newIndex.size();
-    }
-    // Carry the committed tangential springs over to the new list.
-    std::vector<Vec3> newXi(newIndex.size());
-    std::vector<char> newActive(newIndex.size(), 0);
-    if (listsBuilt && anyFriction)
-        for (int i = 0; i < numParticles; i++) {
-            int a = pairStart[i], aEnd = pairStart[i + 1];
-            for (int b = newStart[i]; b < newStart[i + 1]; b++) {
-                while (a < aEnd && pairIndex[a] < newIndex[b])
-                    a++;
-                if (a < aEnd && pairIndex[a] == newIndex[b]) {
-                    newXi[b] = pairXi[a];
-                    newActive[b] = pairActive[a];
-                }
-            }
+            sortShort(s.found.data(), (int) s.found.size());
+            s.entries.insert(s.entries.end(), s.found.begin(), s.found.end());
+            s.counts[i - begin] = (int) s.found.size();
         }
+    });
+    newStart.assign(numParticles + 1, 0);
+    for (int t = 0; t < T; t++) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        for (int i = begin; i < end; i++)
+            newStart[i + 1] = newStart[i] + perThread[t].counts[i - begin];
+    }
+    newIndex.resize(newStart[numParticles]);
+    for (int t = 0; t < T; t++) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        std::copy(perThread[t].entries.begin(), perThread[t].entries.end(), newIndex.begin() + newStart[begin]);
+    }
+    // Carry the committed tangential springs over to the new list (a frictionless scene keeps none).
+    if (anyFriction) {
+        newXi.assign(newIndex.size(), Vec3());
+        newActive.assign(newIndex.size(), 0);
+        if (listsBuilt)
+            runOnThreads(pool, [&](int t) {
+                int begin, end;
+                blockOf(numParticles, t, T, begin, end);
+                for (int i = begin; i < end; i++) {
+                    int a = pairStart[i], aEnd = pairStart[i + 1];
+                    for (int b = newStart[i]; b < newStart[i + 1]; b++) {
+                        while (a < aEnd && pairIndex[a] < newIndex[b])
+                            a++;
+                        if (a < aEnd && pairIndex[a] == newIndex[b]) {
+                            newXi[b] = pairXi[a];
+                            newActive[b] = pairActive[a];
+                        }
+                    }
+                }
+            });
+        pairXi.swap(newXi);
+        pairActive.swap(newActive);
+    }
+    else {
+        pairXi.clear();
+        pairActive.clear();
+    }
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
-    pairXi.swap(newXi);
-    pairActive.swap(newActive);
-    pairXiTrial.assign(pairIndex.size(), Vec3());
-    pairActiveTrial.assign(pairIndex.size(), 0);
 
     // Wall candidates: triangles within radius + skin of each particle, found through the same cells.
     wallStart.assign(numParticles + 1, 0);
@@ -338,78 +458,197 @@ void ReferenceDemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
             }
         }
         std::sort(cellTriangles.begin(), cellTriangles.end());
-        for (int i = 0; i < numParticles; i++) {
-            const std::int64_t* c = &cells[3 * i];
-            CellKey key = keyOf(c[0], c[1], c[2]);
-            double reach = radius[i] + skin;
-            found.clear();
-            auto it = std::lower_bound(cellTriangles.begin(), cellTriangles.end(), std::make_pair(key, -1));
-            for (; it != cellTriangles.end() && it->first == key; ++it)
-                found.push_back(it->second);
-            found.insert(found.end(), largeTriangles.begin(), largeTriangles.end());
-            std::sort(found.begin(), found.end());
-            for (int id : found) {
-                int m = packed[2 * id], t = packed[2 * id + 1];
-                if (closestDistanceSquared(meshes[m].elements[t], x[i]) < reach * reach) {
-                    wallCandidates.push_back(m);
-                    wallCandidates.push_back(t);
+        runOnThreads(pool, [&](int t) {
+            ThreadScratch& s = perThread[t];
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            s.entries.clear();
+            s.counts.resize(end - begin);
+            for (int i = begin; i < end; i++) {
+                const std::int64_t* c = &cells[3 * i];
+                CellKey key = keyOf(c[0], c[1], c[2]);
+                double reach = radius[i] + skin;
+                s.found.clear();
+                auto it = std::lower_bound(cellTriangles.begin(), cellTriangles.end(), std::make_pair(key, -1));
+                for (; it != cellTriangles.end() && it->first == key; ++it)
+                    s.found.push_back(it->second);
+                s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
+                std::sort(s.found.begin(), s.found.end());
+                int count = 0;
+                for (int id : s.found) {
+                    int m = packed[2 * id], tri = packed[2 * id + 1];
+                    if (closestDistanceSquared(meshes[m].elements[tri], x[i]) < reach * reach) {
+                        s.entries.push_back(m);
+                        s.entries.push_back(tri);
+                        count++;
+                    }
                 }
+                s.counts[i - begin] = count;
             }
-            wallStart[i + 1] = (int) wallCandidates.size() / 2;
+        });
+        for (int t = 0; t < T; t++) {
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            for (int i = begin; i < end; i++)
+                wallStart[i + 1] = wallStart[i] + perThread[t].counts[i - begin];
+            wallCandidates.insert(wallCandidates.end(), perThread[t].entries.begin(), perThread[t].entries.end());
         }
     }
     positionsAtBuild = x;
     listsBuilt = true;
+    setPartitions();
     stats.neighborListBuilds++;
 }
 
 // ---------------------------------------------------------------- evaluation
 
-double ReferenceDemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
-                                   const std::map<std::string, double>& parameters) {
+double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
+                          const std::map<std::string, double>& parameters) {
+    const bool timing = profile.enabled;
+    double t0 = timing ? now() : 0.0, t1 = t0, t2 = t0, t3 = t0;
     for (Mesh& mesh : meshes)
         updateMeshElements(mesh, meshAngle(mesh));
-    if (needsRebuild(x))
+    bool rebuild = !listsBuilt;
+    if (rebuild)
         buildNeighborLists(x);
     std::fill(torques.begin(), torques.end(), Vec3());
-    stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
-    stats.maxOverlap = 0.0;
+    meshOmega.resize(meshes.size());
+    for (size_t m = 0; m < meshes.size(); m++)
+        meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
     const std::vector<Vec3>& vDamp = dampingVelocities != nullptr ? *dampingVelocities : v;
     const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
-    double energy = computePairs(x, v, vDamp, spins, wDamp, forces);
-    if (!meshes.empty())
-        energy += computeWalls(x, v, vDamp, spins, wDamp, forces, parameters);
-    return energy;
+    const int T = threadCount();
+
+    // One task, three phases separated by barriers: (1) the largest displacement since the last build
+    // (every thread then reaches the same verdict; a rebuild leaves the task and comes back), (2) pair
+    // contacts, thread 0 adding to the output arrays and the others to their own buffers, (3) per
+    // particle, the other threads' pair forces added in thread order (zeroing the buffers for the next
+    // evaluation), then the particle's wall contacts.  Each particle is written by one thread only in (3).
+    SpinBarrier barrier(T);
+    bool check = !rebuild, stale = false;
+    auto task = [&](int t) {
+        ThreadScratch& s = perThread[t];
+        if (check) {
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            s.maxDisp2 = maxDisplacement2(x, begin, end);
+            barrier.wait();
+            double m = 0.0;
+            for (int u = 0; u < T; u++)
+                m = std::max(m, perThread[u].maxDisp2);
+            if (displacementNeedsRebuild(m)) {
+                if (t == 0)
+                    stale = true;
+                return;
+            }
+        }
+        if (timing && t == 0)
+            t2 = now();
+        resetScratch(s);
+        computePairs(pairSplit[t], pairSplit[t + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
+                     t == 0 ? torques.data() : s.torque.data(), s);
+        barrier.wait();
+        if (timing && t == 0)
+            t3 = now();
+        int begin = wallSplit[t], end = wallSplit[t + 1];
+        for (int u = 1; u < T; u++) {
+            Vec3* f = perThread[u].force.data();
+            Vec3* q = perThread[u].torque.data();
+            for (int i = begin; i < end; i++) {
+                forces[i] += f[i];
+                torques[i] += q[i];
+                f[i] = Vec3();
+                q[i] = Vec3();
+            }
+        }
+        if (!meshes.empty())
+            computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, s);
+    };
+    runOnThreads(pool, task);
+    if (stale) {
+        if (timing)
+            t1 = now();
+        buildNeighborLists(x);
+        rebuild = true;
+        check = false;
+        runOnThreads(pool, task);
+    }
+    double pairEnergy = 0.0, wallEnergy = 0.0;
+    stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
+    stats.maxOverlap = 0.0;
+    for (const ThreadScratch& s : perThread) {
+        pairEnergy += s.energy;
+        wallEnergy += s.wallEnergy;
+        stats.pairContacts += s.pairContacts;
+        stats.wallFaceContacts += s.face;
+        stats.wallEdgeContacts += s.edge;
+        stats.wallVertexContacts += s.vertex;
+        stats.maxOverlap = std::max(stats.maxOverlap, s.maxOverlap);
+        if (historyDt > 0.0)
+            stats.duplicateWallContactsRemoved += s.dropped;
+    }
+    if (timing) {
+        double t4 = now();
+        if (profile.first < 0.0) {
+            // The first evaluation builds everything from scratch: keep it out of the means.
+            profile.first = t4 - t0;
+            return pairEnergy + wallEnergy;
+        }
+        profile.evaluations++;
+        profile.builds += rebuild ? 1 : 0;
+        // check: mesh update and displacement check; build: the rebuild (when one was needed)
+        profile.check += (stale ? t1 : t2) - t0;
+        profile.build += stale ? t2 - t1 : 0.0;
+        profile.pairs += t3 - t2;
+        profile.walls += t4 - t3;
+        profile.total += t4 - t0;
+    }
+    return pairEnergy + wallEnergy;
 }
 
-double ReferenceDemEngine::computePairs(const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
-                                        const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                                        const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces) {
-    double energy = 0.0;
+void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
+                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
+                             const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, ThreadScratch& out) {
     ContactParameters p;
     p.stiffness = stiffness;
     p.tangentialStiffness = tangentialStiffness;
     p.tangentialDampingRatio = tangentialDampingRatio;
     p.includeNormalSpring = includeNormalSpring;
-    for (int i = 0; i < numParticles; i++)
+    const Vec3* x = xv.data();
+    const int* index = pairIndex.data();
+    const bool history = anyFriction;
+    // The integrator's in-step evaluation (historyDt > 0) is committed right after it, so it updates the
+    // springs in place; any other evaluation (getState, historyDt = 0) reads them and writes nothing.
+    const bool advance = history && historyDt > 0.0;
+    Vec3* xiStore = history ? pairXi.data() : nullptr;
+    char* active = history ? pairActive.data() : nullptr;
+    double energy = 0.0, maxOverlap = out.maxOverlap;
+    int contacts = 0;
+    for (int i = begin; i < end; i++) {
+        const Vec3 xi0 = x[i];
+        const double ri = radius[i];
         for (int e = pairStart[i]; e < pairStart[i + 1]; e++) {
-            int j = pairIndex[e];
-            Vec3 dx = x[i] - x[j];
-            double d2 = dx.dot(dx);
-            double sumR = radius[i] + radius[j];
+            int j = index[e];
+            // Cheap prefilter on the distance: most list entries are not in contact.
+            double dx0 = xi0[0] - x[j][0], dx1 = xi0[1] - x[j][1], dx2 = xi0[2] - x[j][2];
+            double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
+            double sumR = ri + radius[j];
             if (d2 >= sumR * sumR) {
-                pairActiveTrial[e] = 0;
-                pairXiTrial[e] = Vec3();
+                if (advance && active[e]) {
+                    active[e] = 0;
+                    xiStore[e] = Vec3();
+                }
                 continue;
             }
+            Vec3 dx(dx0, dx1, dx2);
             double d = std::sqrt(d2);
             ContactState s;
             s.normal = dx / d;
             s.overlap = sumR - d;
-            s.armI = contactPlaneDistance(d, radius[i], radius[j]);
+            s.armI = contactPlaneDistance(d, ri, radius[j]);
             s.armJ = d - s.armI;
             s.effectiveMass = mass[i] * mass[j] / (mass[i] + mass[j]);
-            s.rollingInverseInertia = 1.0 / inertia[i] + 1.0 / inertia[j];
+            s.rollingInverseInertia = inverseInertia[i] + inverseInertia[j];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
             s.dampingVelocity = vDamp[i] - vDamp[j];
@@ -428,32 +667,37 @@ double ReferenceDemEngine::computePairs(const std::vector<Vec3>& x, const std::v
             p.friction = pm.friction;
             if (pm.rollingFriction > 0.0)
                 p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
-                                                         ? contactCircleRadius(d, radius[i], radius[j])
-                                                         : radius[i] * radius[j] / sumR);
+                                                         ? contactCircleRadius(d, ri, radius[j])
+                                                         : ri * radius[j] / sumR);
             else
                 p.rollingArm = 0.0;
-            Vec3 xi = pairActive[e] ? pairXi[e] : Vec3();
+            Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
             ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
-            pairXiTrial[e] = xi;
-            pairActiveTrial[e] = 1;
+            if (advance) {
+                xiStore[e] = xi;
+                active[e] = 1;
+            }
             forces[i] += r.forceOnI;
             forces[j] -= r.forceOnI;
-            torques[i] += r.torqueOnI;
-            torques[j] += r.torqueOnJ;
+            torque[i] += r.torqueOnI;
+            torque[j] += r.torqueOnJ;
             energy += r.energy;
-            stats.pairContacts++;
-            stats.maxOverlap = std::max(stats.maxOverlap, s.overlap);
+            contacts++;
+            maxOverlap = std::max(maxOverlap, s.overlap);
         }
-    return energy;
+    }
+    out.energy += energy;
+    out.pairContacts += contacts;
+    out.maxOverlap = maxOverlap;
 }
 
-void ReferenceDemEngine::findWallContacts(int i, const Vec3& x, std::vector<WallCandidate>& found) {
+void DemEngine::findWallContacts(int i, const Vec3& x, std::vector<WallCandidate>& found, long long& droppedOut) const {
     found.clear();
     double r = radius[i], r2 = r * r;
     // Two distances closer than this count as equal (round-off), and two contact points closer than
     // sqrt of it as one point.
     double tol2 = 1e-14 * r2;
-    size_t dropped = 0;
+    long long dropped = 0;
     for (int c = wallStart[i]; c < wallStart[i + 1]; c++) {
         int m = wallCandidates[2 * c], t = wallCandidates[2 * c + 1];
         const Mesh& mesh = meshes[m];
@@ -508,26 +752,22 @@ void ReferenceDemEngine::findWallContacts(int i, const Vec3& x, std::vector<Wall
         if (!merged)
             found.push_back({m, t, feature, q, D});
     }
-    if (historyDt > 0.0)
-        stats.duplicateWallContactsRemoved += (long long) dropped;
+    droppedOut += dropped;
 }
 
-double ReferenceDemEngine::computeWalls(const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
-                                        const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                                        const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces,
-                                        const std::map<std::string, double>& parameters) {
-    double energy = 0.0;
-    std::vector<Vec3> meshOmega(meshes.size());
-    for (size_t m = 0; m < meshes.size(); m++)
-        meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
+void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
+                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
+                             const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, ThreadScratch& out) {
     ContactParameters p;
     p.tangentialDampingRatio = tangentialDampingRatio;
     p.includeNormalSpring = true;
-    for (int i = 0; i < numParticles; i++) {
+    const bool history = anyFriction;
+    std::vector<WallCandidate>& scratch = out.wall;
+    for (int i = begin; i < end; i++) {
         wallCountTrial[i] = 0;
         if (wallStart[i] == wallStart[i + 1])
             continue;
-        findWallContacts(i, x[i], scratch);
+        findWallContacts(i, x[i], scratch, out.dropped);
         WallHistory* oldHistory = &wallHistory[i * MaxWallContacts];
         WallHistory* newHistory = &wallHistoryTrial[i * MaxWallContacts];
         bool used[MaxWallContacts] = {false};
@@ -541,7 +781,7 @@ double ReferenceDemEngine::computeWalls(const std::vector<Vec3>& x, const std::v
             s.armI = dist;
             s.armJ = 0.0;
             s.effectiveMass = mass[i];
-            s.rollingInverseInertia = 1.0 / inertia[i];
+            s.rollingInverseInertia = inverseInertia[i];
             const Vec3& n = s.normal;
             Vec3 wallVelocity;
             if (mesh.rotating) {
@@ -569,57 +809,54 @@ double ReferenceDemEngine::computeWalls(const std::vector<Vec3>& x, const std::v
             else
                 p.rollingArm = 0.0;
             // History: the same element, else the committed contact of this mesh whose normal is closest
-            // (a sphere rolling onto the next element of a surface keeps its spring).
+            // (a sphere rolling onto the next element of a surface keeps its spring).  A frictionless
+            // scene keeps none.
             Vec3 xi;
-            int match = -1;
-            double best = 0.8;
-            for (int k = 0; k < wallCount[i]; k++)
-                if (!used[k] && oldHistory[k].mesh == w.mesh) {
-                    double score = oldHistory[k].triangle == w.triangle ? 2.0 : oldHistory[k].normal.dot(n);
-                    if (score > best) {
-                        best = score;
-                        match = k;
+            if (history) {
+                int match = -1;
+                double best = 0.8;
+                for (int k = 0; k < wallCount[i]; k++)
+                    if (!used[k] && oldHistory[k].mesh == w.mesh) {
+                        double score = oldHistory[k].triangle == w.triangle ? 2.0 : oldHistory[k].normal.dot(n);
+                        if (score > best) {
+                            best = score;
+                            match = k;
+                        }
                     }
+                if (match >= 0) {
+                    used[match] = true;
+                    xi = oldHistory[match].xi;
                 }
-            if (match >= 0) {
-                used[match] = true;
-                xi = oldHistory[match].xi;
             }
             ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
-            if (wallCountTrial[i] < MaxWallContacts)
+            if (history && wallCountTrial[i] < MaxWallContacts)
                 newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, n, xi};
             forces[i] += r.forceOnI;
             torques[i] += r.torqueOnI;
-            energy += 0.5 * mesh.stiffness * s.overlap * s.overlap;
+            out.wallEnergy += 0.5 * mesh.stiffness * s.overlap * s.overlap;
             if (w.feature == Face)
-                stats.wallFaceContacts++;
+                out.face++;
             else if (isEdge(w.feature))
-                stats.wallEdgeContacts++;
+                out.edge++;
             else
-                stats.wallVertexContacts++;
-            stats.maxOverlap = std::max(stats.maxOverlap, s.overlap);
+                out.vertex++;
+            out.maxOverlap = std::max(out.maxOverlap, s.overlap);
         }
     }
-    return energy;
 }
 
-void ReferenceDemEngine::commitHistory() {
+void DemEngine::commitHistory() {
     if (!listsBuilt)
         return;
-    pairXi.swap(pairXiTrial);
-    pairActive.swap(pairActiveTrial);
+    // Pair springs were updated in place by the in-step evaluation.  Wall contacts: every evaluation
+    // writes every particle's trial count (zero without wall contacts), so a swap is all a commit needs.
     wallHistory.swap(wallHistoryTrial);
     wallCount.swap(wallCountTrial);
-    // Pairs whose spheres no longer touch are not evaluated again until they do: clear them now, so the
-    // trial buffers need no copy.
-    pairXiTrial.assign(pairXi.size(), Vec3());
-    pairActiveTrial.assign(pairActive.size(), 0);
-    std::fill(wallCountTrial.begin(), wallCountTrial.end(), 0);
 }
 
 // ---------------------------------------------------------------- checkpoints
 
-void ReferenceDemEngine::writeCheckpoint(std::ostream& out) const {
+void DemEngine::writeCheckpoint(std::ostream& out) const {
     writeValue(out, CheckpointMagic);
     writeValue(out, numParticles);
     std::uint64_t numMeshes = meshes.size();
@@ -647,7 +884,7 @@ void ReferenceDemEngine::writeCheckpoint(std::ostream& out) const {
     writeValue(out, stats.neighborListBuilds);
 }
 
-void ReferenceDemEngine::readCheckpoint(std::istream& in) {
+void DemEngine::readCheckpoint(std::istream& in) {
     std::uint32_t magic;
     int n;
     std::uint64_t numMeshes;
@@ -681,8 +918,8 @@ void ReferenceDemEngine::readCheckpoint(std::istream& in) {
     readValue(in, stats.neighborListBuilds);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
-    pairXiTrial.assign(pairXi.size(), Vec3());
-    pairActiveTrial.assign(pairActive.size(), 0);
     wallCountTrial.assign(numParticles, 0);
     wallHistoryTrial.assign(numParticles * MaxWallContacts, WallHistory());
+    if (listsBuilt)
+        setPartitions();
 }

@@ -1,0 +1,221 @@
+"""Speed of openmm-dem on a settled Mi-Pro bed at 250 RPM: particle-steps per second per platform, path and
+thread count, with the Reference platform in the same run as the yardstick and a breakdown of one step.
+
+    python examples/benchmark.py                      # 4,000 and 18,000 particles (and --sizes 72000)
+    python examples/benchmark.py --sizes 4000,18000,72000 --steps 400
+    python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
+
+The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
+Table 2) on a jittered face-centred-cubic lattice above the blades, outside the shaft (7 mm < r_xz < 33 mm),
+settled on the native path with the impeller still; each settled bed is cached as an .npz (``--cache``,
+default ~/.cache/openmmdem).  Beds above 18,000 particles sit in a bowl and impeller scaled up by
+(N / 18,000)^(1/3), so the bed keeps its shape and the cost per particle can be compared.
+
+Breakdown columns (milliseconds per step, from the engine's timers, OPENMMDEM_PROFILE): "build" is the
+displacement check plus neighbour-list rebuilds averaged over the steps, "pairs" the particle contacts,
+"walls" the wall contacts (with the reduction of the per-thread pair forces), and "other" everything else
+in a step: the integrator's loops, OpenMM's own per-step work (on the CPU platform the float copy of the
+positions and the clearing and summing of its force buffers) and, on the custom path, the
+CustomNonbondedForce.
+"""
+import argparse
+import gc
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+
+# numpy's BLAS threads spin after a call and would compete with the DEM threads for the cores.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+import openmmdem as dem  # noqa: E402
+from openmmdem.geometry import mipro_bowl, mipro_impeller  # noqa: E402
+
+RADIUS = 1e-3
+DT = 5.41e-6
+RPM = 250.0
+BASE_N = 18000
+
+
+def scale_for(n):
+    return max(1.0, (n / BASE_N) ** (1.0 / 3.0))
+
+
+def meshes(scale):
+    """Bowl and impeller of the Mi-Pro scene, lengths times ``scale`` (triangle counts grow with area)."""
+    s2 = scale * scale
+    bowl = mipro_bowl(triangles=int(round(428 * s2)), radius=0.036 * scale, height=0.065 * scale)
+    impeller = mipro_impeller(triangles=int(round(868 * s2)), hub_radius=0.005 * scale, tip_radius=0.033 * scale,
+                              blade_top=0.018 * scale, blade_thickness=0.002 * scale,
+                              floor_clearance=0.0005 * scale, shaft_top=0.060 * scale)
+    return bowl, impeller
+
+
+def fill(n, scale, seed=1):
+    """n centres on a jittered fcc lattice (nearest distance 2.06 r) above the blades, 7 mm < r_xz < 33 mm."""
+    rng = np.random.default_rng(seed)
+    d = 2.06 * RADIUS
+    a = d * math.sqrt(2.0)                    # cubic cell of the fcc lattice
+    r_in, r_out = 0.007 * scale, 0.033 * scale
+    y0 = 0.018 * scale + 1.5 * RADIUS        # above the blades' top edge
+    top = 0.065 * scale - 1.2 * RADIUS
+    m = int(math.ceil(r_out / a)) + 1
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+    g = np.arange(-m, m + 1) * a
+    layer = []
+    for gx in g:
+        for gz in g:
+            for b in basis:
+                layer.append([gx + b[0], b[1], gz + b[2]])
+    layer = np.array(layer)
+    points = []
+    k = 0
+    while sum(len(p) for p in points) < n:
+        y = y0 + k * a
+        if y + 0.5 * a > top + 1e-12:
+            raise ValueError(f"{n} particles do not fit above the blades of a bowl scaled by {scale:.3f}")
+        cell = layer + np.array([0.0, y, 0.0])
+        r = np.hypot(cell[:, 0], cell[:, 2])
+        cell = cell[(r > r_in) & (r < r_out)]
+        cell = cell[np.lexsort((cell[:, 2], cell[:, 0], cell[:, 1]))]
+        points.append(cell)
+        k += 1
+    x = np.concatenate(points)[:n]
+    return x + rng.uniform(-0.02, 0.02, x.shape) * RADIUS
+
+
+def make_scene(x, v, w, scale, rpm, normal_force):
+    scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
+    granule = dem.Material(density=1750.0, restitution=0.9, friction=0.3, name="granule")
+    steel = dem.Material(density=7800.0, restitution=0.9, friction=0.3, name="steel")
+    scene.add_particles(x, radius=RADIUS, material=granule, velocities=v, angular_velocities=w)
+    bowl, impeller = meshes(scale)
+    scene.add_mesh(bowl, steel, name="bowl")
+    scene.add_mesh(impeller, steel, motion=dem.Rotation(rpm=rpm), name="impeller")
+    return scene
+
+
+def settled_bed(n, cache, settle_time, threads, log):
+    """Positions, velocities and spins of a bed of n particles settled with the impeller still (cached)."""
+    scale = scale_for(n)
+    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_v1.npz")
+    if os.path.exists(path):
+        data = np.load(path)
+        return data["x"], data["v"], data["w"], scale
+    x = fill(n, scale)
+    scene = make_scene(x, None, None, scale, 0.0, "native")
+    sim = scene.simulation(timestep=DT, platform="CPU", threads=threads)
+    steps = int(round(settle_time / DT))
+    start = time.perf_counter()
+    chunk = 2000
+    for done in range(0, steps, chunk):
+        sim.step(min(chunk, steps - done))
+    v = sim.velocities
+    log(f"settled {n} particles for {settle_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
+        f"max speed {np.linalg.norm(v, axis=1).max():.3f} m/s, top {sim.positions[:, 1].max() * 1e3:.1f} mm")
+    os.makedirs(cache, exist_ok=True)
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, x=sim.positions, v=v, w=sim.angular_velocities)
+    os.replace(tmp, path)
+    return sim.positions, v, sim.angular_velocities, scale
+
+
+def run_case(bed, platform, path, threads, steps, warmup=20):
+    """Time `steps` steps at 250 RPM; returns a dict for the table."""
+    x, v, w, scale = bed
+    n = len(x)
+    profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
+    profile.close()
+    os.environ["OPENMMDEM_PROFILE"] = profile.name
+    try:
+        scene = make_scene(x, v, w, scale, RPM, path)
+        sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
+    finally:
+        del os.environ["OPENMMDEM_PROFILE"]
+    sim.step(warmup)
+    start = time.perf_counter()
+    sim.step(steps)
+    wall = time.perf_counter() - start
+    stats = sim.contact_statistics
+    del sim
+    gc.collect()
+    with open(profile.name) as f:
+        lines = [json.loads(line) for line in f if line.strip()]
+    os.remove(profile.name)
+    p = lines[-1] if lines else None
+    row = dict(N=n, platform=platform, path=path, threads=threads if platform == "CPU" else 1, steps=steps,
+               wall=wall, rate=n * steps / wall, stats=stats)
+    if p is not None:
+        # The engine timed the warm-up steps too: per-evaluation means (one evaluation per step).
+        per = 1e3 / p["evaluations"]
+        row.update(build=(p["check_s"] + p["build_s"]) * per, pairs=p["pairs_s"] * per, walls=p["walls_s"] * per,
+                   engine=p["total_s"] * per, builds=p["builds"], evaluations=p["evaluations"],
+                   engine_threads=p["threads"])
+        row["other"] = 1e3 * wall / steps - row["engine"]
+    return row
+
+
+def fmt_table(rows, yardstick):
+    head = (f"{'scene':<14}{'N':>7} {'platform':<10}{'path':<8}{'thr':>4}{'steps':>7}{'wall s':>8}"
+            f"{'p-steps/s':>11}{'x Ref':>7}{'build':>8}{'pairs':>8}{'walls':>8}{'other':>8}  (ms/step)")
+    out = [head, "-" * len(head)]
+    for r in rows:
+        ref = yardstick.get(r["N"])
+        ratio = r["rate"] / ref if ref else float("nan")
+        scene = "mipro" if r["N"] <= BASE_N else f"mipro x{scale_for(r['N']):.2f}"
+        out.append(f"{scene:<14}{r['N']:>7} {r['platform']:<10}{r['path']:<8}{r['threads']:>4}{r['steps']:>7}"
+                   f"{r['wall']:>8.2f}{r['rate']:>11.3g}{ratio:>7.2f}{r.get('build', float('nan')):>8.3f}"
+                   f"{r.get('pairs', float('nan')):>8.3f}{r.get('walls', float('nan')):>8.3f}"
+                   f"{r.get('other', float('nan')):>8.3f}")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", default="4000,18000", help="comma-separated particle counts (default 4000,18000)")
+    ap.add_argument("--steps", type=int, default=500, help="timed steps per CPU case (default 500)")
+    ap.add_argument("--reference-steps", type=int, default=100, help="timed steps of the Reference yardstick")
+    ap.add_argument("--threads", default=None, help="comma-separated thread counts (default 1 and all cores)")
+    ap.add_argument("--paths", default="native,custom", help="native and/or custom")
+    ap.add_argument("--settle-time", type=float, default=0.2, help="settling time in s (default 0.2)")
+    ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
+    ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
+    ap.add_argument("--json", default=None, help="also write the rows to this file")
+    args = ap.parse_args(argv)
+    cores = os.cpu_count() or 1
+    if args.quick:
+        sizes, steps, ref_steps, settle = [1000], 40, 20, 0.01
+    else:
+        sizes = [int(s) for s in args.sizes.split(",")]
+        steps, ref_steps, settle = args.steps, args.reference_steps, args.settle_time
+    threads = sorted({1, cores}) if args.threads is None else [int(t) for t in args.threads.split(",")]
+    paths = [p.strip() for p in args.paths.split(",")]
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    rows, yardstick = [], {}
+    for n in sizes:
+        bed = settled_bed(n, args.cache, settle, cores, log)
+        ref = run_case(bed, "Reference", "native", 1, ref_steps)
+        yardstick[n] = ref["rate"]
+        rows.append(ref)
+        for path in paths:
+            for t in threads:
+                rows.append(run_case(bed, "CPU", path, t, steps))
+                log(f"N={n} {path} threads={t}: {rows[-1]['rate']:.3g} particle-steps/s")
+    print(f"openmm-dem benchmark: settled Mi-Pro bed, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
+    print(fmt_table(rows, yardstick))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,176 @@
+#ifndef OPENMMDEM_DEMENGINE_H_
+#define OPENMMDEM_DEMENGINE_H_
+
+#include "openmmdem/DemForce.h"
+#include "openmmdem/internal/ContactLaws.h"
+#include "openmmdem/internal/TriangleGeometry.h"
+#include "openmm/System.h"
+#include "openmm/internal/ThreadPool.h"
+#include <cstdint>
+#include <iosfwd>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace OpenMMDem {
+
+/**
+ * The double-precision contact engine behind the Reference and CPU kernels: neighbour lists, contact
+ * history, triangle walls and mesh motion.  The force kernel evaluates it; the integrator kernel
+ * feeds it the spins and dashpot velocities, advances the meshes and commits the history.
+ *
+ * Without a thread pool (the Reference platform, the oracle) everything runs on the calling thread in
+ * a fixed order.  With one (the CPU platform's, setThreadPool) the neighbour-list build, the pair loop
+ * and the wall loop run in parallel over contiguous blocks of particles: pair forces of block t > 0
+ * go to per-thread buffers that are added in thread order, every particle's wall contacts and history
+ * are written by one thread only, and statistics are reduced in thread order.  Results then differ
+ * from the serial ones by the order of floating-point sums only.
+ *
+ * Setting the environment variable OPENMMDEM_PROFILE to a file name makes the engine time its parts
+ * (neighbour lists, pair contacts, wall contacts, whole evaluations; the first evaluation apart) and append
+ * one line of JSON with the totals to that file when it is destroyed; examples/benchmark.py reads it.
+ */
+class DemEngine {
+public:
+    DemEngine() = default;
+    DemEngine(const DemEngine&) = delete;
+    DemEngine& operator=(const DemEngine&) = delete;
+    ~DemEngine();
+    void initialize(const OpenMM::System& system, const DemForce& force);
+    /** Use these threads (null: run serially); results do not depend on their number beyond round-off. */
+    void setThreadPool(OpenMM::ThreadPool* pool);
+    OpenMM::ThreadPool* getThreadPool() const { return pool; }
+    /** Add contact forces to `forces`, torques to getTorques(); return the energy. */
+    double compute(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& velocities,
+                   std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters);
+
+    // ---- what the integrator sets around its one force evaluation per step ----
+    void setSpins(const std::vector<OpenMM::Vec3>* spins) { this->spins = spins; }
+    void setDampingInputs(const std::vector<OpenMM::Vec3>* v, const std::vector<OpenMM::Vec3>* w) { dampingVelocities = v; dampingSpins = w; }
+    void setHistoryDt(double dt) { historyDt = dt; }
+    void setGuardDt(double dt) { guardDt = dt; }
+    /**
+     * Make the contact history of the last evaluation the committed one (once per step, after the one
+     * evaluation with historyDt > 0, which already updates the pair springs in place).
+     */
+    void commitHistory();
+    void advanceMeshAngles(const std::map<std::string, double>& parameters, double dt);
+    double getMeshAngle(int mesh) const;
+    void setMeshAngle(int mesh, double angle);
+
+    const std::vector<OpenMM::Vec3>& getTorques() const { return torques; }
+    const std::vector<double>& getInertia() const { return inertia; }
+    DemContactStatistics getStatistics() const { return stats; }
+    void writeCheckpoint(std::ostream& stream) const;
+    void readCheckpoint(std::istream& stream);
+
+private:
+    static constexpr int MaxWallContacts = 8;
+    struct PairMaterial { double zeta, friction, rollingFriction; };
+    struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
+    struct Mesh {
+        std::vector<OpenMM::Vec3> reference;
+        std::vector<int> triangles;
+        std::vector<TriangleGeometry::Element> referenceElements, elements;  // at angle 0, and now
+        std::vector<int> edgeNeighbor;      // 3 per triangle: the triangle across each edge, -1 on a boundary
+        std::vector<int> fanStart, fan;     // triangles around each vertex (CSR)
+        int material;
+        double stiffness;
+        bool rotating;
+        OpenMM::Vec3 origin, axis;
+        double maxAxisDistance;
+        std::string rpmParameter;
+        // angle = angleBase + steps*omegaBase*dtBase: no drift from summing small increments
+        double angleBase = 0.0, omegaBase = 0.0, dtBase = 0.0;
+        long long stepsSinceBase = 0;
+        double elementsAngle = 0.0, angleAtBuild = 0.0;
+        bool elementsValid = false;
+    };
+    struct WallCandidate { int mesh, triangle, feature; OpenMM::Vec3 point; double distance2; };
+    /** What one thread owns during an evaluation or a list build; sized once, reused every step. */
+    struct ThreadScratch {
+        std::vector<OpenMM::Vec3> force, torque;  // pair forces of threads > 0, kept zero between uses
+        std::vector<WallCandidate> wall;
+        std::vector<int> found, entries, counts;
+        double energy, wallEnergy;
+        int pairContacts, face, edge, vertex;
+        long long dropped;
+        double maxOverlap;
+        double maxDisp2;
+    };
+    struct Profile {
+        bool enabled = false;
+        std::string path;
+        long long evaluations = 0, builds = 0;
+        double total = 0, check = 0, build = 0, pairs = 0, walls = 0;
+        double first = -1.0;  // the first evaluation, excluded from the totals
+    };
+
+    void buildNeighborLists(const std::vector<OpenMM::Vec3>& positions);
+    double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
+    bool displacementNeedsRebuild(double maxDisp2) const;
+    void updateMeshElements(Mesh& mesh, double angle);
+    double meshAngle(const Mesh& mesh) const;
+    OpenMM::Vec3 meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const;
+    void computePairs(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
+                      const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
+                      const std::vector<OpenMM::Vec3>* wDamp, OpenMM::Vec3* force, OpenMM::Vec3* torque,
+                      ThreadScratch& out);
+    void computeWalls(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
+                      const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
+                      const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces, ThreadScratch& out);
+    void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
+    const PairMaterial& pairMaterial(int a, int b) const { return pairMaterials[a * numMaterials + b]; }
+    void resetScratch(ThreadScratch& s) const;
+    int threadCount() const;
+    void setPartitions();
+
+    OpenMM::ThreadPool* pool = nullptr;
+    std::vector<ThreadScratch> perThread;
+
+    // particles
+    int numParticles = 0, numMaterials = 0;
+    std::vector<double> radius, mass, inertia, inverseInertia;
+    std::vector<int> material;
+    std::vector<PairMaterial> pairMaterials;
+    double stiffness, tangentialStiffness, tangentialDampingRatio, neighborListFactor, maxRadius = 0.0;
+    DemForce::RollingModel rollingModel;
+    bool includeNormalSpring, wallVelocityAtContactPoint, anyFriction = false;
+    std::vector<Mesh> meshes;
+    std::vector<OpenMM::Vec3> meshOmega;  // of the current evaluation
+
+    // neighbour lists, rebuilt when something has moved more than the skin allows
+    bool listsBuilt = false;
+    double skin = 0.0;
+    std::vector<OpenMM::Vec3> positionsAtBuild;
+    std::vector<int> pairStart, pairIndex;             // CSR, j > i
+    // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
+    std::vector<OpenMM::Vec3> pairXi;
+    std::vector<char> pairActive;
+    std::vector<int> wallStart, wallCandidates;        // CSR of (mesh, triangle) pairs
+    std::vector<int> wallCount, wallCountTrial;
+    std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per particle
+    std::vector<int> pairSplit, wallSplit;             // per-thread blocks of particles, set at each build
+    std::vector<long long> wallWeight;                 // prefix of the per-particle work of the wall phase
+    // list-build scratch, kept to avoid reallocating
+    std::vector<std::pair<std::int64_t, int>> sortedCells;
+    std::vector<std::int64_t> cells;
+    std::vector<int> newStart, newIndex;
+    std::vector<OpenMM::Vec3> newXi;
+    std::vector<char> newActive;
+
+    // inputs of the current evaluation
+    const std::vector<OpenMM::Vec3>* spins = nullptr;
+    const std::vector<OpenMM::Vec3>* dampingVelocities = nullptr;
+    const std::vector<OpenMM::Vec3>* dampingSpins = nullptr;
+    double historyDt = 0.0, guardDt = 0.0;
+
+    std::vector<OpenMM::Vec3> torques;
+    DemContactStatistics stats;
+    Profile profile;
+};
+
+} // namespace OpenMMDem
+
+#endif

@@ -1,0 +1,142 @@
+"""The CPU platform's multithreaded DemForce/DemIntegrator kernels against the Reference ones (the oracle).
+
+Measured here (2-core machine): CPU and Reference native forces and torques agree to ~1e-15 relative (the
+same double-precision engine; two threads only reorder sums); the custom path on CPU carries the elastic
+spring in a single-precision CustomNonbondedForce, whose total forces differ from the native path by
+~1e-6 of the largest contact force in this scene (float positions: ~2 nm resolution at 30 mm).
+"""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import openmmdem as dem
+from openmmdem.geometry import mipro_scene_meshes
+
+R = 1e-3
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def against_the_walls(n=200, seed=3):
+    """Particles touching the impeller's blades, the bowl's wall and floor, and each other (SI)."""
+    rng = np.random.default_rng(seed)
+    bowl, impeller = mipro_scene_meshes()
+    centres, normals = impeller.triangles_center, impeller.face_normals
+    blade = np.flatnonzero((np.hypot(centres[:, 0], centres[:, 2]) > 0.008) & (centres[:, 1] < 0.017))
+    picks = rng.choice(blade, n // 4, replace=False)
+    x = [centres[picks] + normals[picks] * 0.9 * R]                       # on the blades
+    a = rng.uniform(0, 2 * np.pi, n // 4)
+    h = rng.uniform(0.003, 0.03, n // 4)
+    x.append(np.column_stack([(0.036 - 0.9 * R) * np.cos(a), h, (0.036 - 0.9 * R) * np.sin(a)]))  # bowl wall
+    a = rng.uniform(0, 2 * np.pi, n // 4)
+    rr = rng.uniform(0.01, 0.03, n // 4)
+    x.append(np.column_stack([rr * np.cos(a), np.full(n // 4, 0.9 * R), rr * np.sin(a)]))         # floor
+    x = np.concatenate(x)
+    # a neighbour for each of them, overlapping it by 2-8 % of a radius
+    d = rng.normal(size=(n - len(x), 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    base = x[rng.choice(len(x), n - len(x), replace=False)]
+    x = np.concatenate([x, base + d * R * rng.uniform(1.92, 1.98, (n - len(x), 1))])
+    v = rng.normal(scale=0.1, size=x.shape)
+    w = rng.normal(scale=100.0, size=x.shape)
+    return x, v, w, bowl, impeller
+
+
+def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=0.01):
+    scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
+    mat = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling)
+    scene.add_particles(x, radius=R, material=mat, velocities=v, angular_velocities=w)
+    scene.add_mesh(bowl, mat, name="bowl")
+    scene.add_mesh(impeller, mat, motion=dem.Rotation(rpm=250.0), name="impeller")
+    return scene
+
+
+def simulation(scene, platform, threads=None, angle=0.3):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # initial overlaps are intended here
+        sim = scene.simulation(timestep=5.41e-6, platform=platform, threads=threads)
+    sim.integrator.setMeshAngle(1, angle)
+    return sim
+
+
+def rel(a, b):
+    return float(np.max(np.linalg.norm(a - b, axis=1)) / np.max(np.linalg.norm(a, axis=1)))
+
+
+@pytest.fixture(scope="module")
+def frozen():
+    return against_the_walls()
+
+
+def test_cpu_kernels_are_the_ones_running(frozen, tmp_path, monkeypatch):
+    """The engine reports its thread count through its profile (OPENMMDEM_PROFILE): 2 on CPU, 1 on Reference."""
+    import gc
+    import json
+
+    log = tmp_path / "profile.jsonl"
+    monkeypatch.setenv("OPENMMDEM_PROFILE", str(log))
+    for platform, threads in (("CPU", 2), ("Reference", None)):
+        sim = simulation(build(*frozen), platform, threads=threads)
+        sim.step(3)
+        s = sim.contact_statistics
+        assert s["pair_contacts"] > 30 and s["wall_face_contacts"] + s["wall_edge_contacts"] > 60
+        del sim
+        gc.collect()
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [entry["threads"] for entry in lines] == [2, 1]
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_frozen_forces_and_torques_match_reference(frozen, threads):
+    scene = build(*frozen)
+    ref, cpu = simulation(scene, "Reference"), simulation(scene, "CPU", threads=threads)
+    assert rel(ref.forces, cpu.forces) < 1e-6
+    assert rel(ref.torques, cpu.torques) < 1e-6
+    # in fact the same double-precision engine: round-off only
+    assert rel(ref.forces, cpu.forces) < 1e-12 and rel(ref.torques, cpu.torques) < 1e-12
+
+
+def test_one_and_two_threads_agree_to_round_off(frozen):
+    scene = build(*frozen)
+    one, two = simulation(scene, "CPU", threads=1), simulation(scene, "CPU", threads=2)
+    assert rel(one.forces, two.forces) < 1e-13
+    one.step(200)
+    two.step(200)
+    assert np.max(np.abs(one.positions - two.positions)) < 1e-12
+    assert rel(one.angular_velocities, two.angular_velocities) < 1e-8
+
+
+def test_trajectory_of_200_frictional_particles_follows_reference(frozen):
+    """1,000 steps with a turning impeller: CPU (2 threads) stays within 1e-9 m (1e-6 radii) of Reference."""
+    scene = build(*frozen)
+    ref, cpu = simulation(scene, "Reference"), simulation(scene, "CPU", threads=2)
+    ref.step(1000)
+    cpu.step(1000)
+    assert np.max(np.abs(ref.positions - cpu.positions)) < 1e-9
+    assert rel(ref.velocities, cpu.velocities) < 1e-6
+    assert ref.mesh_angle(1) == pytest.approx(cpu.mesh_angle(1), abs=1e-12)
+
+
+def test_native_and_custom_normal_forces_agree_within_single_precision(frozen):
+    """Frictionless, so that the difference is the elastic spring alone."""
+    x, v, w, bowl, impeller = frozen
+    native = simulation(build(x, v, w, bowl, impeller, "native", friction=0.0, rolling=0.0), "CPU", threads=2)
+    custom = simulation(build(x, v, w, bowl, impeller, "custom", friction=0.0, rolling=0.0), "CPU", threads=2)
+    ref_custom = simulation(build(x, v, w, bowl, impeller, "custom", friction=0.0, rolling=0.0), "Reference")
+    f = native.forces
+    assert rel(f, ref_custom.forces) < 1e-12        # double precision both: the same spring
+    error = rel(f, custom.forces)                   # float positions and accumulation in the custom force
+    assert 0.0 < error < 1e-4, error
+
+
+def test_quick_benchmark_runs(tmp_path):
+    out = subprocess.run([sys.executable, os.path.join(HERE, "..", "examples", "benchmark.py"), "--quick",
+                          "--cache", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "particle" in out.stdout or "p-steps/s" in out.stdout
+    rows = [line for line in out.stdout.splitlines() if line.startswith("mipro")]
+    assert len(rows) == 5 and any(" CPU " in r and " native " in r for r in rows)
