@@ -138,6 +138,8 @@ def test_non_finite_positions_and_velocities():
 
 def test_timestep_above_the_critical_step():
     scene = one_sphere_scene()
+    assert scene.critical_timestep() == math.inf        # a lone sphere touches nothing
+    scene.add_particles([[0.01, 0, 0]], radius=1e-3, material=scene.materials[0])
     critical = scene.critical_timestep()
     m = dem.contact.sphere_mass(1e-3, 1000.0)
     assert critical == pytest.approx(2 * math.sqrt(m / 2 / 1e4))

@@ -204,8 +204,10 @@ class Scene:
         (half the lightest particle between particles, the lightest particle against a wall)."""
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
+        if self.num_particles == 1 and not self.meshes:
+            return math.inf   # nothing to touch
         m = float(np.min(self.masses))
-        limits = [contact.critical_timestep(m / 2.0, self.stiffness)]
+        limits = [contact.critical_timestep(m / 2.0, self.stiffness)] if self.num_particles > 1 else []
         for entry in self.meshes:
             limits.append(contact.critical_timestep(m, entry["stiffness"] or self.stiffness))
         return min(limits)
