@@ -192,3 +192,23 @@ def test_initially_overlapping_particles_warn():
     sim.step(200)
     assert np.linalg.norm(sim.positions[1] - sim.positions[0]) > 2e-3   # pushed apart, not exploded
     assert np.all(np.isfinite(sim.velocities))
+
+
+def test_a_sphere_faster_than_half_its_radius_per_step_is_reported():
+    """At 0.6 radius per step a sphere could cross a thin wall before its contact is resolved: the
+    integrator stops with the particle, its speed and a time step to use."""
+    mat = dem.Material(density=1750.0, restitution=0.5, friction=0.0)
+    scene = dem.Scene(gravity=(0, 0, 0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene.add_mesh(square_floor(0.02, 1), material=mat)
+    m = dem.contact.sphere_mass(1e-3, 1750.0)
+    dt = 0.1 * math.sqrt(m / 1e4)
+    scene.add_particles([[0, 0.005, 0]], radius=1e-3, material=mat, velocities=[[0, -0.6e-3 / dt, 0]])
+    sim = scene.simulation(timestep=dt)
+    with pytest.raises(openmm.OpenMMException, match=r"particle 0 moves 0.6\d* of its radius per step .*tunnelling.*time step below"):
+        sim.step(1)
+    # a slower one is fine
+    slow = dem.Scene(gravity=(0, 0, 0))
+    slow.add_particles([[0, 0.005, 0]], radius=1e-3, material=mat, velocities=[[0, -0.4e-3 / dt, 0]])
+    slow.simulation(timestep=dt).step(3)

@@ -51,9 +51,14 @@ class Scene:
         Tangential dashpot as a fraction of the normal one (default 0: a pure spring-slider, as the paper).
     rolling_model : {"contact_circle", "fixed_arm"}
         Lever of the rolling-friction torque; see :class:`Material`.
-    normal_force : {"custom", "native"}
-        Who computes the particle-particle elastic spring: a ``CustomNonbondedForce`` (default: the law
-        is one editable expression) or DemForce itself in the same pass as the other terms.
+    normal_force : {"native", "custom"}
+        Who computes the particle-particle elastic spring.  "native" (default): DemForce, in the same
+        pass and neighbour search as the other terms, in double precision on every platform.
+        "custom": a ``CustomNonbondedForce`` with the law as one editable expression (``SPRING_ENERGY``),
+        for users who want another elastic law; it costs a second neighbour search and is single
+        precision on the CPU platform.  Measured (examples/benchmark.py, 18,000 particles in the Mi-Pro
+        bowl, CPU platform, 2 threads): native 4.3e6 particle-steps/s, custom 1.9e6; on Reference the
+        custom path is about 30x slower.
     neighbor_list_factor : float
         The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
     wall_velocity : {"reference_point", "contact_point"}
@@ -61,7 +66,7 @@ class Scene:
     """
 
     def __init__(self, stiffness=1e4, gravity=(0.0, -9.81, 0.0), tangential_stiffness=None,
-                 tangential_damping_ratio=0.0, rolling_model="contact_circle", normal_force="custom",
+                 tangential_damping_ratio=0.0, rolling_model="contact_circle", normal_force="native",
                  neighbor_list_factor=1.5, wall_velocity="reference_point"):
         stiffness = float(si(stiffness, "stiffness"))
         if not math.isfinite(stiffness) or stiffness <= 0:

@@ -61,6 +61,7 @@ public:
 
     const std::vector<OpenMM::Vec3>& getTorques() const { return torques; }
     const std::vector<double>& getInertia() const { return inertia; }
+    const std::vector<double>& getRadii() const { return radius; }
     DemContactStatistics getStatistics() const { return stats; }
     void writeCheckpoint(std::ostream& stream) const;
     void readCheckpoint(std::istream& stream);

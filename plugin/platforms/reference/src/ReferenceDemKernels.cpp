@@ -10,6 +10,7 @@
 #include <istream>
 #include <ostream>
 #include <string>
+#include <sstream>
 
 using namespace OpenMMDem;
 using namespace OpenMM;
@@ -91,6 +92,12 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
         const std::vector<double>& inertia = engine->getInertia();
         for (int i = 0; i < n; i++)
             inverseInertia[i] = 1.0 / inertia[i];
+        // A sphere that moves more than half its radius in one step can cross a wall's plane or a
+        // neighbour before the contact is resolved (tunnelling): that is reported, never silent.
+        const std::vector<double>& radii = engine->getRadii();
+        maxStepTravel2.resize(n);
+        for (int i = 0; i < n; i++)
+            maxStepTravel2[i] = 0.25 * radii[i] * radii[i];
         engine->setSpins(&spins);
         engine->setGuardDt(integrator.getStepSize());
     }
@@ -119,7 +126,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     // A NaN spreads to every particle it touches within a step: name the first one before it does.  A
     // state set from outside is checked here; the state a step leaves is checked at its end (below).
     const int T = numThreadsOf(threads);
-    std::atomic<int> firstBad(n);
+    std::atomic<int> firstBad(n), firstFast(n);
     auto findNonFinite = [&](int begin, int end) {
         for (int i = begin; i < end; i++)
             if (!std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i]))) {
@@ -202,6 +209,14 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             cachedVelocities[i] = v[i];
         }
         findNonFinite(begin, end);
+        if (!maxStepTravel2.empty())
+            for (int i = begin; i < end; i++)
+                if (v[i].dot(v[i]) * dt * dt > maxStepTravel2[i]) {
+                    int current = firstFast.load();
+                    while (i < current && !firstFast.compare_exchange_weak(current, i)) {
+                    }
+                    break;
+                }
     });
     forcesValid = true;
     cachedParameters = context.getParameters();
@@ -210,6 +225,17 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     if (firstBad.load() < n) {
         forcesValid = false;
         reportNonFinite();
+    }
+    int fast = firstFast.load();
+    if (fast < n) {
+        double speed = std::sqrt(v[fast].dot(v[fast]));
+        double radius = 2.0 * std::sqrt(maxStepTravel2[fast]);
+        std::ostringstream message;
+        message.precision(3);
+        message << "DemIntegrator: particle " << fast << " moves " << speed * dt / radius << " of its radius per step at step "
+                << data.stepCount << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
+                << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
+        throw OpenMMException(message.str());
     }
 }
 

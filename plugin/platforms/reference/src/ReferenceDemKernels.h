@@ -40,7 +40,7 @@ protected:
 private:
     void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
     DemEngine* engine = nullptr;
-    std::vector<double> inverseMass, inverseInertia, masses;
+    std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;
     std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
     // The forces of the end of the last step serve the next one unless the state was changed from
     // outside.  OpenMM reports every change (including loading a checkpoint, which restores the same
