@@ -89,15 +89,29 @@ def fill(n, scale, seed=1):
     return x + rng.uniform(-0.02, 0.02, x.shape) * RADIUS
 
 
-def make_scene(x, v, w, scale, rpm, normal_force):
+def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True):
     scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
-    granule = dem.Material(density=1750.0, restitution=0.9, friction=0.3, name="granule")
-    steel = dem.Material(density=7800.0, restitution=0.9, friction=0.3, name="steel")
+    granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
+                           name="granule")
+    steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
+                         name="steel")
     scene.add_particles(x, radius=RADIUS, material=granule, velocities=v, angular_velocities=w)
-    bowl, impeller = meshes(scale)
-    scene.add_mesh(bowl, steel, name="bowl")
-    scene.add_mesh(impeller, steel, motion=dem.Rotation(rpm=rpm), name="impeller")
+    if walls:
+        bowl, impeller = meshes(scale)
+        scene.add_mesh(bowl, steel, name="bowl")
+        scene.add_mesh(impeller, steel, motion=dem.Rotation(rpm=rpm) if moving else None, name="impeller")
     return scene
+
+
+# What "model only what a scene requires" buys: the same bed with one term more or less.  The Mi-Pro
+# scene has friction, no rolling friction and a moving impeller; a frictionless free fall has no walls.
+OMISSIONS = [
+    ("Mi-Pro bed as in the paper", {}),
+    ("+ rolling friction 0.05", {"rolling_friction": 0.05}),
+    ("- friction (no history)", {"friction": 0.0}),
+    ("- impeller motion (static mesh)", {"moving": False}),
+    ("frictionless, no walls (free fall)", {"friction": 0.0, "walls": False}),
+]
 
 
 def settled_bed(n, cache, settle_time, threads, log):
@@ -125,7 +139,7 @@ def settled_bed(n, cache, settle_time, threads, log):
     return sim.positions, v, sim.angular_velocities, scale
 
 
-def run_case(bed, platform, path, threads, steps, warmup=20):
+def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table."""
     x, v, w, scale = bed
     n = len(x)
@@ -133,7 +147,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20):
     profile.close()
     os.environ["OPENMMDEM_PROFILE"] = profile.name
     try:
-        scene = make_scene(x, v, w, scale, RPM, path)
+        scene = make_scene(x, v, w, scale, RPM, path, **variant)
         sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
@@ -186,6 +200,8 @@ def main(argv=None):
     ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
+    ap.add_argument("--omissions", action="store_true",
+                    help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.quick:
@@ -211,6 +227,15 @@ def main(argv=None):
                 log(f"N={n} {path} threads={t}: {rows[-1]['rate']:.3g} particle-steps/s")
     print(f"openmm-dem benchmark: settled Mi-Pro bed, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
     print(fmt_table(rows, yardstick))
+    if args.omissions or args.quick:
+        bed = settled_bed(sizes[0], args.cache, settle, cores, log)
+        print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps")
+        base = None
+        for label, variant in OMISSIONS:
+            r = run_case(bed, "CPU", "native", cores, steps, **variant)
+            base = base or r["rate"]
+            print(f"  {label:<38}{r['rate']:>11.3g} particle-steps/s  x{r['rate'] / base:5.2f}  "
+                  f"history slots {r['stats']['tangential_history_slots']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)

@@ -182,7 +182,8 @@ class Simulation:
                 "wall_edge_contacts": s.wallEdgeContacts, "wall_vertex_contacts": s.wallVertexContacts,
                 "duplicate_wall_contacts_removed": s.duplicateWallContactsRemoved,
                 "neighbor_list_builds": s.neighborListBuilds,
-                "max_overlap": from_openmm(s.maxOverlap, "length")}
+                "max_overlap": from_openmm(s.maxOverlap, "length"),
+                "tangential_history_slots": s.tangentialHistorySlots}
 
     # ------------------------------------------------------------------ meshes
     def _rotating(self, mesh_index):

@@ -71,6 +71,7 @@ struct DemContactStatistics {
     long long duplicateWallContactsRemoved;
     long long neighborListBuilds;
     double maxOverlap;
+    long long tangentialHistorySlots;
 };
 
 class DemForce : public OpenMM::Force {

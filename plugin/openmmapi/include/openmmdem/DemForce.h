@@ -18,6 +18,8 @@ struct DemContactStatistics {
     long long neighborListBuilds = 0;
     /** largest particle-particle or particle-wall overlap in nm, in the last evaluation */
     double maxOverlap = 0.0;
+    /** tangential springs the engine keeps (0 in a frictionless scene: no history is modelled) */
+    long long tangentialHistorySlots = 0;
 };
 
 /**

@@ -204,8 +204,10 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     torques.assign(numParticles, Vec3());
     wallCount.assign(numParticles, 0);
     wallCountTrial.assign(numParticles, 0);
-    wallHistory.assign(numParticles * MaxWallContacts, WallHistory());
-    wallHistoryTrial.assign(numParticles * MaxWallContacts, WallHistory());
+    // Model only what the scene needs: wall springs exist only where walls and friction do.
+    const size_t wallSlots = (anyFriction && !meshes.empty()) ? (size_t) numParticles * MaxWallContacts : 0;
+    wallHistory.assign(wallSlots, WallHistory());
+    wallHistoryTrial.assign(wallSlots, WallHistory());
     listsBuilt = false;
     stats = DemContactStatistics();
     const char* path = std::getenv("OPENMMDEM_PROFILE");
@@ -768,8 +770,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
         if (wallStart[i] == wallStart[i + 1])
             continue;
         findWallContacts(i, x[i], scratch, out.dropped);
-        WallHistory* oldHistory = &wallHistory[i * MaxWallContacts];
-        WallHistory* newHistory = &wallHistoryTrial[i * MaxWallContacts];
+        WallHistory* oldHistory = history ? &wallHistory[(size_t) i * MaxWallContacts] : nullptr;
+        WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) i * MaxWallContacts] : nullptr;
         bool used[MaxWallContacts] = {false};
         for (const WallCandidate& w : scratch) {
             const Mesh& mesh = meshes[w.mesh];
@@ -919,7 +921,7 @@ void DemEngine::readCheckpoint(std::istream& in) {
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
     wallCountTrial.assign(numParticles, 0);
-    wallHistoryTrial.assign(numParticles * MaxWallContacts, WallHistory());
+    wallHistoryTrial.assign(wallHistory.size(), WallHistory());
     if (listsBuilt)
         setPartitions();
 }

@@ -62,7 +62,11 @@ public:
     const std::vector<OpenMM::Vec3>& getTorques() const { return torques; }
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
-    DemContactStatistics getStatistics() const { return stats; }
+    DemContactStatistics getStatistics() const {
+        DemContactStatistics s = stats;
+        s.tangentialHistorySlots = (long long) (pairXi.size() + wallHistory.size());
+        return s;
+    }
     void writeCheckpoint(std::ostream& stream) const;
     void readCheckpoint(std::istream& stream);
 
