@@ -68,3 +68,24 @@ def square_floor(size=0.1, n=1, y=0.0):
             a, b, c, d = i * (n + 1) + j, (i + 1) * (n + 1) + j, (i + 1) * (n + 1) + j + 1, i * (n + 1) + j + 1
             faces += [[a, d, c], [a, c, b]]
     return trimesh.Trimesh(vertices=vertices, faces=np.array(faces), process=False)
+
+
+def table1_drop(restitution, floor, fall_to=1.5e-3):
+    """The paper's Table 1 drop (r = 1 mm, rho = 641, k = 1e4 N/m, dt = 3.42e-6 s, from 0.03 m) onto
+    ``floor``; returns -v_after / v_before of the first contact (Eq. 10)."""
+    import warnings
+
+    mat = dem.Material(density=641.0, restitution=restitution, friction=0.0)
+    scene = dem.Scene(stiffness=1e4, gravity=(0, -9.81, 0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene.add_mesh(floor, material=mat)
+    scene.add_particles([[1e-4, 0.03, 2e-4]], radius=1e-3, material=mat)
+    sim = scene.simulation(timestep=3.42e-6)
+    sim.step(int(math.sqrt(2 * (0.03 - fall_to) / 9.81) / 3.42e-6))
+    while sim.positions[0, 1] > 1e-3:
+        v_in = sim.velocities[0, 1]
+        sim.step(1)
+    while sim.positions[0, 1] < 1e-3:
+        sim.step(1)
+    return -sim.velocities[0, 1] / v_in

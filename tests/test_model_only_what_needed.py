@@ -2,7 +2,6 @@
 import warnings
 
 import numpy as np
-import openmm
 
 import openmmdem as dem
 from helpers import square_floor

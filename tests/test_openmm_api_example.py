@@ -1,13 +1,12 @@
 """examples/openmm_api.py builds by hand what Scene builds: both give the same results."""
 import importlib.util
-import math
 import os
-import warnings
 
 import numpy as np
 import pytest
 
 import openmmdem as dem
+from helpers import table1_drop
 from openmmdem.geometry import mipro_bowl
 
 EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples", "openmm_api.py")
@@ -28,22 +27,11 @@ def test_quick_mode_runs(example, capsys):
 
 def test_drop_test_matches_the_scene_builder(example):
     by_hand = example.drop_test(restitution=0.5)
-    mat = dem.Material(density=641.0, restitution=0.5, friction=0.0)
-    scene = dem.Scene(stiffness=1e4)
-    floor = np.array([[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]])
     import trimesh
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scene.add_mesh(trimesh.Trimesh(floor, [[0, 2, 1], [0, 3, 2]], process=False), material=mat)
-    scene.add_particles([[1e-4, 0.03, 2e-4]], radius=1e-3, material=mat)
-    sim = scene.simulation(timestep=3.42e-6)
-    sim.step(int(math.sqrt(2 * (0.03 - 1.5e-3) / 9.81) / 3.42e-6))
-    while sim.positions[0, 1] > 1e-3:
-        v_in = sim.velocities[0, 1]
-        sim.step(1)
-    while sim.positions[0, 1] < 1e-3:
-        sim.step(1)
-    assert -sim.velocities[0, 1] / v_in == pytest.approx(by_hand, rel=1e-9)
+
+    floor = np.array([[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]])
+    built = table1_drop(0.5, trimesh.Trimesh(floor, [[0, 2, 1], [0, 3, 2]], process=False))
+    assert built == pytest.approx(by_hand, rel=1e-9)
 
 
 def test_bowl_scene_matches_the_scene_builder(example, tmp_path):

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import openmmdem as dem
-from helpers import square_floor
+from helpers import square_floor, table1_drop
 from openmmdem.geometry import MeshError, mipro_bowl, mipro_impeller
 
 PHASES = np.arange(40) / 40.0
@@ -93,22 +93,7 @@ def test_restitution_off_a_mesh_wall(e):
 def test_paper_drop_test_table1():
     """The paper's Fig. 4 set-up (Table 1): r = 1 mm, rho = 641 kg/m^3, k = 1e4 N/m, dt = 3.42e-6 s
     (C = 0.21 of sqrt(m/k)), dropped from 0.03 m.  e from the normal velocities before and after (Eq. 10)."""
-    results = {}
-    for e in (0.1, 0.5, 0.9):
-        mat = dem.Material(density=641.0, restitution=e, friction=0.0)
-        scene = dem.Scene(stiffness=1e4, gravity=(0, -9.81, 0))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            scene.add_mesh(square_floor(0.02, n=2), material=mat)
-        scene.add_particles([[1e-4, 0.03, 2e-4]], radius=1e-3, material=mat)
-        sim = scene.simulation(timestep=3.42e-6)
-        sim.step(int(math.sqrt(2 * (0.03 - 1.2e-3) / 9.81) / 3.42e-6))
-        while sim.positions[0, 1] > 1.0e-3:
-            v_in = sim.velocities[0, 1]
-            sim.step(1)
-        while sim.positions[0, 1] < 1.0e-3:
-            sim.step(1)
-        results[e] = -sim.velocities[0, 1] / v_in
+    results = {e: table1_drop(e, square_floor(0.02, n=2), fall_to=1.2e-3) for e in (0.1, 0.5, 0.9)}
     print("Table 1 drop test (one drop each): " + ", ".join(f"e={e}: {v:.4f} ({v / e - 1:+.2%})" for e, v in results.items()))
     # At C = 0.21 the result depends on where in a step the contact starts and ends: a single drop lies
     # within the spread of the phase scan at that C (gravity changes the rebound by < 0.1 %).
