@@ -229,13 +229,19 @@ def main(argv=None):
     print(fmt_table(rows, yardstick))
     if args.omissions or args.quick:
         bed = settled_bed(sizes[0], args.cache, settle, cores, log)
-        print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps")
+        print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "
+              f"from the same settled bed (median of 3; the contacts differ because the physics does)")
         base = None
         for label, variant in OMISSIONS:
-            r = run_case(bed, "CPU", "native", cores, steps, **variant)
+            # this machine is noisy: the median of three runs
+            runs = [run_case(bed, "CPU", "native", cores, steps, **variant) for _ in range(3)]
+            r = sorted(runs, key=lambda row: row["rate"])[1]
             base = base or r["rate"]
-            print(f"  {label:<38}{r['rate']:>11.3g} particle-steps/s  x{r['rate'] / base:5.2f}  "
-                  f"history slots {r['stats']['tangential_history_slots']}")
+            st = r["stats"]
+            print(f"  {label:<38}{r['rate']:>11.3g} p-steps/s  x{r['rate'] / base:5.2f}  engine "
+                  f"{r.get('engine', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs "
+                  f"{st['wall_face_contacts'] + st['wall_edge_contacts'] + st['wall_vertex_contacts']:>5} walls  "
+                  f"history slots {st['tangential_history_slots']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)

@@ -232,6 +232,7 @@ def mipro_study(quick):
     settings = [("reference", {})]
     if not quick:
         settings += [(f"C={C}", {"timestep": dem.contact.timestep(m, K, C)}) for C in (0.1, 0.5)]
+        settings += [("half-step dashpot velocity", {"damping": "half_step"})]
         settings += [(f"mesh x{f}", {"bowl_triangles": int(428 * f), "impeller_triangles": int(868 * f)})
                      for f in (0.5, 2, 4)]
         settings += [("contact-point wall velocity", {"wall_velocity": "contact_point"})]
@@ -298,9 +299,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer settings and steps (< 1 minute)")
     parser.add_argument("--out", default=None, help="folder for CSV files and the Pareto plot")
+    parser.add_argument("--only", default=None, help="comma-separated studies to run (default: all)")
     args = parser.parse_args(argv)
     studies = [("timestep", timestep_study), ("skin", skin_study), ("stiffness", stiffness_study),
                ("wall velocity", wall_velocity_study), ("precision", precision_study), ("mipro", mipro_study)]
+    if args.only:
+        wanted = {w.strip() for w in args.only.split(",")}
+        studies = [(name, study) for name, study in studies if name in wanted]
     all_rows = []
     for name, study in studies:
         t0 = time.perf_counter()
@@ -314,7 +319,7 @@ def main(argv=None):
                 w = csv.DictWriter(f, fieldnames=list(rows[0]))
                 w.writeheader()
                 w.writerows(rows)
-    if args.out:
+    if args.out and any(r["study"] == "timestep" for r in all_rows):
         pareto_plot(all_rows, os.path.join(args.out, "pareto_timestep.png"))
         print(f"wrote {args.out}/*.csv and pareto_timestep.png")
     return 0

@@ -85,6 +85,7 @@ class MiproParameters:
     seed: int = 0
     normal_force: str = "native"
     wall_velocity: str = "reference_point"
+    damping: str = "predicted"
     trades_away: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
@@ -105,6 +106,8 @@ class MiproParameters:
             raise ValueError(f"restitution must be in (0, 1], got {self.restitution}")
         if not math.isfinite(self.rpm):
             raise ValueError(f"rpm must be finite, got {self.rpm}")
+        if self.damping not in ("predicted", "half_step"):
+            raise ValueError(f"damping must be 'predicted' or 'half_step', got {self.damping!r}")
         if self.wall_velocity not in ("reference_point", "contact_point"):
             raise ValueError(f"wall_velocity must be 'reference_point' or 'contact_point', got {self.wall_velocity!r}")
         if self.normal_force not in ("native", "custom"):

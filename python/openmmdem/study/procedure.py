@@ -85,7 +85,7 @@ def make_simulation(params, options=RunOptions()):
     """Scene and Simulation with Table 2's time step on ``options.platform``."""
     scene = build_scene(params)
     return scene.simulation(timestep=params.timestep, platform=options.platform,
-                            threads=options.threads)
+                            threads=options.threads, damping=params.damping)
 
 
 # ------------------------------------------------------------------------------ stepping
