@@ -21,7 +21,6 @@ CustomNonbondedForce.
 import argparse
 import gc
 import json
-import math
 import os
 import sys
 import tempfile
@@ -35,6 +34,7 @@ import numpy as np  # noqa: E402
 
 import openmmdem as dem  # noqa: E402
 from openmmdem.geometry import mipro_bowl, mipro_impeller  # noqa: E402
+from openmmdem.study.fill import FillRegion, fill_block  # noqa: E402
 
 RADIUS = 1e-3
 DT = 5.41e-6
@@ -57,36 +57,10 @@ def meshes(scale):
 
 
 def fill(n, scale, seed=1):
-    """n centres on a jittered fcc lattice (nearest distance 2.06 r) above the blades, 7 mm < r_xz < 33 mm."""
-    rng = np.random.default_rng(seed)
-    d = 2.06 * RADIUS
-    a = d * math.sqrt(2.0)                    # cubic cell of the fcc lattice
-    r_in, r_out = 0.007 * scale, 0.033 * scale
-    y0 = 0.018 * scale + 1.5 * RADIUS        # above the blades' top edge
-    top = 0.065 * scale - 1.2 * RADIUS
-    m = int(math.ceil(r_out / a)) + 1
-    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
-    g = np.arange(-m, m + 1) * a
-    layer = []
-    for gx in g:
-        for gz in g:
-            for b in basis:
-                layer.append([gx + b[0], b[1], gz + b[2]])
-    layer = np.array(layer)
-    points = []
-    k = 0
-    while sum(len(p) for p in points) < n:
-        y = y0 + k * a
-        if y + 0.5 * a > top + 1e-12:
-            raise ValueError(f"{n} particles do not fit above the blades of a bowl scaled by {scale:.3f}")
-        cell = layer + np.array([0.0, y, 0.0])
-        r = np.hypot(cell[:, 0], cell[:, 2])
-        cell = cell[(r > r_in) & (r < r_out)]
-        cell = cell[np.lexsort((cell[:, 2], cell[:, 0], cell[:, 1]))]
-        points.append(cell)
-        k += 1
-    x = np.concatenate(points)[:n]
-    return x + rng.uniform(-0.02, 0.02, x.shape) * RADIUS
+    """n centres as the study fills the bowl (a block above the blades), in a bowl scaled by ``scale``."""
+    region = FillRegion(bowl_radius=0.036 * scale, bowl_height=0.065 * scale, floor=0.018 * scale,
+                        hub_radius=0.005 * scale)
+    return fill_block(n, RADIUS, region, seed=seed)
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True):
@@ -117,7 +91,7 @@ OMISSIONS = [
 def settled_bed(n, cache, settle_time, threads, log):
     """Positions, velocities and spins of a bed of n particles settled with the impeller still (cached)."""
     scale = scale_for(n)
-    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_v1.npz")
+    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_v2.npz")
     if os.path.exists(path):
         data = np.load(path)
         return data["x"], data["v"], data["w"], scale
