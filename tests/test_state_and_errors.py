@@ -192,3 +192,12 @@ def test_one_particle_falls_freely():
     t = sim.time
     np.testing.assert_allclose(sim.positions[0], [0, -0.5 * 9.81 * t**2, 0], rtol=1e-9)
     np.testing.assert_allclose(sim.velocities[0], [0, -9.81 * t, 0], rtol=1e-9)
+
+
+def test_a_platform_without_dem_kernels_is_a_clear_error(monkeypatch):
+    from openmmdem import simulation
+
+    # pretend the CPU platform had no DEM kernels, as OpenCL has none
+    monkeypatch.setattr(simulation, "SUPPORTED_PLATFORMS", ("Reference",))
+    with pytest.raises(ValueError, match="kernels for the Reference platforms only, not 'CPU'"):
+        one_sphere_scene().simulation(platform="CPU")

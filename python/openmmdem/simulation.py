@@ -14,10 +14,17 @@ __all__ = ["Simulation"]
 _DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
 
 
+# Platforms with DemForce/DemIntegrator kernels (plugin/platforms/reference and cpu).
+SUPPORTED_PLATFORMS = ("Reference", "CPU")
+
+
 def _platform(name):
     names = [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]
     if name not in names:
         raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
+    if name not in SUPPORTED_PLATFORMS:
+        raise ValueError(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
+                         f"not {name!r} (GPU kernels are not written yet)")
     return openmm.Platform.getPlatformByName(name)
 
 
