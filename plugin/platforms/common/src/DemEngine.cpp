@@ -421,6 +421,7 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     }
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
+    computePairDamping();
 
     // Wall candidates: triangles within radius + skin of each particle, found through the same cells.
     wallStart.assign(numParticles + 1, 0);
@@ -608,6 +609,22 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     return pairEnergy + wallEnergy;
 }
 
+void DemEngine::computePairDamping() {
+    // One square root per list entry and rebuild instead of one per contact and step.
+    pairEta.resize(pairIndex.size());
+    const int T = numThreadsOf(pool);
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        for (int i = begin; i < end; i++)
+            for (int e = pairStart[i]; e < pairStart[i + 1]; e++) {
+                int j = pairIndex[e];
+                double effectiveMass = mass[i] * mass[j] / (mass[i] + mass[j]);
+                pairEta[e] = 2.0 * pairMaterial(material[i], material[j]).zeta * std::sqrt(effectiveMass * stiffness);
+            }
+    });
+}
+
 void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
                              const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, ThreadScratch& out) {
@@ -643,13 +660,13 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 continue;
             }
             Vec3 dx(dx0, dx1, dx2);
-            double d = std::sqrt(d2);
+            const double d = std::sqrt(d2), inverseD = 1.0 / d, rj = radius[j];
             ContactState s;
-            s.normal = dx / d;
+            s.normal = dx * inverseD;
             s.overlap = sumR - d;
-            s.armI = contactPlaneDistance(d, ri, radius[j]);
+            s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
-            s.effectiveMass = mass[i] * mass[j] / (mass[i] + mass[j]);
+            s.eta = pairEta[e];
             s.rollingInverseInertia = inverseInertia[i] + inverseInertia[j];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
@@ -665,7 +682,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 s.relativeSpin = wi - wj;
             }
             const PairMaterial& pm = pairMaterial(material[i], material[j]);
-            p.zeta = pm.zeta;
             p.friction = pm.friction;
             if (pm.rollingFriction > 0.0)
                 p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
@@ -782,7 +798,7 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             s.overlap = radius[i] - dist;
             s.armI = dist;
             s.armJ = 0.0;
-            s.effectiveMass = mass[i];
+            s.eta = 2.0 * pairMaterial(material[i], mesh.material).zeta * std::sqrt(mass[i] * mesh.stiffness);
             s.rollingInverseInertia = inverseInertia[i];
             const Vec3& n = s.normal;
             Vec3 wallVelocity;
@@ -802,7 +818,6 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             const PairMaterial& pm = pairMaterial(material[i], mesh.material);
             p.stiffness = mesh.stiffness;
             p.tangentialStiffness = tangentialStiffness * (mesh.stiffness / stiffness);
-            p.zeta = pm.zeta;
             p.friction = pm.friction;
             if (pm.rollingFriction > 0.0)
                 p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
@@ -910,6 +925,8 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readVector(in, positionsAtBuild);
     readVector(in, pairStart);
     readVector(in, pairIndex);
+    if (pairStart.size() != (size_t) numParticles + 1 && !pairStart.empty())
+        throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
     readVector(in, pairXi);
     readVector(in, pairActive);
     readVector(in, wallStart);
@@ -920,6 +937,8 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readValue(in, stats.neighborListBuilds);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
+    if (listsBuilt)
+        computePairDamping();
     wallCountTrial.assign(numParticles, 0);
     wallHistoryTrial.assign(wallHistory.size(), WallHistory());
     if (listsBuilt)

@@ -113,6 +113,7 @@ private:
     };
 
     void buildNeighborLists(const std::vector<OpenMM::Vec3>& positions);
+    void computePairDamping();
     double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
     bool displacementNeedsRebuild(double maxDisp2) const;
     void updateMeshElements(Mesh& mesh, double angle);
@@ -150,6 +151,7 @@ private:
     double skin = 0.0;
     std::vector<OpenMM::Vec3> positionsAtBuild;
     std::vector<int> pairStart, pairIndex;             // CSR, j > i
+    std::vector<double> pairEta;                       // dashpot coefficient of each list entry
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
     std::vector<OpenMM::Vec3> pairXi;
     std::vector<char> pairActive;

@@ -28,7 +28,6 @@ struct ContactParameters {
     double stiffness;            // k
     double tangentialStiffness;  // k_t
     double tangentialDampingRatio;  // eta_t / eta_n
-    double zeta;                 // damping ratio from restitution
     double friction;             // mu
     double rollingArm;           // lever of the rolling-friction torque (already scaled), 0 = none
     bool includeNormalSpring;    // false when a CustomNonbondedForce carries k*delta
@@ -39,7 +38,7 @@ struct ContactState {
     Vec3 normal;        // unit vector from j towards i
     double overlap;     // delta > 0
     double armI, armJ;  // distances from the centres to the contact point (armJ unused for walls)
-    double effectiveMass;
+    double eta;         // normal dashpot coefficient 2 zeta sqrt(m* k) (Eq. 12), m* the effective mass
     Vec3 historyVelocity;  // relative velocity of the contact point (i minus j), half-step values
     Vec3 dampingVelocity;  // the same with the velocities the dashpots are fed
     Vec3 relativeSpin;     // omega_i - omega_j (dashpot-fed values), for rolling friction
@@ -63,7 +62,7 @@ inline ContactResult evaluateContact(const ContactParameters& p, const ContactSt
                                      double historyDt, double guardDt) {
     ContactResult r;
     const Vec3& n = s.normal;
-    double eta = 2.0 * p.zeta * std::sqrt(s.effectiveMass * p.stiffness);
+    const double eta = s.eta;
     double vn = s.dampingVelocity.dot(n);
     double spring = p.stiffness * s.overlap;
     double damping = -eta * vn;
