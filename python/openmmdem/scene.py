@@ -57,7 +57,7 @@ class Scene:
         "custom": a ``CustomNonbondedForce`` with the law as one editable expression (``SPRING_ENERGY``),
         for users who want another elastic law; it costs a second neighbour search and is single
         precision on the CPU platform.  Measured (examples/benchmark.py, 18,000 particles in the Mi-Pro
-        bowl, CPU platform, 2 threads): native 4.9e6 particle-steps/s, custom 2.2e6; on Reference the
+        bowl, CPU platform, 2 threads): native 4.9e6-6.1e6 particle-steps/s, custom 2.2e6-2.3e6; on Reference the
         custom path is about 30x slower.
     neighbor_list_factor : float
         The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
