@@ -332,6 +332,31 @@ bool DemEngine::displacementNeedsRebuild(double maxDisp2) const {
     return false;
 }
 
+template <class Collect>
+void DemEngine::buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries) {
+    // Blocks of particles in parallel, joined in particle order: the lists are the same for any
+    // number of threads.  collect(i, scratch) appends particle i's entries and returns how many.
+    const int T = threadCount();
+    runOnThreads(pool, [&](int t) {
+        ThreadScratch& s = perThread[t];
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        s.entries.clear();
+        s.counts.resize(end - begin);
+        for (int i = begin; i < end; i++)
+            s.counts[i - begin] = collect(i, s);
+    });
+    start.assign(numParticles + 1, 0);
+    entries.clear();
+    for (int t = 0; t < T; t++) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        for (int i = begin; i < end; i++)
+            start[i + 1] = start[i] + perThread[t].counts[i - begin];
+        entries.insert(entries.end(), perThread[t].entries.begin(), perThread[t].entries.end());
+    }
+}
+
 void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     for (int i = 0; i < numParticles; i++)
         if (!std::isfinite(x[i].dot(x[i])))
@@ -351,47 +376,27 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     }
     std::sort(sortedCells.begin(), sortedCells.end());
     double cutoff2 = cutoff * cutoff;
-    runOnThreads(pool, [&](int t) {
-        ThreadScratch& s = perThread[t];
-        int begin, end;
-        blockOf(numParticles, t, T, begin, end);
-        s.entries.clear();
-        s.counts.resize(end - begin);
-        for (int i = begin; i < end; i++) {
-            s.found.clear();
-            const std::int64_t* c = &cells[3 * i];
-            for (int dx = -1; dx <= 1; dx++)
-                for (int dy = -1; dy <= 1; dy++) {
-                    CellKey first = keyOf(c[0] + dx, c[1] + dy, c[2] - 1), last = first + 2;
-                    auto it = std::lower_bound(sortedCells.begin(), sortedCells.end(), std::make_pair(first, -1));
-                    for (; it != sortedCells.end() && it->first <= last; ++it) {
-                        int j = it->second;
-                        if (j <= i)
-                            continue;
-                        Vec3 d = x[i] - x[j];
-                        double reach = radius[i] + radius[j] + skin;
-                        if (d.dot(d) < std::min(cutoff2, reach * reach))
-                            s.found.push_back(j);
-                    }
+    buildPerParticleLists([&](int i, ThreadScratch& s) {
+        s.found.clear();
+        const std::int64_t* c = &cells[3 * i];
+        for (int dx = -1; dx <= 1; dx++)
+            for (int dy = -1; dy <= 1; dy++) {
+                CellKey first = keyOf(c[0] + dx, c[1] + dy, c[2] - 1), last = first + 2;
+                auto it = std::lower_bound(sortedCells.begin(), sortedCells.end(), std::make_pair(first, -1));
+                for (; it != sortedCells.end() && it->first <= last; ++it) {
+                    int j = it->second;
+                    if (j <= i)
+                        continue;
+                    Vec3 d = x[i] - x[j];
+                    double reach = radius[i] + radius[j] + skin;
+                    if (d.dot(d) < std::min(cutoff2, reach * reach))
+                        s.found.push_back(j);
                 }
-            sortShort(s.found.data(), (int) s.found.size());
-            s.entries.insert(s.entries.end(), s.found.begin(), s.found.end());
-            s.counts[i - begin] = (int) s.found.size();
-        }
-    });
-    newStart.assign(numParticles + 1, 0);
-    for (int t = 0; t < T; t++) {
-        int begin, end;
-        blockOf(numParticles, t, T, begin, end);
-        for (int i = begin; i < end; i++)
-            newStart[i + 1] = newStart[i] + perThread[t].counts[i - begin];
-    }
-    newIndex.resize(newStart[numParticles]);
-    for (int t = 0; t < T; t++) {
-        int begin, end;
-        blockOf(numParticles, t, T, begin, end);
-        std::copy(perThread[t].entries.begin(), perThread[t].entries.end(), newIndex.begin() + newStart[begin]);
-    }
+            }
+        sortShort(s.found.data(), (int) s.found.size());
+        s.entries.insert(s.entries.end(), s.found.begin(), s.found.end());
+        return (int) s.found.size();
+    }, newStart, newIndex);
     // Carry the committed tangential springs over to the new list (a frictionless scene keeps none).
     if (anyFriction) {
         newXi.assign(newIndex.size(), Vec3());
@@ -461,41 +466,27 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
             }
         }
         std::sort(cellTriangles.begin(), cellTriangles.end());
-        runOnThreads(pool, [&](int t) {
-            ThreadScratch& s = perThread[t];
-            int begin, end;
-            blockOf(numParticles, t, T, begin, end);
-            s.entries.clear();
-            s.counts.resize(end - begin);
-            for (int i = begin; i < end; i++) {
-                const std::int64_t* c = &cells[3 * i];
-                CellKey key = keyOf(c[0], c[1], c[2]);
-                double reach = radius[i] + skin;
-                s.found.clear();
-                auto it = std::lower_bound(cellTriangles.begin(), cellTriangles.end(), std::make_pair(key, -1));
-                for (; it != cellTriangles.end() && it->first == key; ++it)
-                    s.found.push_back(it->second);
-                s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
-                std::sort(s.found.begin(), s.found.end());
-                int count = 0;
-                for (int id : s.found) {
-                    int m = packed[2 * id], tri = packed[2 * id + 1];
-                    if (closestDistanceSquared(meshes[m].elements[tri], x[i]) < reach * reach) {
-                        s.entries.push_back(m);
-                        s.entries.push_back(tri);
-                        count++;
-                    }
+        buildPerParticleLists([&](int i, ThreadScratch& s) {
+            const std::int64_t* c = &cells[3 * i];
+            CellKey key = keyOf(c[0], c[1], c[2]);
+            double reach = radius[i] + skin;
+            s.found.clear();
+            auto it = std::lower_bound(cellTriangles.begin(), cellTriangles.end(), std::make_pair(key, -1));
+            for (; it != cellTriangles.end() && it->first == key; ++it)
+                s.found.push_back(it->second);
+            s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
+            std::sort(s.found.begin(), s.found.end());
+            int count = 0;
+            for (int id : s.found) {
+                int m = packed[2 * id], tri = packed[2 * id + 1];
+                if (closestDistanceSquared(meshes[m].elements[tri], x[i]) < reach * reach) {
+                    s.entries.push_back(m);
+                    s.entries.push_back(tri);
+                    count++;
                 }
-                s.counts[i - begin] = count;
             }
-        });
-        for (int t = 0; t < T; t++) {
-            int begin, end;
-            blockOf(numParticles, t, T, begin, end);
-            for (int i = begin; i < end; i++)
-                wallStart[i + 1] = wallStart[i] + perThread[t].counts[i - begin];
-            wallCandidates.insert(wallCandidates.end(), perThread[t].entries.begin(), perThread[t].entries.end());
-        }
+            return count;
+        }, wallStart, wallCandidates);
     }
     positionsAtBuild = x;
     listsBuilt = true;

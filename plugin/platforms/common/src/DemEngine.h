@@ -113,6 +113,8 @@ private:
     };
 
     void buildNeighborLists(const std::vector<OpenMM::Vec3>& positions);
+    template <class Collect>
+    void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();
     double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
     bool displacementNeedsRebuild(double maxDisp2) const;
