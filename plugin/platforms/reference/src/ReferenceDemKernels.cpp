@@ -219,7 +219,8 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                 }
     });
     forcesValid = true;
-    cachedParameters = context.getParameters();
+    if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
+        cachedParameters = context.getParameters();
     data.time += dt;
     data.stepCount++;
     if (firstBad.load() < n) {
