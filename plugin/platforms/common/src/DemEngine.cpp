@@ -18,22 +18,6 @@ using namespace OpenMMDem::TriangleGeometry;
 
 namespace {
 
-// Cell keys for the sort-based cell list: no dense grid, so a particle flying far away costs nothing.
-typedef std::int64_t CellKey;
-const std::int64_t CellOffset = 1 << 20;
-
-void cellOf(const Vec3& p, double size, std::int64_t c[3]) {
-    for (int d = 0; d < 3; d++) {
-        double v = std::floor(p[d] / size);
-        v = std::max(-double(CellOffset - 2), std::min(double(CellOffset - 2), v));
-        c[d] = (std::int64_t) v;
-    }
-}
-
-CellKey keyOf(std::int64_t x, std::int64_t y, std::int64_t z) {
-    return ((x + CellOffset) << 42) | ((y + CellOffset) << 21) | (z + CellOffset);
-}
-
 template <class T> void writeVector(std::ostream& out, const std::vector<T>& v) {
     std::uint64_t n = v.size();
     out.write((const char*) &n, sizeof(n));
@@ -366,29 +350,28 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     double cutoff = neighborListFactor * 2.0 * maxRadius;
     skin = cutoff - 2.0 * maxRadius;
 
-    // Sort particles by cell, then look for neighbours in the 27 cells around each one: 9 runs of three
-    // consecutive keys (z is the low part of a key), one binary search each.
-    sortedCells.resize(numParticles);
-    cells.resize(3 * numParticles);
-    for (int i = 0; i < numParticles; i++) {
-        cellOf(x[i], cutoff, &cells[3 * i]);
-        sortedCells[i] = {keyOf(cells[3 * i], cells[3 * i + 1], cells[3 * i + 2]), i};
-    }
-    std::sort(sortedCells.begin(), sortedCells.end());
-    double cutoff2 = cutoff * cutoff;
+    // Particles in a dense cell grid; neighbours are in the 27 cells around each one, read in cell order.
+    grid.build(x, cutoff);
+    const double cutoff2 = cutoff * cutoff;
     buildPerParticleLists([&](int i, ThreadScratch& s) {
         s.found.clear();
-        const std::int64_t* c = &cells[3 * i];
-        for (int dx = -1; dx <= 1; dx++)
-            for (int dy = -1; dy <= 1; dy++) {
-                CellKey first = keyOf(c[0] + dx, c[1] + dy, c[2] - 1), last = first + 2;
-                auto it = std::lower_bound(sortedCells.begin(), sortedCells.end(), std::make_pair(first, -1));
-                for (; it != sortedCells.end() && it->first <= last; ++it) {
-                    int j = it->second;
+        int c[3];
+        grid.coordinates(x[i], c);
+        const Vec3 xi = x[i];
+        const double ri = radius[i];
+        const int* __restrict start = grid.cellStart.data();
+        const int* __restrict ids = grid.sortedParticles.data();
+        const Vec3* __restrict xs = grid.sortedPositions.data();
+        for (int ix = std::max(c[0] - 1, 0); ix <= std::min(c[0] + 1, grid.dims[0] - 1); ix++)
+            for (int iy = std::max(c[1] - 1, 0); iy <= std::min(c[1] + 1, grid.dims[1] - 1); iy++) {
+                // the cells (ix, iy, z-1 .. z+1) are consecutive
+                int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
+                for (int k = start[first]; k < start[last + 1]; k++) {
+                    int j = ids[k];
                     if (j <= i)
                         continue;
-                    Vec3 d = x[i] - x[j];
-                    double reach = radius[i] + radius[j] + skin;
+                    Vec3 d = xi - xs[k];
+                    double reach = ri + radius[j] + skin;
                     if (d.dot(d) < std::min(cutoff2, reach * reach))
                         s.found.push_back(j);
                 }
@@ -432,50 +415,67 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     wallStart.assign(numParticles + 1, 0);
     wallCandidates.clear();
     if (!meshes.empty()) {
-        std::vector<std::pair<CellKey, int>> cellTriangles;  // (cell, packed mesh/triangle)
-        std::vector<int> packed, largeTriangles;
+        // Each triangle goes into the cells that its bounding box, padded by the largest reach, overlaps
+        // and that lie near its plane; a triangle spanning very many cells is tested against every
+        // particle instead.  Cells list their triangles in (mesh, triangle) order, as the contact search
+        // expects.
+        const double pad = maxRadius + skin, slab = pad + 0.5 * std::sqrt(3.0) * grid.size;
+        std::vector<int>& packed = wallBuild.packed;
+        std::vector<int>& largeTriangles = wallBuild.large;
+        std::vector<int>& cellTriStart = wallBuild.cellStart;
+        std::vector<int>& cellTri = wallBuild.cellTriangles;
+        packed.clear();
+        largeTriangles.clear();
+        cellTriStart.assign(grid.numCells() + 1, 0);
+        auto forEachCell = [&](const Element& e, auto&& visit) {
+            Vec3 lo = e.node[0], hi = e.node[0];
+            for (int k = 1; k < 3; k++)
+                for (int d = 0; d < 3; d++) {
+                    lo[d] = std::min(lo[d], e.node[k][d]);
+                    hi[d] = std::max(hi[d], e.node[k][d]);
+                }
+            lo -= Vec3(pad, pad, pad);
+            hi += Vec3(pad, pad, pad);
+            if (!grid.overlaps(lo, hi))
+                return true;   // no particle can reach it
+            int cl[3], ch[3];
+            grid.coordinates(lo, cl);
+            grid.coordinates(hi, ch);
+            if (double(ch[0] - cl[0] + 1) * double(ch[1] - cl[1] + 1) * double(ch[2] - cl[2] + 1) > 4096.0)
+                return false;
+            for (int ix = cl[0]; ix <= ch[0]; ix++)
+                for (int iy = cl[1]; iy <= ch[1]; iy++)
+                    for (int iz = cl[2]; iz <= ch[2]; iz++)
+                        if (std::fabs((grid.cellCentre(ix, iy, iz) - e.node[0]).dot(e.normal)) <= slab)
+                            visit(grid.index(ix, iy, iz));
+            return true;
+        };
         for (size_t m = 0; m < meshes.size(); m++) {
             Mesh& mesh = meshes[m];
             updateMeshElements(mesh, meshAngle(mesh));
             mesh.angleAtBuild = meshAngle(mesh);
             for (size_t t = 0; t < mesh.elements.size(); t++) {
-                const Element& e = mesh.elements[t];
-                Vec3 lo = e.node[0], hi = e.node[0];
-                for (int k = 1; k < 3; k++)
-                    for (int d = 0; d < 3; d++) {
-                        lo[d] = std::min(lo[d], e.node[k][d]);
-                        hi[d] = std::max(hi[d], e.node[k][d]);
-                    }
-                double pad = maxRadius + skin;
-                std::int64_t cl[3], ch[3];
-                cellOf(lo - Vec3(pad, pad, pad), cutoff, cl);
-                cellOf(hi + Vec3(pad, pad, pad), cutoff, ch);
                 int id = (int) packed.size() / 2;
                 packed.push_back((int) m);
                 packed.push_back((int) t);
-                double span = double(ch[0] - cl[0] + 1) * double(ch[1] - cl[1] + 1) * double(ch[2] - cl[2] + 1);
-                if (span > 4096.0) {
-                    // A triangle much larger than a cell is tested against every particle instead.
+                if (!forEachCell(mesh.elements[t], [&](int c) { cellTriStart[c + 1]++; }))
                     largeTriangles.push_back(id);
-                    continue;
-                }
-                for (std::int64_t ix = cl[0]; ix <= ch[0]; ix++)
-                    for (std::int64_t iy = cl[1]; iy <= ch[1]; iy++)
-                        for (std::int64_t iz = cl[2]; iz <= ch[2]; iz++)
-                            cellTriangles.push_back({keyOf(ix, iy, iz), id});
             }
         }
-        std::sort(cellTriangles.begin(), cellTriangles.end());
+        for (int c = 0; c < grid.numCells(); c++)
+            cellTriStart[c + 1] += cellTriStart[c];
+        cellTri.resize(cellTriStart[grid.numCells()]);
+        wallBuild.fill.assign(cellTriStart.begin(), cellTriStart.end() - 1);
+        for (int id = 0; id < (int) packed.size() / 2; id++)
+            forEachCell(meshes[packed[2 * id]].elements[packed[2 * id + 1]], [&](int c) { cellTri[wallBuild.fill[c]++] = id; });
         buildPerParticleLists([&](int i, ThreadScratch& s) {
-            const std::int64_t* c = &cells[3 * i];
-            CellKey key = keyOf(c[0], c[1], c[2]);
-            double reach = radius[i] + skin;
-            s.found.clear();
-            auto it = std::lower_bound(cellTriangles.begin(), cellTriangles.end(), std::make_pair(key, -1));
-            for (; it != cellTriangles.end() && it->first == key; ++it)
-                s.found.push_back(it->second);
-            s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
-            std::sort(s.found.begin(), s.found.end());
+            const int c = grid.particleCell[i];
+            const double reach = radius[i] + skin;
+            s.found.assign(cellTri.begin() + cellTriStart[c], cellTri.begin() + cellTriStart[c + 1]);
+            if (!largeTriangles.empty()) {
+                s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
+                std::inplace_merge(s.found.begin(), s.found.end() - largeTriangles.size(), s.found.end());
+            }
             int count = 0;
             for (int id : s.found) {
                 int m = packed[2 * id], tri = packed[2 * id + 1];
@@ -624,40 +624,57 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     p.tangentialStiffness = tangentialStiffness;
     p.tangentialDampingRatio = tangentialDampingRatio;
     p.includeNormalSpring = includeNormalSpring;
-    const Vec3* x = xv.data();
-    const int* index = pairIndex.data();
+    // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
+    // reload every member pointer after each store.
+    const Vec3* __restrict x = xv.data();
+    const double* __restrict rad = radius.data();
+    const int* __restrict start = pairStart.data();
+    const int* __restrict index = pairIndex.data();
+    const double* __restrict eta = pairEta.data();
     const bool history = anyFriction;
     // The integrator's in-step evaluation (historyDt > 0) is committed right after it, so it updates the
     // springs in place; any other evaluation (getState, historyDt = 0) reads them and writes nothing.
+    // A spring is valid only while its entry is active, so ending a contact just clears the flag.
     const bool advance = history && historyDt > 0.0;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
+    std::vector<int>& touchingScratch = out.found;
     double energy = 0.0, maxOverlap = out.maxOverlap;
     int contacts = 0;
     for (int i = begin; i < end; i++) {
-        const Vec3 xi0 = x[i];
-        const double ri = radius[i];
-        for (int e = pairStart[i]; e < pairStart[i + 1]; e++) {
-            int j = index[e];
-            // Cheap prefilter on the distance: most list entries are not in contact.
-            double dx0 = xi0[0] - x[j][0], dx1 = xi0[1] - x[j][1], dx2 = xi0[2] - x[j][2];
-            double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
-            double sumR = ri + radius[j];
-            if (d2 >= sumR * sumR) {
-                if (advance && active[e]) {
-                    active[e] = 0;
-                    xiStore[e] = Vec3();
-                }
-                continue;
-            }
-            Vec3 dx(dx0, dx1, dx2);
-            const double d = std::sqrt(d2), inverseD = 1.0 / d, rj = radius[j];
+        const int first = start[i], last = start[i + 1];
+        if (first == last)
+            continue;
+        if ((int) touchingScratch.size() < last - first)
+            touchingScratch.resize(2 * (last - first));
+        int* __restrict touching = touchingScratch.data();
+        // Pass 1, without branches: most list entries are not in contact (the skin), and a branch on
+        // each would be mispredicted a good part of the time.  Keep the entries that touch.
+        const double xi0 = x[i][0], xi1 = x[i][1], xi2 = x[i][2], ri = rad[i];
+        int count = 0;
+        for (int e = first; e < last; e++) {
+            const int j = index[e];
+            const double dx0 = xi0 - x[j][0], dx1 = xi1 - x[j][1], dx2 = xi2 - x[j][2];
+            const double sumR = ri + rad[j];
+            const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
+            touching[count] = e;
+            count += inContact;
+            if (advance)
+                active[e] &= (char) inContact;
+        }
+        // Pass 2: the contacts.
+        for (int k = 0; k < count; k++) {
+            const int e = touching[k], j = index[e];
+            const double rj = rad[j];
+            Vec3 dx = x[i] - x[j];
+            const double d2 = dx.dot(dx), sumR = ri + rj;
+            const double d = std::sqrt(d2), inverseD = 1.0 / d;
             ContactState s;
             s.normal = dx * inverseD;
             s.overlap = sumR - d;
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
-            s.eta = pairEta[e];
+            s.eta = eta[e];
             s.rollingInverseInertia = inverseInertia[i] + inverseInertia[j];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
@@ -676,8 +693,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             p.friction = pm.friction;
             if (pm.rollingFriction > 0.0)
                 p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
-                                                         ? contactCircleRadius(d, ri, radius[j])
-                                                         : ri * radius[j] / sumR);
+                                                         ? contactCircleRadius(d, ri, rj)
+                                                         : ri * rj / sumR);
             else
                 p.rollingArm = 0.0;
             Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
@@ -691,9 +708,9 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             torque[i] += r.torqueOnI;
             torque[j] += r.torqueOnJ;
             energy += r.energy;
-            contacts++;
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
+        contacts += count;
     }
     out.energy += energy;
     out.pairContacts += contacts;

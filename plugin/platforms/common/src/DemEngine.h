@@ -1,6 +1,7 @@
 #ifndef OPENMMDEM_DEMENGINE_H_
 #define OPENMMDEM_DEMENGINE_H_
 
+#include "CellGrid.h"
 #include "openmmdem/DemForce.h"
 #include "openmmdem/internal/ContactLaws.h"
 #include "openmmdem/internal/TriangleGeometry.h"
@@ -163,8 +164,11 @@ private:
     std::vector<int> pairSplit, wallSplit;             // per-thread blocks of particles, set at each build
     std::vector<long long> wallWeight;                 // prefix of the per-particle work of the wall phase
     // list-build scratch, kept to avoid reallocating
-    std::vector<std::pair<std::int64_t, int>> sortedCells;
-    std::vector<std::int64_t> cells;
+    CellGrid grid;
+    struct WallBuild {
+        std::vector<int> packed, large;            // (mesh, triangle) of each id; ids tested everywhere
+        std::vector<int> cellStart, cellTriangles, fill;  // CSR of the ids in each grid cell
+    } wallBuild;
     std::vector<int> newStart, newIndex;
     std::vector<OpenMM::Vec3> newXi;
     std::vector<char> newActive;

@@ -15,4 +15,7 @@ double CpuCalcDemForceKernel::execute(ContextImpl& context, bool includeForces, 
 void CpuIntegrateDemStepKernel::initialize(ContextImpl& context, const DemIntegrator& integrator) {
     ReferenceIntegrateDemStepKernel::initialize(context, integrator);
     threads = &CpuPlatform::getPlatformData(context).threads;
+    // The integrator may evaluate the engine itself (a System with no other force): give it the threads now.
+    if (getEngine() != nullptr)
+        getEngine()->setThreadPool(threads);
 }

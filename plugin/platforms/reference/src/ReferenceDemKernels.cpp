@@ -75,6 +75,7 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     predictedSpins.assign(n, Vec3());
     forcesValid = false;
     engine = nullptr;
+    onlyForceGroup = -1;
     int found = 0;
     for (ForceImpl* impl : context.getForceImpls()) {
         DemForceImpl* dem = dynamic_cast<DemForceImpl*>(impl);
@@ -85,6 +86,8 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
         if (kernel == nullptr)
             throw OpenMMException("DemIntegrator: the DemForce kernel of this platform is not the Reference one");
         engine = &kernel->getEngine();
+        if (system.getNumForces() == 1)
+            onlyForceGroup = dem->getOwner().getForceGroup();
     }
     if (found > 1)
         throw OpenMMException("DemIntegrator supports one DemForce per System, found " + std::to_string(found));
@@ -104,8 +107,19 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
 }
 
 void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator) {
-    context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
-    cachedForces = *platformData(context).forces;
+    if (engine != nullptr && onlyForceGroup >= 0 && (integrator.getIntegrationForceGroups() & (1 << onlyForceGroup)) != 0) {
+        // The DemForce is the System's only force: evaluate it here, into the integrator's own array,
+        // without the platform's per-evaluation work for forces that are not there (on the CPU platform
+        // a float copy of the positions and the clearing and summing of per-thread force buffers).
+        // The forces are the same to the bit: those buffers would only add zeros.
+        ReferencePlatform::PlatformData& data = platformData(context);
+        std::fill(cachedForces.begin(), cachedForces.end(), Vec3());
+        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters());
+    }
+    else {
+        context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
+        cachedForces = *platformData(context).forces;
+    }
     if (engine != nullptr)
         cachedTorques = engine->getTorques();
 }

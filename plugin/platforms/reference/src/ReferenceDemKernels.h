@@ -37,9 +37,12 @@ public:
 protected:
     /** The threads of the per-particle loops: none (serial) on Reference, the CPU platform's pool on CPU. */
     OpenMM::ThreadPool* threads = nullptr;
+    /** The engine of the System's DemForce, or null when it has none. */
+    DemEngine* getEngine() const { return engine; }
 private:
     void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
     DemEngine* engine = nullptr;
+    int onlyForceGroup = -1;   // the DemForce's group when it is the System's only force, else -1
     std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;
     std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
     // The forces of the end of the last step serve the next one unless the state was changed from
