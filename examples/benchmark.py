@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 
 import openmmdem as dem  # noqa: E402
 from openmmdem.geometry import mipro_bowl, mipro_impeller  # noqa: E402
+from openmmdem.motion import rotate_about_axis  # noqa: E402
 from openmmdem.study.fill import FillRegion, fill_block  # noqa: E402
 
 RADIUS = 1e-3
@@ -63,7 +64,8 @@ def fill(n, scale, seed=1):
     return fill_block(n, RADIUS, region, seed=seed)
 
 
-def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True):
+def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
+               impeller_angle=0.0):
     scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                            name="granule")
@@ -72,6 +74,10 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
     scene.add_particles(x, radius=RADIUS, material=granule, velocities=v, angular_velocities=w)
     if walls:
         bowl, impeller = meshes(scale)
+        if not moving and impeller_angle != 0.0:
+            # a static impeller where the stirring left the moving one
+            impeller = impeller.copy()
+            impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle)
         scene.add_mesh(bowl, steel, name="bowl")
         scene.add_mesh(impeller, steel, motion=dem.Rotation(rpm=rpm) if moving else None, name="impeller")
     return scene
@@ -106,25 +112,58 @@ def settled_bed(n, cache, settle_time, threads, log):
     v = sim.velocities
     log(f"settled {n} particles for {settle_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
         f"max speed {np.linalg.norm(v, axis=1).max():.3f} m/s, top {sim.positions[:, 1].max() * 1e3:.1f} mm")
-    os.makedirs(cache, exist_ok=True)
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, x=sim.positions, v=v, w=sim.angular_velocities)
-    os.replace(tmp, path)
+    _save(path, x=sim.positions, v=v, w=sim.angular_velocities)
     return sim.positions, v, sim.angular_velocities, scale
+
+
+def stirred_bed(n, cache, settle_time, stir_time, threads, log):
+    """The settled bed after ``stir_time`` s at 250 RPM (cached): positions, velocities, spins, impeller angle.
+
+    Started from rest, the impeller shakes the whole bed loose within a few milliseconds (the pair contacts
+    of 18,000 particles fall from 40,000 to about 3,000 in 1,000 steps), so the first steps cost far more
+    than the rest; timing a stirred bed keeps every case, the Reference yardstick included, on the same
+    kind of state.
+    """
+    x, v, w, scale = settled_bed(n, cache, settle_time, threads, log)
+    if stir_time <= 0.0:
+        return x, v, w, 0.0, scale
+    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_stir{stir_time:g}_v3.npz")
+    if os.path.exists(path):
+        data = np.load(path)
+        return data["x"], data["v"], data["w"], float(data["angle"]), scale
+    sim = make_scene(x, v, w, scale, RPM, "native").simulation(timestep=DT, platform="CPU", threads=threads)
+    steps = int(round(stir_time / DT))
+    start = time.perf_counter()
+    sim.step(steps)
+    v = sim.velocities
+    log(f"stirred {n} particles at {RPM:g} RPM for {stir_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
+        f"mean speed {np.linalg.norm(v, axis=1).mean():.3f} m/s, {sim.contact_statistics['pair_contacts']} pair contacts")
+    angle = sim.mesh_angle(1)
+    _save(path, x=sim.positions, v=v, w=sim.angular_velocities, angle=angle)
+    return sim.positions, v, sim.angular_velocities, angle, scale
+
+
+def _save(path, **arrays):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
 
 
 def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table."""
-    x, v, w, scale = bed
+    x, v, w, angle, scale = bed
     n = len(x)
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
     profile.close()
     os.environ["OPENMMDEM_PROFILE"] = profile.name
     try:
-        scene = make_scene(x, v, w, scale, RPM, path, **variant)
+        scene = make_scene(x, v, w, scale, RPM, path, impeller_angle=angle, **variant)
         sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
+    if variant.get("moving", True) and variant.get("walls", True):
+        sim.integrator.setMeshAngle(1, angle)   # the impeller where the stirring left it
     sim.step(warmup)
     start = time.perf_counter()
     sim.step(steps)
@@ -171,6 +210,8 @@ def main(argv=None):
     ap.add_argument("--threads", default=None, help="comma-separated thread counts (default 1 and all cores)")
     ap.add_argument("--paths", default="native,custom", help="native and/or custom")
     ap.add_argument("--settle-time", type=float, default=0.2, help="settling time in s (default 0.2)")
+    ap.add_argument("--stir-time", type=float, default=0.02,
+                    help="time in s at 250 RPM before the timed steps (default 0.02; 0 times the bed at rest)")
     ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
@@ -179,10 +220,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.quick:
-        sizes, steps, ref_steps, settle = [1000], 40, 20, 0.01
+        sizes, steps, ref_steps, settle, stir = [1000], 40, 20, 0.01, 0.001
     else:
         sizes = [int(s) for s in args.sizes.split(",")]
-        steps, ref_steps, settle = args.steps, args.reference_steps, args.settle_time
+        steps, ref_steps, settle, stir = args.steps, args.reference_steps, args.settle_time, args.stir_time
     threads = sorted({1, cores}) if args.threads is None else [int(t) for t in args.threads.split(",")]
     paths = [p.strip() for p in args.paths.split(",")]
 
@@ -191,7 +232,7 @@ def main(argv=None):
 
     rows, yardstick = [], {}
     for n in sizes:
-        bed = settled_bed(n, args.cache, settle, cores, log)
+        bed = stirred_bed(n, args.cache, settle, stir, cores, log)
         ref = run_case(bed, "Reference", "native", 1, ref_steps)
         yardstick[n] = ref["rate"]
         rows.append(ref)
@@ -199,10 +240,10 @@ def main(argv=None):
             for t in threads:
                 rows.append(run_case(bed, "CPU", path, t, steps))
                 log(f"N={n} {path} threads={t}: {rows[-1]['rate']:.3g} particle-steps/s")
-    print(f"openmm-dem benchmark: settled Mi-Pro bed, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
+    print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir:g} s, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
     print(fmt_table(rows, yardstick))
     if args.omissions or args.quick:
-        bed = settled_bed(sizes[0], args.cache, settle, cores, log)
+        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "
               f"from the same settled bed (median of 3; the contacts differ because the physics does)")
         base = None

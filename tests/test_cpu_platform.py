@@ -110,6 +110,19 @@ def test_one_and_two_threads_agree_to_round_off(frozen):
     assert rel(one.angular_velocities, two.angular_velocities) < 1e-8
 
 
+def test_more_threads_than_cores_agree_and_repeat_exactly(frozen):
+    """Three threads on this 2-core machine (the workers spin, then sleep): the same trajectory as one thread
+    to round-off, and bit for bit the same on a second run (the blocks are dealt to threads in a fixed way)."""
+    scene = build(*frozen)
+    one = simulation(scene, "CPU", threads=1)
+    three = [simulation(scene, "CPU", threads=3) for _ in range(2)]
+    for sim in [one] + three:
+        sim.step(200)
+    assert np.max(np.abs(one.positions - three[0].positions)) < 1e-12
+    assert np.array_equal(three[0].positions, three[1].positions)
+    assert np.array_equal(three[0].angular_velocities, three[1].angular_velocities)
+
+
 def test_trajectory_of_200_frictional_particles_follows_reference(frozen):
     """1,000 steps with a turning impeller: CPU (2 threads) stays within 1e-9 m (1e-6 radii) of Reference."""
     scene = build(*frozen)

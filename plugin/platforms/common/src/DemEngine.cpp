@@ -76,8 +76,13 @@ int DemEngine::threadCount() const {
     return numThreadsOf(pool);
 }
 
-void DemEngine::setThreadPool(ThreadPool* threads) {
-    pool = threads;
+void DemEngine::setThreadCount(int threads) {
+    if (threads < 1)
+        threads = 1;
+    if (threads != threadCount() || perThread.size() != (size_t) threads) {
+        ownedThreads.reset(threads > 1 ? new DemThreads(threads) : nullptr);
+        pool = ownedThreads.get();
+    }
     int T = threadCount();
     perThread.resize(T);
     for (int t = 0; t < T; t++) {
@@ -95,8 +100,12 @@ void DemEngine::setPartitions() {
     wallWeight.resize(numParticles + 1);
     for (int i = 0; i <= numParticles; i++)
         wallWeight[i] = (long long) i + 8LL * wallStart[i];
-    splitByWeight(pairStart, numParticles, T, pairSplit);
-    splitByWeight(wallWeight, numParticles, T, wallSplit);
+    // Many more blocks than threads, dealt out in turn: the work per particle varies through the bed (the
+    // particles at the bottom touch more neighbours and walls than the loose ones above), and particle
+    // numbers follow the fill, layer by layer, so one contiguous block per thread would be unbalanced.
+    const int blocks = T == 1 ? 1 : BlocksPerThread * T;
+    splitByWeight(pairStart, numParticles, blocks, pairSplit);
+    splitByWeight(wallWeight, numParticles, blocks, wallSplit);
 }
 
 void DemEngine::resetScratch(ThreadScratch& s) const {
@@ -200,7 +209,7 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         profile.enabled = true;
         profile.path = path;
     }
-    setThreadPool(pool);
+    setThreadCount(threadCount());
 }
 
 // ---------------------------------------------------------------- meshes
@@ -409,6 +418,7 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     }
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
+    setMaxEntriesPerParticle();
     computePairDamping();
 
     // Wall candidates: triangles within radius + skin of each particle, found through the same cells.
@@ -539,24 +549,27 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         if (timing && t == 0)
             t2 = now();
         resetScratch(s);
-        computePairs(pairSplit[t], pairSplit[t + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
-                     t == 0 ? torques.data() : s.torque.data(), s);
+        for (int b = t; b + 1 < (int) pairSplit.size(); b += T)
+            computePairs(pairSplit[b], pairSplit[b + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
+                         t == 0 ? torques.data() : s.torque.data(), s);
         barrier.wait();
         if (timing && t == 0)
             t3 = now();
-        int begin = wallSplit[t], end = wallSplit[t + 1];
-        for (int u = 1; u < T; u++) {
-            Vec3* f = perThread[u].force.data();
-            Vec3* q = perThread[u].torque.data();
-            for (int i = begin; i < end; i++) {
-                forces[i] += f[i];
-                torques[i] += q[i];
-                f[i] = Vec3();
-                q[i] = Vec3();
+        for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
+            const int begin = wallSplit[b], end = wallSplit[b + 1];
+            for (int u = 1; u < T; u++) {
+                Vec3* f = perThread[u].force.data();
+                Vec3* q = perThread[u].torque.data();
+                for (int i = begin; i < end; i++) {
+                    forces[i] += f[i];
+                    torques[i] += q[i];
+                    f[i] = Vec3();
+                    q[i] = Vec3();
+                }
             }
+            if (!meshes.empty())
+                computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, s);
         }
-        if (!meshes.empty())
-            computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, s);
     };
     runOnThreads(pool, task);
     if (stale) {
@@ -600,6 +613,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     return pairEnergy + wallEnergy;
 }
 
+void DemEngine::setMaxEntriesPerParticle() {
+    maxEntriesPerParticle = 0;
+    for (int i = 0; i + 1 < (int) pairStart.size(); i++)
+        maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[i + 1] - pairStart[i]);
+}
+
 void DemEngine::computePairDamping() {
     // One square root per list entry and rebuild instead of one per contact and step.
     pairEta.resize(pairIndex.size());
@@ -638,21 +657,19 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     const bool advance = history && historyDt > 0.0;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
-    std::vector<int>& touchingScratch = out.found;
-    double energy = 0.0, maxOverlap = out.maxOverlap;
-    int contacts = 0;
-    for (int i = begin; i < end; i++) {
-        const int first = start[i], last = start[i + 1];
-        if (first == last)
-            continue;
-        if ((int) touchingScratch.size() < last - first)
-            touchingScratch.resize(2 * (last - first));
-        int* __restrict touching = touchingScratch.data();
-        // Pass 1, without branches: most list entries are not in contact (the skin), and a branch on
-        // each would be mispredicted a good part of the time.  Keep the entries that touch.
+    // Pass 1 finds the touching entries of a particle without branches: most list entries are not in
+    // contact (the skin), and a branch on each would be mispredicted a good part of the time.  It runs one
+    // particle ahead of pass 2, so the springs of the next particle's contacts (scattered over an array
+    // with one slot per list entry) are on their way from memory while this one's are evaluated.
+    const int maxEntries = maxEntriesPerParticle;
+    if ((int) out.found.size() < 2 * maxEntries)
+        out.found.resize(2 * maxEntries);
+    int* __restrict current = out.found.data();
+    int* __restrict next = current + maxEntries;
+    auto findTouching = [&](int i, int* __restrict touching) {
         const double xi0 = x[i][0], xi1 = x[i][1], xi2 = x[i][2], ri = rad[i];
         int count = 0;
-        for (int e = first; e < last; e++) {
+        for (int e = start[i]; e < start[i + 1]; e++) {
             const int j = index[e];
             const double dx0 = xi0 - x[j][0], dx1 = xi1 - x[j][1], dx2 = xi2 - x[j][2];
             const double sumR = ri + rad[j];
@@ -662,9 +679,19 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             if (advance)
                 active[e] &= (char) inContact;
         }
-        // Pass 2: the contacts.
+        if (history)
+            for (int k = 0; k < count; k++)
+                __builtin_prefetch(&xiStore[touching[k]]);
+        return count;
+    };
+    double energy = 0.0, maxOverlap = out.maxOverlap;
+    int contacts = 0;
+    int count = begin < end ? findTouching(begin, current) : 0;
+    for (int i = begin; i < end; i++) {
+        const int nextCount = i + 1 < end ? findTouching(i + 1, next) : 0;
+        const double ri = rad[i];
         for (int k = 0; k < count; k++) {
-            const int e = touching[k], j = index[e];
+            const int e = current[k], j = index[e];
             const double rj = rad[j];
             Vec3 dx = x[i] - x[j];
             const double d2 = dx.dot(dx), sumR = ri + rj;
@@ -711,6 +738,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
         contacts += count;
+        std::swap(current, next);
+        count = nextCount;
     }
     out.energy += energy;
     out.pairContacts += contacts;
@@ -945,8 +974,10 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readValue(in, stats.neighborListBuilds);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
-    if (listsBuilt)
+    if (listsBuilt) {
+        setMaxEntriesPerParticle();
         computePairDamping();
+    }
     wallCountTrial.assign(numParticles, 0);
     wallHistoryTrial.assign(wallHistory.size(), WallHistory());
     if (listsBuilt)

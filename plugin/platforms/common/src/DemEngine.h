@@ -6,10 +6,11 @@
 #include "openmmdem/internal/ContactLaws.h"
 #include "openmmdem/internal/TriangleGeometry.h"
 #include "openmm/System.h"
-#include "openmm/internal/ThreadPool.h"
+#include "DemThreads.h"
 #include <cstdint>
 #include <iosfwd>
 #include <map>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -21,8 +22,8 @@ namespace OpenMMDem {
  * history, triangle walls and mesh motion.  The force kernel evaluates it; the integrator kernel
  * feeds it the spins and dashpot velocities, advances the meshes and commits the history.
  *
- * Without a thread pool (the Reference platform, the oracle) everything runs on the calling thread in
- * a fixed order.  With one (the CPU platform's, setThreadPool) the neighbour-list build, the pair loop
+ * On one thread (the Reference platform, the oracle) everything runs on the calling thread in
+ * a fixed order.  With threads (the CPU platform's Threads, setThreadCount) the neighbour-list build, the pair loop
  * and the wall loop run in parallel over contiguous blocks of particles: pair forces of block t > 0
  * go to per-thread buffers that are added in thread order, every particle's wall contacts and history
  * are written by one thread only, and statistics are reduced in thread order.  Results then differ
@@ -39,9 +40,11 @@ public:
     DemEngine& operator=(const DemEngine&) = delete;
     ~DemEngine();
     void initialize(const OpenMM::System& system, const DemForce& force);
-    /** Use these threads (null: run serially); results do not depend on their number beyond round-off. */
-    void setThreadPool(OpenMM::ThreadPool* pool);
-    OpenMM::ThreadPool* getThreadPool() const { return pool; }
+    /** Run on this many threads (1: serially, on the calling thread); results do not depend on the number beyond round-off. */
+    void setThreadCount(int threads);
+    int threadCount() const;
+    /** The engine's threads, for the integrator's loops; null when it runs serially. */
+    DemThreads* getThreads() const { return pool; }
     /** Add contact forces to `forces`, torques to getTorques(); return the energy. */
     double compute(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& velocities,
                    std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters);
@@ -73,6 +76,7 @@ public:
 
 private:
     static constexpr int MaxWallContacts = 8;
+    static constexpr int BlocksPerThread = 16;
     struct PairMaterial { double zeta, friction, rollingFriction; };
     struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
     struct Mesh {
@@ -117,6 +121,7 @@ private:
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();
+    void setMaxEntriesPerParticle();
     double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
     bool displacementNeedsRebuild(double maxDisp2) const;
     void updateMeshElements(Mesh& mesh, double angle);
@@ -132,10 +137,10 @@ private:
     void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
     const PairMaterial& pairMaterial(int a, int b) const { return pairMaterials[a * numMaterials + b]; }
     void resetScratch(ThreadScratch& s) const;
-    int threadCount() const;
     void setPartitions();
 
-    OpenMM::ThreadPool* pool = nullptr;
+    std::unique_ptr<DemThreads> ownedThreads;
+    DemThreads* pool = nullptr;
     std::vector<ThreadScratch> perThread;
 
     // particles
@@ -155,13 +160,14 @@ private:
     std::vector<OpenMM::Vec3> positionsAtBuild;
     std::vector<int> pairStart, pairIndex;             // CSR, j > i
     std::vector<double> pairEta;                       // dashpot coefficient of each list entry
+    int maxEntriesPerParticle = 0;
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
     std::vector<OpenMM::Vec3> pairXi;
     std::vector<char> pairActive;
     std::vector<int> wallStart, wallCandidates;        // CSR of (mesh, triangle) pairs
     std::vector<int> wallCount, wallCountTrial;
     std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per particle
-    std::vector<int> pairSplit, wallSplit;             // per-thread blocks of particles, set at each build
+    std::vector<int> pairSplit, wallSplit;             // blocks of particles, dealt to the threads in turn; set at each build
     std::vector<long long> wallWeight;                 // prefix of the per-particle work of the wall phase
     // list-build scratch, kept to avoid reallocating
     CellGrid grid;

@@ -2,46 +2,32 @@
 #define OPENMMDEM_DEMPARALLEL_H_
 
 /*
- * The little the engine and the integrator need from OpenMM's ThreadPool: run a callable once on every
- * worker thread and wait, without a std::function (whose captures could allocate on every step), and
- * split a range into contiguous blocks.  A null pool (the Reference platform) runs the callable once,
- * here, as thread 0 of 1.
+ * What the engine and the integrator need for their parallel loops: run a callable once on every thread
+ * of a DemThreads (none: once, here, as thread 0 of 1), a barrier between the phases of one such call,
+ * and contiguous blocks of a range.
  */
 
-#include "openmm/internal/ThreadPool.h"
+#include "DemThreads.h"
 #include <algorithm>
 #include <atomic>
 #include <thread>
-#include <type_traits>
 #include <vector>
 
 namespace OpenMMDem {
 
-template <class F> class CallableTask : public OpenMM::ThreadPool::Task {
-public:
-    explicit CallableTask(F& f) : f(f) {}
-    void execute(OpenMM::ThreadPool&, int threadIndex) override { f(threadIndex); }
-private:
-    F& f;
-};
-
-inline int numThreadsOf(const OpenMM::ThreadPool* pool) { return pool == nullptr ? 1 : pool->getNumThreads(); }
+inline int numThreadsOf(const DemThreads* pool) { return pool == nullptr ? 1 : pool->getNumThreads(); }
 
 /** Call f(thread) for thread = 0 .. numThreadsOf(pool)-1, in parallel, and return when all are done. */
-template <class F> void runOnThreads(OpenMM::ThreadPool* pool, F&& f) {
-    if (numThreadsOf(pool) == 1) {
+template <class F> void runOnThreads(DemThreads* pool, F&& f) {
+    if (pool == nullptr)
         f(0);
-        return;
-    }
-    CallableTask<std::remove_reference_t<F>> task(f);
-    pool->execute(task);
-    pool->waitForThreads();
+    else
+        pool->run(f);
 }
 
 /**
  * A barrier for the T threads of one runOnThreads call: lets one task hold several phases without
- * handing control back to the pool (whose wake-up through a condition variable costs tens of
- * microseconds).  It spins briefly, then yields, so an oversubscribed machine still makes progress.
+ * handing control back to the pool.  It spins briefly, then yields, so an oversubscribed machine still makes progress.
  */
 class SpinBarrier {
 public:

@@ -5,17 +5,24 @@
 using namespace OpenMMDem;
 using namespace OpenMM;
 
+namespace {
+/** The CPU platform's Threads property, as its thread pool holds it. */
+int cpuThreads(ContextImpl& context) {
+    return CpuPlatform::getPlatformData(context).threads.getNumThreads();
+}
+}
+
 double CpuCalcDemForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
-    ThreadPool* threads = &CpuPlatform::getPlatformData(context).threads;
-    if (getEngine().getThreadPool() != threads)
-        getEngine().setThreadPool(threads);
+    int threads = cpuThreads(context);
+    if (getEngine().threadCount() != threads)
+        getEngine().setThreadCount(threads);
     return ReferenceCalcDemForceKernel::execute(context, includeForces, includeEnergy);
 }
 
 void CpuIntegrateDemStepKernel::initialize(ContextImpl& context, const DemIntegrator& integrator) {
     ReferenceIntegrateDemStepKernel::initialize(context, integrator);
-    threads = &CpuPlatform::getPlatformData(context).threads;
-    // The integrator may evaluate the engine itself (a System with no other force): give it the threads now.
+    // The integrator's loops run on the engine's threads, which may be evaluated by the integrator alone
+    // (a System with no other force): give the engine its threads now.
     if (getEngine() != nullptr)
-        getEngine()->setThreadPool(threads);
+        getEngine()->setThreadCount(cpuThreads(context));
 }

@@ -139,6 +139,9 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     }
     // A NaN spreads to every particle it touches within a step: name the first one before it does.  A
     // state set from outside is checked here; the state a step leaves is checked at its end (below).
+    // The per-particle loops run on the engine's threads: none (serial) on Reference, the CPU platform's
+    // Threads on CPU.
+    DemThreads* threads = engine != nullptr ? engine->getThreads() : nullptr;
     const int T = numThreadsOf(threads);
     std::atomic<int> firstBad(n), firstFast(n);
     auto findNonFinite = [&](int begin, int end) {

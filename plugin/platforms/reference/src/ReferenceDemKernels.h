@@ -3,7 +3,6 @@
 
 #include "openmmdem/DemKernels.h"
 #include "DemEngine.h"
-#include "openmm/internal/ThreadPool.h"
 
 namespace OpenMMDem {
 
@@ -35,8 +34,6 @@ public:
     void createCheckpoint(OpenMM::ContextImpl& context, std::ostream& stream) const;
     void loadCheckpoint(OpenMM::ContextImpl& context, std::istream& stream);
 protected:
-    /** The threads of the per-particle loops: none (serial) on Reference, the CPU platform's pool on CPU. */
-    OpenMM::ThreadPool* threads = nullptr;
     /** The engine of the System's DemForce, or null when it has none. */
     DemEngine* getEngine() const { return engine; }
 private:
