@@ -143,6 +143,13 @@ def stirred_bed(n, cache, settle_time, stir_time, threads, log):
     return sim.positions, v, sim.angular_velocities, angle, scale
 
 
+def shuffled(bed, seed=7):
+    """The same bed with its particles numbered at random: the memory order a long, well-mixed run ends in."""
+    x, v, w, angle, scale = bed
+    order = np.random.default_rng(seed).permutation(len(x))
+    return x[order], v[order], w[order], angle, scale
+
+
 def _save(path, **arrays):
     os.makedirs(os.path.dirname(path), exist_ok=True)
     tmp = path + ".tmp.npz"
@@ -213,6 +220,8 @@ def main(argv=None):
     ap.add_argument("--stir-time", type=float, default=0.02,
                     help="time in s at 250 RPM before the timed steps (default 0.02; 0 times the bed at rest)")
     ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
+    ap.add_argument("--shuffle", action="store_true",
+                    help="number the particles at random (as after a long, well-mixed run) instead of in fill order")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--omissions", action="store_true",
@@ -233,6 +242,8 @@ def main(argv=None):
     rows, yardstick = [], {}
     for n in sizes:
         bed = stirred_bed(n, args.cache, settle, stir, cores, log)
+        if args.shuffle:
+            bed = shuffled(bed)
         ref = run_case(bed, "Reference", "native", 1, ref_steps)
         yardstick[n] = ref["rate"]
         rows.append(ref)

@@ -38,7 +38,7 @@ template <class T> void readVector(std::istream& in, std::vector<T>& v) {
 template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
-const std::uint32_t CheckpointMagic = 0x44454d31;  // "DEM1"
+const std::uint32_t CheckpointMagic = 0x44454d32;  // "DEM2"
 
 // Elements whose normals differ by less than about 0.1 degree count as parallel.
 const double ParallelCosine = 1.0 - 1.5e-7;
@@ -327,8 +327,8 @@ bool DemEngine::displacementNeedsRebuild(double maxDisp2) const {
 
 template <class Collect>
 void DemEngine::buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries) {
-    // Blocks of particles in parallel, joined in particle order: the lists are the same for any
-    // number of threads.  collect(i, scratch) appends particle i's entries and returns how many.
+    // Blocks of items (particles, or rows of the pair list) in parallel, joined in order: the lists are
+    // the same for any number of threads.  collect(k, scratch) appends item k's entries and returns how many.
     const int T = threadCount();
     runOnThreads(pool, [&](int t) {
         ThreadScratch& s = perThread[t];
@@ -362,7 +362,17 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     // Particles in a dense cell grid; neighbours are in the 27 cells around each one, read in cell order.
     grid.build(x, cutoff);
     const double cutoff2 = cutoff * cutoff;
-    buildPerParticleLists([&](int i, ThreadScratch& s) {
+    // The rows of the pair list (one per particle, its neighbours j > i) go in cell order, so that the
+    // pair loop walks through space: the neighbours of one row are mostly those of the last one, still in
+    // cache, and each thread's blocks of rows are compact regions.
+    // An entry holds the row of its neighbour j, not j itself: the pair loop's first pass reads positions
+    // gathered in row order (rowPositions), so the neighbours' positions lie together in memory too.
+    newRowParticle = grid.sortedParticles;
+    newRowOf.resize(numParticles);
+    for (int row = 0; row < numParticles; row++)
+        newRowOf[newRowParticle[row]] = row;
+    buildPerParticleLists([&](int row, ThreadScratch& s) {
+        const int i = newRowParticle[row];
         s.found.clear();
         int c[3];
         grid.coordinates(x[i], c);
@@ -385,8 +395,9 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
                         s.found.push_back(j);
                 }
             }
-        sortShort(s.found.data(), (int) s.found.size());
-        s.entries.insert(s.entries.end(), s.found.begin(), s.found.end());
+        sortShort(s.found.data(), (int) s.found.size());   // by particle number, for carrying springs over
+        for (int j : s.found)
+            s.entries.push_back(newRowOf[j]);
         return (int) s.found.size();
     }, newStart, newIndex);
     // Carry the committed tangential springs over to the new list (a frictionless scene keeps none).
@@ -397,12 +408,14 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
             runOnThreads(pool, [&](int t) {
                 int begin, end;
                 blockOf(numParticles, t, T, begin, end);
-                for (int i = begin; i < end; i++) {
-                    int a = pairStart[i], aEnd = pairStart[i + 1];
-                    for (int b = newStart[i]; b < newStart[i + 1]; b++) {
-                        while (a < aEnd && pairIndex[a] < newIndex[b])
+                for (int row = begin; row < end; row++) {
+                    const int oldRow = pairRowOf[newRowParticle[row]];
+                    int a = pairStart[oldRow], aEnd = pairStart[oldRow + 1];
+                    for (int b = newStart[row]; b < newStart[row + 1]; b++) {
+                        const int j = newRowParticle[newIndex[b]];
+                        while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
                             a++;
-                        if (a < aEnd && pairIndex[a] == newIndex[b]) {
+                        if (a < aEnd && pairRowParticle[pairIndex[a]] == j) {
                             newXi[b] = pairXi[a];
                             newActive[b] = pairActive[a];
                         }
@@ -418,7 +431,8 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     }
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
-    setMaxEntriesPerParticle();
+    pairRowParticle.swap(newRowParticle);
+    setPairRows();
     computePairDamping();
 
     // Wall candidates: triangles within radius + skin of each particle, found through the same cells.
@@ -507,7 +521,7 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
 // ---------------------------------------------------------------- evaluation
 
 double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
-                          const std::map<std::string, double>& parameters) {
+                          const std::map<std::string, double>& parameters, bool clearForces) {
     const bool timing = profile.enabled;
     double t0 = timing ? now() : 0.0, t1 = t0, t2 = t0, t3 = t0;
     for (Mesh& mesh : meshes)
@@ -515,7 +529,6 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     bool rebuild = !listsBuilt;
     if (rebuild)
         buildNeighborLists(x);
-    std::fill(torques.begin(), torques.end(), Vec3());
     meshOmega.resize(meshes.size());
     for (size_t m = 0; m < meshes.size(); m++)
         meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
@@ -523,8 +536,9 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
     const int T = threadCount();
 
-    // One task, three phases separated by barriers: (1) the largest displacement since the last build
-    // (every thread then reaches the same verdict; a rebuild leaves the task and comes back), (2) pair
+    // One task, three phases separated by barriers: (1) the torques (and forces, if asked) cleared and the
+    // largest displacement since the last build found, block by block (every thread then reaches the same
+    // verdict; a rebuild leaves the task and comes back), (2) pair
     // contacts, thread 0 adding to the output arrays and the others to their own buffers, (3) per
     // particle, the other threads' pair forces added in thread order (zeroing the buffers for the next
     // evaluation), then the particle's wall contacts.  Each particle is written by one thread only in (3).
@@ -532,11 +546,19 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     bool check = !rebuild, stale = false;
     auto task = [&](int t) {
         ThreadScratch& s = perThread[t];
-        if (check) {
+        {
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
-            s.maxDisp2 = maxDisplacement2(x, begin, end);
+            std::fill(torques.begin() + begin, torques.begin() + end, Vec3());
+            for (int row = begin; row < end; row++)
+                rowPositions[row] = x[pairRowParticle[row]];
+            if (clearForces)
+                std::fill(forces.begin() + begin, forces.begin() + end, Vec3());
+            if (check)
+                s.maxDisp2 = maxDisplacement2(x, begin, end);
             barrier.wait();
+        }
+        if (check) {
             double m = 0.0;
             for (int u = 0; u < T; u++)
                 m = std::max(m, perThread[u].maxDisp2);
@@ -613,10 +635,17 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     return pairEnergy + wallEnergy;
 }
 
-void DemEngine::setMaxEntriesPerParticle() {
+void DemEngine::setPairRows() {
+    pairRowOf.resize(numParticles);
+    for (int row = 0; row < (int) pairRowParticle.size(); row++)
+        pairRowOf[pairRowParticle[row]] = row;
+    rowPositions.resize(pairRowParticle.size());
+    rowRadius.resize(pairRowParticle.size());
+    for (int row = 0; row < (int) pairRowParticle.size(); row++)
+        rowRadius[row] = radius[pairRowParticle[row]];
     maxEntriesPerParticle = 0;
-    for (int i = 0; i + 1 < (int) pairStart.size(); i++)
-        maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[i + 1] - pairStart[i]);
+    for (int row = 0; row + 1 < (int) pairStart.size(); row++)
+        maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
 }
 
 void DemEngine::computePairDamping() {
@@ -626,9 +655,9 @@ void DemEngine::computePairDamping() {
     runOnThreads(pool, [&](int t) {
         int begin, end;
         blockOf(numParticles, t, T, begin, end);
-        for (int i = begin; i < end; i++)
-            for (int e = pairStart[i]; e < pairStart[i + 1]; e++) {
-                int j = pairIndex[e];
+        for (int row = begin; row < end; row++)
+            for (int e = pairStart[row]; e < pairStart[row + 1]; e++) {
+                int i = pairRowParticle[row], j = pairRowParticle[pairIndex[e]];
                 double effectiveMass = mass[i] * mass[j] / (mass[i] + mass[j]);
                 pairEta[e] = 2.0 * pairMaterial(material[i], material[j]).zeta * std::sqrt(effectiveMass * stiffness);
             }
@@ -646,8 +675,11 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
     // reload every member pointer after each store.
     const Vec3* __restrict x = xv.data();
+    const Vec3* __restrict xs = rowPositions.data();
     const double* __restrict rad = radius.data();
+    const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
+    const int* __restrict rowParticle = pairRowParticle.data();
     const int* __restrict index = pairIndex.data();
     const double* __restrict eta = pairEta.data();
     const bool history = anyFriction;
@@ -666,13 +698,13 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         out.found.resize(2 * maxEntries);
     int* __restrict current = out.found.data();
     int* __restrict next = current + maxEntries;
-    auto findTouching = [&](int i, int* __restrict touching) {
-        const double xi0 = x[i][0], xi1 = x[i][1], xi2 = x[i][2], ri = rad[i];
+    auto findTouching = [&](int row, int* __restrict touching) {
+        const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
         int count = 0;
-        for (int e = start[i]; e < start[i + 1]; e++) {
-            const int j = index[e];
-            const double dx0 = xi0 - x[j][0], dx1 = xi1 - x[j][1], dx2 = xi2 - x[j][2];
-            const double sumR = ri + rad[j];
+        for (int e = start[row]; e < start[row + 1]; e++) {
+            const int jRow = index[e];
+            const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
+            const double sumR = ri + radS[jRow];
             const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
             touching[count] = e;
             count += inContact;
@@ -687,11 +719,12 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     double energy = 0.0, maxOverlap = out.maxOverlap;
     int contacts = 0;
     int count = begin < end ? findTouching(begin, current) : 0;
-    for (int i = begin; i < end; i++) {
-        const int nextCount = i + 1 < end ? findTouching(i + 1, next) : 0;
+    for (int row = begin; row < end; row++) {
+        const int nextCount = row + 1 < end ? findTouching(row + 1, next) : 0;
+        const int i = rowParticle[row];
         const double ri = rad[i];
         for (int k = 0; k < count; k++) {
-            const int e = current[k], j = index[e];
+            const int e = current[k], j = rowParticle[index[e]];
             const double rj = rad[j];
             Vec3 dx = x[i] - x[j];
             const double d2 = dx.dot(dx), sumR = ri + rj;
@@ -927,6 +960,7 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     writeValue(out, skin);
     writeVector(out, positionsAtBuild);
     writeVector(out, pairStart);
+    writeVector(out, pairRowParticle);
     writeVector(out, pairIndex);
     writeVector(out, pairXi);
     writeVector(out, pairActive);
@@ -961,8 +995,9 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readValue(in, skin);
     readVector(in, positionsAtBuild);
     readVector(in, pairStart);
+    readVector(in, pairRowParticle);
     readVector(in, pairIndex);
-    if (pairStart.size() != (size_t) numParticles + 1 && !pairStart.empty())
+    if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
     readVector(in, pairXi);
     readVector(in, pairActive);
@@ -975,7 +1010,7 @@ void DemEngine::readCheckpoint(std::istream& in) {
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
     if (listsBuilt) {
-        setMaxEntriesPerParticle();
+        setPairRows();
         computePairDamping();
     }
     wallCountTrial.assign(numParticles, 0);

@@ -45,9 +45,13 @@ public:
     int threadCount() const;
     /** The engine's threads, for the integrator's loops; null when it runs serially. */
     DemThreads* getThreads() const { return pool; }
-    /** Add contact forces to `forces`, torques to getTorques(); return the energy. */
+    /**
+     * Add contact forces to `forces` (set them, with clearForces), put the torques in getTorques(); return
+     * the energy.
+     */
     double compute(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& velocities,
-                   std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters);
+                   std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters,
+                   bool clearForces = false);
 
     // ---- what the integrator sets around its one force evaluation per step ----
     void setSpins(const std::vector<OpenMM::Vec3>* spins) { this->spins = spins; }
@@ -121,7 +125,7 @@ private:
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();
-    void setMaxEntriesPerParticle();
+    void setPairRows();
     double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
     bool displacementNeedsRebuild(double maxDisp2) const;
     void updateMeshElements(Mesh& mesh, double angle);
@@ -158,7 +162,10 @@ private:
     bool listsBuilt = false;
     double skin = 0.0;
     std::vector<OpenMM::Vec3> positionsAtBuild;
-    std::vector<int> pairStart, pairIndex;             // CSR, j > i
+    std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
+    std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
+    std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
+    std::vector<double> rowRadius;
     std::vector<double> pairEta;                       // dashpot coefficient of each list entry
     int maxEntriesPerParticle = 0;
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
@@ -175,7 +182,7 @@ private:
         std::vector<int> packed, large;            // (mesh, triangle) of each id; ids tested everywhere
         std::vector<int> cellStart, cellTriangles, fill;  // CSR of the ids in each grid cell
     } wallBuild;
-    std::vector<int> newStart, newIndex;
+    std::vector<int> newStart, newIndex, newRowParticle, newRowOf;
     std::vector<OpenMM::Vec3> newXi;
     std::vector<char> newActive;
 

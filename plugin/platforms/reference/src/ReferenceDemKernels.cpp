@@ -106,21 +106,20 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     }
 }
 
-void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator) {
+void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator, bool copyTorques) {
     if (engine != nullptr && onlyForceGroup >= 0 && (integrator.getIntegrationForceGroups() & (1 << onlyForceGroup)) != 0) {
         // The DemForce is the System's only force: evaluate it here, into the integrator's own array,
         // without the platform's per-evaluation work for forces that are not there (on the CPU platform
         // a float copy of the positions and the clearing and summing of per-thread force buffers).
         // The forces are the same to the bit: those buffers would only add zeros.
         ReferencePlatform::PlatformData& data = platformData(context);
-        std::fill(cachedForces.begin(), cachedForces.end(), Vec3());
-        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters());
+        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), true);
     }
     else {
         context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
         cachedForces = *platformData(context).forces;
     }
-    if (engine != nullptr)
+    if (engine != nullptr && copyTorques)
         cachedTorques = engine->getTorques();
 }
 
@@ -198,7 +197,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             engine->setDampingInputs(&predictedVelocities, &predictedSpins);
     }
     try {
-        evaluateForces(context, integrator);
+        evaluateForces(context, integrator, false);   // the second half kick takes the torques
     }
     catch (...) {
         if (engine != nullptr) {
@@ -216,10 +215,13 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     // Second half kick; keep the state the cached forces belong to.
     cachedPositions.resize(n);
     cachedVelocities.resize(n);
+    const Vec3* torques = engine != nullptr ? engine->getTorques().data() : nullptr;
     runOnThreads(threads, [&](int t) {
         int begin, end;
         blockOf(n, t, T, begin, end);
         for (int i = begin; i < end; i++) {
+            if (torques != nullptr)
+                cachedTorques[i] = torques[i];
             v[i] += (cachedForces[i] * inverseMass[i] + g) * (0.5 * dt);
             spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
             cachedPositions[i] = x[i];

@@ -37,7 +37,7 @@ protected:
     /** The engine of the System's DemForce, or null when it has none. */
     DemEngine* getEngine() const { return engine; }
 private:
-    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, bool copyTorques = true);
     DemEngine* engine = nullptr;
     int onlyForceGroup = -1;   // the DemForce's group when it is the System's only force, else -1
     std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;

@@ -23,11 +23,13 @@ inline bool isVertex(int f) { return f >= Vertex0; }
 
 /** Element vectors of one triangle; edge k runs from vertex k to vertex (k+1)%3. */
 struct Element {
+    // The planar penetration test, which rejects most candidates, reads only the first two: keep them
+    // in one cache line.
+    Vec3 normal;         // u_c
+    Vec3 reference;      // c_r, the incentre
     Vec3 node[3];
     Vec3 side[3];        // o^k = node[k+1] - node[k]
     Vec3 edgeNormal[3];  // og^k: unit, in the plane, pointing out of the element across side k
-    Vec3 normal;         // u_c
-    Vec3 reference;      // c_r, the incentre
 };
 
 inline Element makeElement(const Vec3& a, const Vec3& b, const Vec3& c) {
