@@ -674,9 +674,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     p.includeNormalSpring = includeNormalSpring;
     // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
     // reload every member pointer after each store.
-    const Vec3* __restrict x = xv.data();
+    // Positions and radii in row order: the same numbers as xv and radius, laid out along the list.
     const Vec3* __restrict xs = rowPositions.data();
-    const double* __restrict rad = radius.data();
     const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict rowParticle = pairRowParticle.data();
@@ -698,6 +697,22 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         out.found.resize(2 * maxEntries);
     int* __restrict current = out.found.data();
     int* __restrict next = current + maxEntries;
+    // What pass 2 reads and writes of a particle, in arrays in particle order that a large system keeps
+    // far from the cache: ask for it one row ahead.
+    const Vec3* wH = wHist != nullptr ? wHist->data() : nullptr;
+    const Vec3* wD = wDamp != nullptr ? wDamp->data() : nullptr;
+    auto prefetchParticle = [&](int p) {
+        __builtin_prefetch(&vHist[p]);
+        __builtin_prefetch(&vDamp[p]);
+        __builtin_prefetch(&forces[p], 1);
+        __builtin_prefetch(&torque[p], 1);
+        __builtin_prefetch(&inverseInertia[p]);
+        __builtin_prefetch(&material[p]);
+        if (wH != nullptr)
+            __builtin_prefetch(&wH[p]);
+        if (wD != nullptr)
+            __builtin_prefetch(&wD[p]);
+    };
     auto findTouching = [&](int row, int* __restrict touching) {
         const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
         int count = 0;
@@ -711,9 +726,13 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             if (advance)
                 active[e] &= (char) inContact;
         }
-        if (history)
-            for (int k = 0; k < count; k++)
+        if (count > 0)
+            prefetchParticle(rowParticle[row]);
+        for (int k = 0; k < count; k++) {
+            if (history)
                 __builtin_prefetch(&xiStore[touching[k]]);
+            prefetchParticle(rowParticle[index[touching[k]]]);
+        }
         return count;
     };
     double energy = 0.0, maxOverlap = out.maxOverlap;
@@ -722,11 +741,11 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     for (int row = begin; row < end; row++) {
         const int nextCount = row + 1 < end ? findTouching(row + 1, next) : 0;
         const int i = rowParticle[row];
-        const double ri = rad[i];
+        const double ri = radS[row];
         for (int k = 0; k < count; k++) {
-            const int e = current[k], j = rowParticle[index[e]];
-            const double rj = rad[j];
-            Vec3 dx = x[i] - x[j];
+            const int e = current[k], jRow = index[e], j = rowParticle[jRow];
+            const double rj = radS[jRow];
+            Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
             const double d = std::sqrt(d2), inverseD = 1.0 / d;
             ContactState s;

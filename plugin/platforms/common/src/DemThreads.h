@@ -75,7 +75,7 @@ public:
     }
 
 private:
-    static constexpr double SpinSeconds = 2e-4;
+    static constexpr double SpinSeconds = 3e-5;   // longer than the gaps between the phases of a step
 
     void workerLoop(int t) {
         std::uint64_t seen = 0;
