@@ -641,8 +641,13 @@ void DemEngine::setPairRows() {
         pairRowOf[pairRowParticle[row]] = row;
     rowPositions.resize(pairRowParticle.size());
     rowRadius.resize(pairRowParticle.size());
-    for (int row = 0; row < (int) pairRowParticle.size(); row++)
+    rowInverseInertia.resize(pairRowParticle.size());
+    rowMaterial.resize(pairRowParticle.size());
+    for (int row = 0; row < (int) pairRowParticle.size(); row++) {
         rowRadius[row] = radius[pairRowParticle[row]];
+        rowInverseInertia[row] = inverseInertia[pairRowParticle[row]];
+        rowMaterial[row] = material[pairRowParticle[row]];
+    }
     maxEntriesPerParticle = 0;
     for (int row = 0; row + 1 < (int) pairStart.size(); row++)
         maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
@@ -689,16 +694,18 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
     // Pass 1 finds the touching entries of a particle without branches: most list entries are not in
-    // contact (the skin), and a branch on each would be mispredicted a good part of the time.  It runs one
-    // particle ahead of pass 2, so the springs of the next particle's contacts (scattered over an array
-    // with one slot per list entry) are on their way from memory while this one's are evaluated.
+    // contact (the skin), and a branch on each would be mispredicted a good part of the time.  It runs
+    // PairRowsAhead rows ahead of pass 2 and asks for what their contacts will read (springs scattered over
+    // an array with one slot per list entry, the partners' velocities in particle order), so that it is on
+    // its way from memory while the rows before are evaluated.
     const int maxEntries = maxEntriesPerParticle;
-    if ((int) out.found.size() < 2 * maxEntries)
-        out.found.resize(2 * maxEntries);
-    int* __restrict current = out.found.data();
-    int* __restrict next = current + maxEntries;
+    constexpr int Ahead = PairRowsAhead, Slots = PairRowsAhead + 1;
+    if ((int) out.found.size() < Slots * maxEntries)
+        out.found.resize(Slots * maxEntries);
+    int* __restrict touchingRing = out.found.data();
+    int countRing[Slots];
     // What pass 2 reads and writes of a particle, in arrays in particle order that a large system keeps
-    // far from the cache: ask for it one row ahead.
+    // far from the cache: ask for it while the rows before it are evaluated.
     const Vec3* wH = wHist != nullptr ? wHist->data() : nullptr;
     const Vec3* wD = wDamp != nullptr ? wDamp->data() : nullptr;
     auto prefetchParticle = [&](int p) {
@@ -706,8 +713,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         __builtin_prefetch(&vDamp[p]);
         __builtin_prefetch(&forces[p], 1);
         __builtin_prefetch(&torque[p], 1);
-        __builtin_prefetch(&inverseInertia[p]);
-        __builtin_prefetch(&material[p]);
         if (wH != nullptr)
             __builtin_prefetch(&wH[p]);
         if (wD != nullptr)
@@ -737,9 +742,15 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     };
     double energy = 0.0, maxOverlap = out.maxOverlap;
     int contacts = 0;
-    int count = begin < end ? findTouching(begin, current) : 0;
+    for (int row = begin; row < std::min(begin + Ahead, end); row++)
+        countRing[(row - begin) % Slots] = findTouching(row, touchingRing + ((row - begin) % Slots) * maxEntries);
     for (int row = begin; row < end; row++) {
-        const int nextCount = row + 1 < end ? findTouching(row + 1, next) : 0;
+        if (row + Ahead < end) {
+            const int slot = (row + Ahead - begin) % Slots;
+            countRing[slot] = findTouching(row + Ahead, touchingRing + slot * maxEntries);
+        }
+        const int* __restrict current = touchingRing + ((row - begin) % Slots) * maxEntries;
+        const int count = countRing[(row - begin) % Slots];
         const int i = rowParticle[row];
         const double ri = radS[row];
         for (int k = 0; k < count; k++) {
@@ -754,7 +765,7 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
             s.eta = eta[e];
-            s.rollingInverseInertia = inverseInertia[i] + inverseInertia[j];
+            s.rollingInverseInertia = rowInverseInertia[row] + rowInverseInertia[jRow];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
             s.dampingVelocity = vDamp[i] - vDamp[j];
@@ -768,7 +779,7 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 s.dampingVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
                 s.relativeSpin = wi - wj;
             }
-            const PairMaterial& pm = pairMaterial(material[i], material[j]);
+            const PairMaterial& pm = pairMaterial(rowMaterial[row], rowMaterial[jRow]);
             p.friction = pm.friction;
             if (pm.rollingFriction > 0.0)
                 p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
@@ -790,8 +801,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
         contacts += count;
-        std::swap(current, next);
-        count = nextCount;
     }
     out.energy += energy;
     out.pairContacts += contacts;

@@ -81,6 +81,7 @@ public:
 private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
+    static constexpr int PairRowsAhead = 8;   // how far the pair loop's first pass runs ahead of the second
     struct PairMaterial { double zeta, friction, rollingFriction; };
     struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
     struct Mesh {
@@ -165,7 +166,8 @@ private:
     std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
     std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
-    std::vector<double> rowRadius;
+    std::vector<double> rowRadius, rowInverseInertia;  // constants of the particles, in row order
+    std::vector<int> rowMaterial;
     std::vector<double> pairEta;                       // dashpot coefficient of each list entry
     int maxEntriesPerParticle = 0;
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
