@@ -3,23 +3,28 @@ thread count, with the Reference platform in the same run as the yardstick and a
 
     python examples/benchmark.py                      # 4,000 and 18,000 particles (and --sizes 72000)
     python examples/benchmark.py --sizes 4000,18000,72000 --steps 400
+    python examples/benchmark.py --shuffle            # particles numbered at random, as after a long run
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
 
 The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
 Table 2) on a jittered face-centred-cubic lattice above the blades, outside the shaft (7 mm < r_xz < 33 mm),
-settled on the native path with the impeller still; each settled bed is cached as an .npz (``--cache``,
-default ~/.cache/openmmdem).  Beds above 18,000 particles sit in a bowl and impeller scaled up by
+settled on the native path with the impeller still for 0.2 s, then stirred at 250 RPM for 0.02 s (from
+rest the first steps shake the bed loose and cost far more than the rest); both states are cached as .npz
+files (``--cache``, default ~/.cache/openmmdem; the 72,000-particle bed takes about 7 minutes to make
+here).  Every case starts from the stirred state, impeller angle included.  Beds above 18,000 particles sit in a bowl and impeller scaled up by
 (N / 18,000)^(1/3), so the bed keeps its shape and the cost per particle can be compared.
 
 Breakdown columns (milliseconds per step, from the engine's timers, OPENMMDEM_PROFILE): "build" is the
 displacement check plus neighbour-list rebuilds averaged over the steps, "pairs" the particle contacts,
 "walls" the wall contacts (with the reduction of the per-thread pair forces), and "other" everything else
-in a step: the integrator's loops, OpenMM's own per-step work (on the CPU platform the float copy of the
-positions and the clearing and summing of its force buffers) and, on the custom path, the
-CustomNonbondedForce.
+in a step: the integrator's loops and, on the custom path, OpenMM's own per-step work (the float copy of
+the positions, the clearing and summing of its force buffers) and the CustomNonbondedForce.  (With the
+DemForce as the System's only force, the native path, the integrator evaluates it without OpenMM's
+per-evaluation work.)
 """
 import argparse
 import gc
+import warnings
 import json
 import os
 import sys
@@ -166,7 +171,10 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     os.environ["OPENMMDEM_PROFILE"] = profile.name
     try:
         scene = make_scene(x, v, w, scale, RPM, path, impeller_angle=angle, **variant)
-        sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
+        with warnings.catch_warnings():
+            # a stirred bed has particles in contact, some overlapping by more than 1 %: expected here
+            warnings.filterwarnings("ignore", message=".*overlap initially.*")
+            sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
     if variant.get("moving", True) and variant.get("walls", True):
@@ -256,7 +264,7 @@ def main(argv=None):
     if args.omissions or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "
-              f"from the same settled bed (median of 3; the contacts differ because the physics does)")
+              f"from the same stirred bed (median of 3; the contacts differ because the physics does)")
         base = None
         for label, variant in OMISSIONS:
             # this machine is noisy: the median of three runs

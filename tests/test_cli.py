@@ -19,7 +19,7 @@ TABLE2 = {"particle_radius": 1e-3, "n_particles": 18000, "friction_particle_part
     (["mipro", "--preset", "fast"], "unknown preset"),
     (["mipro", "--particles", "100000"], "do not fit"),
     (["mipro", "--platform", "NoSuchPlatform"], "unknown OpenMM platform"),
-    (["mipro", "--threads", "2"], "CPU platform only"),
+    (["mipro", "--platform", "Reference", "--threads", "2"], "CPU platform only"),
     (["mipro", "--resume"], "--out"),
     (["mipro", "--save-every", "0"], "positive"),
     (["mipro", "--particles", "many"], "not a number"),

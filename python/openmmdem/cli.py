@@ -95,9 +95,10 @@ def _parser():
     m.add_argument("--save-every", type=_positive(float), metavar="S",
                    help="seconds of simulated time between saved frames, rounded to whole time steps "
                    "(paper 0.001, quick %g)" % QUICK.save_every)
-    m.add_argument("--platform", default="Reference", metavar="Reference|CPU|OpenCL",
-                   help="OpenMM platform (default Reference)")
-    m.add_argument("--threads", type=_positive(int), metavar="T", help="CPU threads (CPU platform only)")
+    m.add_argument("--platform", default="CPU", metavar="CPU|Reference|OpenCL",
+                   help="OpenMM platform (default CPU, the fast one; Reference runs the same engine on one thread)")
+    m.add_argument("--threads", type=_positive(int), metavar="T",
+                   help="CPU threads (CPU platform only; default all cores)")
     m.add_argument("--out", metavar="DIR", help="run directory (default runs/mipro-PRESET-DATE-TIME)")
     m.add_argument("--resume", action="store_true",
                    help="continue the run in --out DIR from its last checkpoint (same parameters; "

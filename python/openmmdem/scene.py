@@ -55,10 +55,11 @@ class Scene:
         Who computes the particle-particle elastic spring.  "native" (default): DemForce, in the same
         pass and neighbour search as the other terms, in double precision on every platform.
         "custom": a ``CustomNonbondedForce`` with the law as one editable expression (``SPRING_ENERGY``),
-        for users who want another elastic law; it costs a second neighbour search and is single
-        precision on the CPU platform.  Measured (examples/benchmark.py, 18,000 particles in the Mi-Pro
-        bowl, CPU platform, 2 threads): native 4.9e6-6.1e6 particle-steps/s, custom 2.2e6-2.3e6; on Reference the
-        custom path is about 30x slower.
+        for users who want another elastic law; it costs OpenMM's own neighbour search and pair loop on
+        top of everything else and is single precision on the CPU platform.  Measured
+        (examples/benchmark.py, 18,000 particles in the stirred Mi-Pro bed, CPU platform, 2 threads):
+        native 1.5e7-2.2e7 particle-steps/s, custom 5e6-6.4e6; on Reference the custom path is about
+        30x slower.
     neighbor_list_factor : float
         The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
     wall_velocity : {"reference_point", "contact_point"}

@@ -2,7 +2,7 @@
 
 ``PAPER`` is Table 2 exactly plus the procedure of section 3.5.  ``QUICK`` is the default of
 ``openmmdem mipro``: the same particles, contact law, time step and speeds, made small enough to
-finish in a few minutes on two cores (Reference platform).  What it trades away:
+finish in about two minutes on two cores (CPU platform).  What it trades away:
 
 - 4,000 particles instead of 18,000, so the settled bed is about 1 cm deep (measured: median
   particle height 4 mm, 99 % below 11 mm) instead of about 3 cm: it lies below the 18 mm blade
