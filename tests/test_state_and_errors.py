@@ -201,3 +201,41 @@ def test_a_platform_without_dem_kernels_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(simulation, "SUPPORTED_PLATFORMS", ("Reference",))
     with pytest.raises(ValueError, match="kernels for the Reference platforms only, not 'CPU'"):
         one_sphere_scene().simulation(platform="CPU")
+
+
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_other_forces_and_force_groups_are_honoured(platform):
+    """With the DemForce as the only force the integrator evaluates it itself; another force in the System,
+    or a DemForce outside the integration force groups, must send it back through OpenMM's evaluation."""
+    from openmmdem import DemForce, DemIntegrator
+    mass, push = 1e-3, 0.5   # Da, kJ/mol/nm: a constant push along x on a particle far from any other
+    def velocity_after(steps, extra_force=False, dem_group=0):
+        system = openmm.System()
+        for _ in range(2):
+            system.addParticle(mass)
+        dem_force = DemForce(1e3)
+        dem_force.setIncludeNormalSpring(True)   # the native path
+        bead = dem_force.addMaterial(0.5, 0.0, 0.0)
+        for _ in range(2):
+            dem_force.addParticle(1.0, bead)
+        dem_force.setForceGroup(dem_group)
+        system.addForce(dem_force)
+        if extra_force:
+            f = openmm.CustomExternalForce("-push*x")
+            f.addGlobalParameter("push", push)
+            f.addParticle(0, [])
+            system.addForce(f)
+        integrator = DemIntegrator(1e-3, 0.0, 0.0, 0.0)
+        integrator.setIntegrationForceGroups(1 << 0)
+        context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform))
+        # two spheres of radius 1 nm overlapping by 0.2 nm: the DEM spring pushes them apart along y
+        context.setPositions([openmm.Vec3(0, 0, 0), openmm.Vec3(0, 1.8, 0)])
+        integrator.step(steps)
+        return context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+    alone = velocity_after(3)
+    assert alone[0][1] < 0 < alone[1][1] and alone[0][0] == 0.0
+    pushed = velocity_after(3, extra_force=True)
+    assert pushed[0][0] == pytest.approx(push / mass * 3e-3, rel=1e-9)   # the extra force acted
+    assert pushed[0][1] == pytest.approx(alone[0][1], rel=1e-9)          # and the contact as before
+    excluded = velocity_after(3, dem_group=1)
+    assert np.all(excluded == 0.0)                                       # the DemForce is not integrated

@@ -22,12 +22,19 @@ namespace OpenMMDem {
  * history, triangle walls and mesh motion.  The force kernel evaluates it; the integrator kernel
  * feeds it the spins and dashpot velocities, advances the meshes and commits the history.
  *
- * On one thread (the Reference platform, the oracle) everything runs on the calling thread in
- * a fixed order.  With threads (the CPU platform's Threads, setThreadCount) the neighbour-list build, the pair loop
- * and the wall loop run in parallel over contiguous blocks of particles: pair forces of block t > 0
- * go to per-thread buffers that are added in thread order, every particle's wall contacts and history
- * are written by one thread only, and statistics are reduced in thread order.  Results then differ
- * from the serial ones by the order of floating-point sums only.
+ * The pair list is built from a dense cell grid (CellGrid) with a skin, and rebuilt only when a particle or
+ * a mesh node may have crossed it.  Its rows (one per particle, holding the neighbours j > i) go in cell
+ * order and the positions are gathered along them at each evaluation, so the pair loop walks through
+ * space and through memory together, however the particles are numbered.  Tangential springs are kept
+ * per list entry and carried over at rebuilds.
+ *
+ * On one thread (the Reference platform, the oracle) everything runs on the calling thread in a fixed
+ * order.  With threads (the CPU platform's Threads, setThreadCount, run by DemThreads) the list build,
+ * the pair loop and the wall loop run in parallel over blocks of rows or particles dealt to the threads
+ * in turn: pair forces of threads t > 0 go to per-thread buffers that are added in thread order, every
+ * particle's wall contacts and history are written by one thread only, and statistics are reduced in
+ * thread order.  Results then differ from the serial ones by the order of floating-point sums only, and
+ * repeat bit for bit for a given number of threads.
  *
  * Setting the environment variable OPENMMDEM_PROFILE to a file name makes the engine time its parts
  * (neighbour lists, pair contacts, wall contacts, whole evaluations; the first evaluation apart) and append
