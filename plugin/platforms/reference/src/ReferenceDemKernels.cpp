@@ -216,9 +216,17 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     cachedPositions.resize(n);
     cachedVelocities.resize(n);
     const Vec3* torques = engine != nullptr ? engine->getTorques().data() : nullptr;
+    const bool checkTravel = !maxStepTravel2.empty();
+    auto lowerTo = [](std::atomic<int>& first, int i) {
+        int current = first.load();
+        while (i < current && !first.compare_exchange_weak(current, i)) {
+        }
+    };
     runOnThreads(threads, [&](int t) {
         int begin, end;
         blockOf(n, t, T, begin, end);
+        // One pass over the particles: the kick, the copies, and the two checks of the state it leaves.
+        int bad = n, fast = n;
         for (int i = begin; i < end; i++) {
             if (torques != nullptr)
                 cachedTorques[i] = torques[i];
@@ -226,16 +234,16 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
             cachedPositions[i] = x[i];
             cachedVelocities[i] = v[i];
+            const double v2 = v[i].dot(v[i]);
+            if (!std::isfinite(x[i].dot(x[i]) + v2 + spins[i].dot(spins[i])))
+                bad = std::min(bad, i);
+            if (checkTravel && v2 * dt * dt > maxStepTravel2[i])
+                fast = std::min(fast, i);
         }
-        findNonFinite(begin, end);
-        if (!maxStepTravel2.empty())
-            for (int i = begin; i < end; i++)
-                if (v[i].dot(v[i]) * dt * dt > maxStepTravel2[i]) {
-                    int current = firstFast.load();
-                    while (i < current && !firstFast.compare_exchange_weak(current, i)) {
-                    }
-                    break;
-                }
+        if (bad < n)
+            lowerTo(firstBad, bad);
+        if (fast < n)
+            lowerTo(firstFast, fast);
     });
     forcesValid = true;
     if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
