@@ -202,6 +202,35 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     return row
 
 
+def time_cnb_alone(bed, threads, steps):
+    """ms per step of the custom path's CustomNonbondedForce on its own: the bed's particles in a System with
+    only that force, stepped by OpenMM's VerletIntegrator on the CPU platform (what the custom path adds)."""
+    import openmm
+    from openmmdem.scene import SPRING_ENERGY
+    from openmmdem.units import to_openmm
+    x, v, _, _, _ = bed
+    system = openmm.System()
+    spring = openmm.CustomNonbondedForce(SPRING_ENERGY)
+    spring.addGlobalParameter("dem_k", to_openmm(1e4, "stiffness"))
+    spring.addPerParticleParameter("radius")
+    r = to_openmm(RADIUS, "length")
+    mass = to_openmm(1750.0 * 4.0 / 3.0 * np.pi * RADIUS**3, "mass")
+    for _ in range(len(x)):
+        system.addParticle(mass)
+        spring.addParticle([r])
+    spring.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffNonPeriodic)
+    spring.setCutoffDistance(2.0 * r)
+    system.addForce(spring)
+    integrator = openmm.VerletIntegrator(to_openmm(DT, "time"))
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("CPU"), {"Threads": str(threads)})
+    context.setPositions(to_openmm(x, "length"))
+    context.setVelocities(to_openmm(v, "velocity"))
+    integrator.step(20)
+    start = time.perf_counter()
+    integrator.step(steps)
+    return 1e3 * (time.perf_counter() - start) / steps
+
+
 def fmt_table(rows, yardstick):
     head = (f"{'scene':<14}{'N':>7} {'platform':<10}{'path':<8}{'thr':>4}{'steps':>7}{'wall s':>8}"
             f"{'p-steps/s':>11}{'x Ref':>7}{'build':>8}{'pairs':>8}{'walls':>8}{'other':>8}  (ms/step)")
@@ -230,6 +259,8 @@ def main(argv=None):
     ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
     ap.add_argument("--shuffle", action="store_true",
                     help="number the particles at random (as after a long, well-mixed run) instead of in fill order")
+    ap.add_argument("--cnb-alone", action="store_true",
+                    help="also time the custom path's CustomNonbondedForce alone (a VerletIntegrator Context)")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--omissions", action="store_true",
@@ -261,6 +292,14 @@ def main(argv=None):
                 log(f"N={n} {path} threads={t}: {rows[-1]['rate']:.3g} particle-steps/s")
     print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir:g} s, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
     print(fmt_table(rows, yardstick))
+    if args.cnb_alone or args.quick:
+        print("\nThe custom path's CustomNonbondedForce alone (OpenMM VerletIntegrator, CPU platform, same beds):")
+        for n in sizes:
+            bed = stirred_bed(n, args.cache, settle, stir, cores, log)
+            if args.shuffle:
+                bed = shuffled(bed)
+            times = ", ".join(f"{t} threads {time_cnb_alone(bed, t, steps):.3f} ms/step" for t in threads)
+            print(f"  N = {n}: {times}")
     if args.omissions or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "
