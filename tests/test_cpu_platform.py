@@ -123,6 +123,42 @@ def test_more_threads_than_cores_agree_and_repeat_exactly(frozen):
     assert np.array_equal(three[0].angular_velocities, three[1].angular_velocities)
 
 
+@pytest.mark.parametrize("platform, threads", [("Reference", None), ("CPU", 2)])
+def test_particles_far_away_leave_every_contact_in_place(frozen, platform, threads):
+    """Two touching particles 1 km off and a lone one 1 km the other way stretch the cell grid to a few
+    hundred metres per cell (it keeps O(N) cells): every contact near the impeller is still found, and
+    the far pair feels its spring k*delta."""
+    x, v, w, bowl, impeller = frozen
+    delta = 0.05 * R
+    far = np.array([[1000.0, 0.0, 0.0], [1000.0, 2 * R - delta, 0.0], [-1000.0, 500.0, 300.0]])
+    near_only = simulation(build(x, v, w, bowl, impeller), platform, threads=threads)
+    n = len(x)
+    with_far = simulation(build(np.concatenate([x, far]), np.concatenate([v, np.zeros((3, 3))]),
+                                np.concatenate([w, np.zeros((3, 3))]), bowl, impeller), platform, threads=threads)
+    assert rel(near_only.forces, with_far.forces[:n]) < 1e-12
+    assert rel(near_only.torques, with_far.torques[:n]) < 1e-12
+    assert near_only.contact_statistics["pair_contacts"] + 1 == with_far.contact_statistics["pair_contacts"]
+    spring = 1e4 * delta
+    np.testing.assert_allclose(with_far.forces[n:n + 2, 1], [-spring, spring], rtol=1e-9)
+    assert np.all(with_far.forces[n + 2] == 0.0)
+
+
+@pytest.mark.parametrize("platform, threads", [("Reference", None), ("CPU", 2)])
+def test_a_sparse_gas_in_a_huge_box_finds_its_one_contact(frozen, platform, threads):
+    """300 particles scattered through a 100 m box (too sparse for cutoff-sized cells, so the cells grow)
+    and one touching pair among them: one contact, its spring k*delta, nothing on the others."""
+    _, _, _, bowl, impeller = frozen
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-50.0, 50.0, (300, 3)) + np.array([0.0, 100.0, 0.0])   # well above the bowl
+    delta = 0.03 * R
+    x[1] = x[0] + np.array([0.0, 0.0, 2 * R - delta])
+    sim = simulation(build(x, np.zeros_like(x), np.zeros_like(x), bowl, impeller), platform, threads=threads)
+    forces = sim.forces   # (an evaluation; the statistics are those of the last one)
+    assert sim.contact_statistics["pair_contacts"] == 1
+    np.testing.assert_allclose(forces[:2, 2], [-1e4 * delta, 1e4 * delta], rtol=1e-9)
+    assert np.all(forces[2:] == 0.0)
+
+
 def test_trajectory_of_200_frictional_particles_follows_reference(frozen):
     """1,000 steps with a turning impeller: CPU (2 threads) stays within 1e-9 m (1e-6 radii) of Reference."""
     scene = build(*frozen)

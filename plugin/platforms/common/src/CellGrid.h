@@ -6,9 +6,12 @@
  * neighbour-list build: a particle's neighbours are in the 27 cells around its own, and a cell's
  * particles (and their positions) lie next to each other in memory.
  *
- * The cell edge is at least the size asked for.  It grows when the box is so large that the grid would
- * hold many more cells than particles (a particle flung far away), so memory stays O(N) and the
- * 27-cell search stays correct: it only needs cells no smaller than the cutoff.
+ * A few particles far from the rest (one flung out of the bowl, falling) do not stretch the grid: when
+ * the bounding box would need many more cells than there are particles, the grid covers the bulk (all
+ * but the outermost 1 % along each axis) and the others go to its border cells.  That keeps the
+ * search exact: clamping coordinates never moves two points further apart, so particles within the
+ * cutoff stay in neighbouring cells.  Only when the bulk itself is that sparse does the cell edge grow
+ * beyond the size asked for.  Either way memory stays O(N).
  */
 
 #include "openmm/Vec3.h"
@@ -29,17 +32,32 @@ public:
                 lo[d] = std::min(lo[d], x[i][d]);
                 hi[d] = std::max(hi[d], x[i][d]);
             }
-        origin = lo;
         size = minimumSize;
         const double maxCells = std::max(4096.0, 4.0 * n);
-        for (;;) {
+        auto cellsFor = [&](const OpenMM::Vec3& a, const OpenMM::Vec3& b) {
             double cells = 1.0;
             for (int d = 0; d < 3; d++)
-                cells *= std::floor((hi[d] - lo[d]) / size) + 1.0;
-            if (cells <= maxCells)
-                break;
-            size *= 1.01 * std::cbrt(cells / maxCells);
+                cells *= std::floor((b[d] - a[d]) / size) + 1.0;
+            return cells;
+        };
+        clamped = false;
+        if (cellsFor(lo, hi) > maxCells && n >= 100) {
+            const int k = n / 100;
+            std::vector<double>& c = scratch;
+            for (int d = 0; d < 3; d++) {
+                c.resize(n);
+                for (int i = 0; i < n; i++)
+                    c[i] = x[i][d];
+                std::nth_element(c.begin(), c.begin() + k, c.end());
+                lo[d] = c[k];
+                std::nth_element(c.begin(), c.begin() + (n - 1 - k), c.end());
+                hi[d] = c[n - 1 - k];
+            }
+            clamped = true;
         }
+        while (cellsFor(lo, hi) > maxCells)
+            size *= 1.01 * std::cbrt(cellsFor(lo, hi) / maxCells);
+        origin = lo;
         for (int d = 0; d < 3; d++)
             dims[d] = (int) std::floor((hi[d] - lo[d]) / size) + 1;
         const int numCells = dims[0] * dims[1] * dims[2];
@@ -72,8 +90,10 @@ public:
     }
     int index(int ix, int iy, int iz) const { return (ix * dims[1] + iy) * dims[2] + iz; }
     int numCells() const { return dims[0] * dims[1] * dims[2]; }
-    /** Does the box [lo, hi] reach into the grid's box at all? */
+    /** Could a particle lie in the box [lo, hi]? (Always, when some particles lie outside the grid.) */
     bool overlaps(const OpenMM::Vec3& lo, const OpenMM::Vec3& hi) const {
+        if (clamped)
+            return true;
         for (int d = 0; d < 3; d++)
             if (hi[d] < origin[d] || lo[d] > origin[d] + dims[d] * size)
                 return false;
@@ -85,6 +105,7 @@ public:
 
     OpenMM::Vec3 origin;
     double size = 0.0;
+    bool clamped = false;   // some particles lie outside the grid's box, in its border cells
     int dims[3] = {0, 0, 0};
     std::vector<int> cellStart;         // CSR over cells into sortedParticles
     std::vector<int> sortedParticles;   // particle indices, cell by cell
@@ -93,6 +114,7 @@ public:
 
 private:
     std::vector<int> fill;
+    std::vector<double> scratch;
 };
 
 } // namespace OpenMMDem

@@ -470,7 +470,8 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
             for (int ix = cl[0]; ix <= ch[0]; ix++)
                 for (int iy = cl[1]; iy <= ch[1]; iy++)
                     for (int iz = cl[2]; iz <= ch[2]; iz++)
-                        if (std::fabs((grid.cellCentre(ix, iy, iz) - e.node[0]).dot(e.normal)) <= slab)
+                        // (a border cell of a clamped grid also holds particles outside it: no slab test there)
+                        if (grid.clamped || std::fabs((grid.cellCentre(ix, iy, iz) - e.node[0]).dot(e.normal)) <= slab)
                             visit(grid.index(ix, iy, iz));
             return true;
         };
