@@ -111,9 +111,7 @@ def settled_bed(n, cache, settle_time, threads, log):
     sim = scene.simulation(timestep=DT, platform="CPU", threads=threads)
     steps = int(round(settle_time / DT))
     start = time.perf_counter()
-    chunk = 2000
-    for done in range(0, steps, chunk):
-        sim.step(min(chunk, steps - done))
+    _step_with_progress(sim, steps, f"settling {n} particles (cached afterwards)")
     v = sim.velocities
     log(f"settled {n} particles for {settle_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
         f"max speed {np.linalg.norm(v, axis=1).max():.3f} m/s, top {sim.positions[:, 1].max() * 1e3:.1f} mm")
@@ -139,7 +137,7 @@ def stirred_bed(n, cache, settle_time, stir_time, threads, log):
     sim = make_scene(x, v, w, scale, RPM, "native").simulation(timestep=DT, platform="CPU", threads=threads)
     steps = int(round(stir_time / DT))
     start = time.perf_counter()
-    sim.step(steps)
+    _step_with_progress(sim, steps, f"stirring {n} particles at {RPM:g} RPM (cached afterwards)")
     v = sim.velocities
     log(f"stirred {n} particles at {RPM:g} RPM for {stir_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
         f"mean speed {np.linalg.norm(v, axis=1).mean():.3f} m/s, {sim.contact_statistics['pair_contacts']} pair contacts")
@@ -153,6 +151,15 @@ def shuffled(bed, seed=7):
     x, v, w, angle, scale = bed
     order = np.random.default_rng(seed).permutation(len(x))
     return x[order], v[order], w[order], angle, scale
+
+
+def _step_with_progress(sim, steps, what, chunk=500):
+    """Step in chunks under a progress bar on stderr (making the 72,000-particle bed takes minutes)."""
+    from tqdm import tqdm
+    with tqdm(total=steps, desc=what, unit="step", file=sys.stderr, disable=None, leave=False) as bar:
+        for done in range(0, steps, chunk):
+            sim.step(min(chunk, steps - done))
+            bar.update(min(chunk, steps - done))
 
 
 def _save(path, **arrays):
