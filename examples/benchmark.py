@@ -102,21 +102,17 @@ OMISSIONS = [
 def settled_bed(n, cache, settle_time, threads, log):
     """Positions, velocities and spins of a bed of n particles settled with the impeller still (cached)."""
     scale = scale_for(n)
-    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_v2.npz")
-    if os.path.exists(path):
-        data = np.load(path)
-        return data["x"], data["v"], data["w"], scale
-    x = fill(n, scale)
-    scene = make_scene(x, None, None, scale, 0.0, "native")
-    sim = scene.simulation(timestep=DT, platform="CPU", threads=threads)
-    steps = int(round(settle_time / DT))
-    start = time.perf_counter()
-    _step_with_progress(sim, steps, f"settling {n} particles (cached afterwards)")
-    v = sim.velocities
-    log(f"settled {n} particles for {settle_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
-        f"max speed {np.linalg.norm(v, axis=1).max():.3f} m/s, top {sim.positions[:, 1].max() * 1e3:.1f} mm")
-    _save(path, x=sim.positions, v=v, w=sim.angular_velocities)
-    return sim.positions, v, sim.angular_velocities, scale
+
+    def make():
+        sim = make_scene(fill(n, scale), None, None, scale, 0.0, "native").simulation(
+            timestep=DT, platform="CPU", threads=threads)
+        steps = _step_with_progress(sim, settle_time, f"settling {n} particles (cached afterwards)")
+        log(f"settled {n} particles for {settle_time:g} s ({steps} steps); max speed "
+            f"{np.linalg.norm(sim.velocities, axis=1).max():.3f} m/s, top {sim.positions[:, 1].max() * 1e3:.1f} mm")
+        return dict(x=sim.positions, v=sim.velocities, w=sim.angular_velocities)
+
+    bed = _cached(os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_v2.npz"), make)
+    return bed["x"], bed["v"], bed["w"], scale
 
 
 def stirred_bed(n, cache, settle_time, stir_time, threads, log):
@@ -130,20 +126,29 @@ def stirred_bed(n, cache, settle_time, stir_time, threads, log):
     x, v, w, scale = settled_bed(n, cache, settle_time, threads, log)
     if stir_time <= 0.0:
         return x, v, w, 0.0, scale
-    path = os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_stir{stir_time:g}_v3.npz")
+
+    def make():
+        sim = make_scene(x, v, w, scale, RPM, "native").simulation(timestep=DT, platform="CPU", threads=threads)
+        steps = _step_with_progress(sim, stir_time, f"stirring {n} particles at {RPM:g} RPM (cached afterwards)")
+        log(f"stirred {n} particles at {RPM:g} RPM for {stir_time:g} s ({steps} steps); mean speed "
+            f"{np.linalg.norm(sim.velocities, axis=1).mean():.3f} m/s, {sim.contact_statistics['pair_contacts']} pair contacts")
+        return dict(x=sim.positions, v=sim.velocities, w=sim.angular_velocities, angle=sim.mesh_angle(1))
+
+    bed = _cached(os.path.join(cache, f"mipro_bed_n{n}_t{settle_time:g}_stir{stir_time:g}_v3.npz"), make)
+    return bed["x"], bed["v"], bed["w"], float(bed["angle"]), scale
+
+
+def _cached(path, make):
+    """The arrays stored at ``path``, or make() them and store them there (written whole, then renamed)."""
     if os.path.exists(path):
-        data = np.load(path)
-        return data["x"], data["v"], data["w"], float(data["angle"]), scale
-    sim = make_scene(x, v, w, scale, RPM, "native").simulation(timestep=DT, platform="CPU", threads=threads)
-    steps = int(round(stir_time / DT))
-    start = time.perf_counter()
-    _step_with_progress(sim, steps, f"stirring {n} particles at {RPM:g} RPM (cached afterwards)")
-    v = sim.velocities
-    log(f"stirred {n} particles at {RPM:g} RPM for {stir_time:g} s ({steps} steps) in {time.perf_counter() - start:.1f} s; "
-        f"mean speed {np.linalg.norm(v, axis=1).mean():.3f} m/s, {sim.contact_statistics['pair_contacts']} pair contacts")
-    angle = sim.mesh_angle(1)
-    _save(path, x=sim.positions, v=v, w=sim.angular_velocities, angle=angle)
-    return sim.positions, v, sim.angular_velocities, angle, scale
+        with np.load(path) as data:
+            return dict(data)
+    arrays = make()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return arrays
 
 
 def shuffled(bed, seed=7):
@@ -153,20 +158,16 @@ def shuffled(bed, seed=7):
     return x[order], v[order], w[order], angle, scale
 
 
-def _step_with_progress(sim, steps, what, chunk=500):
-    """Step in chunks under a progress bar on stderr (making the 72,000-particle bed takes minutes)."""
+def _step_with_progress(sim, seconds, what, chunk=500):
+    """Step through ``seconds`` in chunks under a progress bar on stderr (the 72,000-particle bed takes
+    minutes); returns the number of steps."""
     from tqdm import tqdm
+    steps = int(round(seconds / DT))
     with tqdm(total=steps, desc=what, unit="step", file=sys.stderr, disable=None, leave=False) as bar:
         for done in range(0, steps, chunk):
             sim.step(min(chunk, steps - done))
             bar.update(min(chunk, steps - done))
-
-
-def _save(path, **arrays):
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    return steps
 
 
 def run_case(bed, platform, path, threads, steps, warmup=20, **variant):

@@ -229,6 +229,22 @@ def _analyse(out):
 
 # ------------------------------------------------------------------------------ validation
 
+def _validation_run(run):
+    """run() a validation study; its ValueErrors are bad arguments (exit status 2, one line)."""
+    try:
+        return run()
+    except ValueError as exc:
+        raise _BadArguments(str(exc)) from None
+
+
+def _validation_files(v, result, out, name, plot):
+    """Write a validation study's tables and figure into ``out``; exit status 0."""
+    paths = v.write_results(result, out, name)
+    png = plot(result, Path(out) / f"{name}.png")
+    print(f"wrote {png}, {paths[0]}, {paths[1]}")
+    return 0
+
+
 def _drop(a):
     from .study import validation as v
 
@@ -237,18 +253,12 @@ def _drop(a):
     for e in kw.get("restitutions", []):
         if not 0 < e <= 1:
             raise _BadArguments(f"restitution must be in (0, 1], got {e}")
-    try:
-        result = v.drop_test(timestep=a.timestep, drop_height=a.height, platform=a.platform, **kw)
-    except ValueError as exc:
-        raise _BadArguments(str(exc)) from None
-    paths = v.write_results(result, a.out, "drop")
-    png = v.plot_drop_test(result, Path(a.out) / "drop.png")
+    result = _validation_run(lambda: v.drop_test(timestep=a.timestep, drop_height=a.height, platform=a.platform, **kw))
     print(f"{'e':>5} {'eta N s/m':>10} {'theory':>7} {'Eq.10':>7} {'Eq.11':>7} {'Eq.11 g off':>11}")
     for r in result["rows"]:
         print(f"{r['e_requested']:5.2f} {r['eta']:10.4g} {r['e_theory']:7.4f} {r['e_velocity']:7.4f} "
               f"{r['e_height']:7.4f} {r['e_height_gravity_off']:11.4f}")
-    print(f"wrote {png}, {paths[0]}, {paths[1]}")
-    return 0
+    return _validation_files(v, result, a.out, "drop", v.plot_drop_test)
 
 
 def _timestep(a):
@@ -259,17 +269,11 @@ def _timestep(a):
     for C in kw.get("Cs", []):
         if not C > 0:
             raise _BadArguments(f"C must be positive, got {C}")
-    try:
-        result = v.timestep_study(drop_height=a.height, platform=a.platform, **kw)
-    except ValueError as exc:
-        raise _BadArguments(str(exc)) from None
-    paths = v.write_results(result, a.out, "timestep_study")
-    png = v.plot_timestep_study(result, Path(a.out) / "timestep_study.png")
+    result = _validation_run(lambda: v.timestep_study(drop_height=a.height, platform=a.platform, **kw))
     print(f"{'C':>6} {'dt s':>10} {'error %':>9}")
     for r in result["rows"]:
         print(f"{r['C']:6.3f} {r['timestep']:10.3g} {r['error_percent']:9.4f}")
-    print(f"wrote {png}, {paths[0]}, {paths[1]}")
-    return 0
+    return _validation_files(v, result, a.out, "timestep_study", v.plot_timestep_study)
 
 
 def _analyze(argv):

@@ -972,6 +972,21 @@ void DemEngine::commitHistory() {
 
 // ---------------------------------------------------------------- checkpoints
 
+template <class Engine, class F>
+void DemEngine::forEachCheckpointVector(Engine& engine, F&& f) {
+    // The neighbour lists and contact history, in checkpoint order: one list for writing and reading.
+    f(engine.positionsAtBuild);
+    f(engine.pairStart);
+    f(engine.pairRowParticle);
+    f(engine.pairIndex);
+    f(engine.pairXi);
+    f(engine.pairActive);
+    f(engine.wallStart);
+    f(engine.wallCandidates);
+    f(engine.wallCount);
+    f(engine.wallHistory);
+}
+
 void DemEngine::writeCheckpoint(std::ostream& out) const {
     writeValue(out, CheckpointMagic);
     writeValue(out, numParticles);
@@ -987,16 +1002,7 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     char built = listsBuilt;
     writeValue(out, built);
     writeValue(out, skin);
-    writeVector(out, positionsAtBuild);
-    writeVector(out, pairStart);
-    writeVector(out, pairRowParticle);
-    writeVector(out, pairIndex);
-    writeVector(out, pairXi);
-    writeVector(out, pairActive);
-    writeVector(out, wallStart);
-    writeVector(out, wallCandidates);
-    writeVector(out, wallCount);
-    writeVector(out, wallHistory);
+    forEachCheckpointVector(*this, [&](const auto& v) { writeVector(out, v); });
     writeValue(out, stats.duplicateWallContactsRemoved);
     writeValue(out, stats.neighborListBuilds);
 }
@@ -1022,22 +1028,13 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readValue(in, built);
     listsBuilt = built;
     readValue(in, skin);
-    readVector(in, positionsAtBuild);
-    readVector(in, pairStart);
-    readVector(in, pairRowParticle);
-    readVector(in, pairIndex);
-    if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles) && !pairStart.empty())
-        throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
-    readVector(in, pairXi);
-    readVector(in, pairActive);
-    readVector(in, wallStart);
-    readVector(in, wallCandidates);
-    readVector(in, wallCount);
-    readVector(in, wallHistory);
+    forEachCheckpointVector(*this, [&](auto& v) { readVector(in, v); });
     readValue(in, stats.duplicateWallContactsRemoved);
     readValue(in, stats.neighborListBuilds);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
+    if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles) && !pairStart.empty())
+        throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
     if (listsBuilt) {
         setPairRows();
         computePairDamping();

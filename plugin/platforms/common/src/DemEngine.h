@@ -149,6 +149,7 @@ private:
     void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
     const PairMaterial& pairMaterial(int a, int b) const { return pairMaterials[a * numMaterials + b]; }
     void resetScratch(ThreadScratch& s) const;
+    template <class Engine, class F> static void forEachCheckpointVector(Engine& engine, F&& f);
     void setPartitions();
 
     std::unique_ptr<DemThreads> ownedThreads;

@@ -143,12 +143,16 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     DemThreads* threads = engine != nullptr ? engine->getThreads() : nullptr;
     const int T = numThreadsOf(threads);
     std::atomic<int> firstBad(n), firstFast(n);
+    auto lowerTo = [](std::atomic<int>& first, int i) {   // first = min(first, i), from any thread
+        int current = first.load();
+        while (i < current && !first.compare_exchange_weak(current, i)) {
+        }
+    };
+    auto finiteAt = [&](int i) { return std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i])); };
     auto findNonFinite = [&](int begin, int end) {
         for (int i = begin; i < end; i++)
-            if (!std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i]))) {
-                int current = firstBad.load();
-                while (i < current && !firstBad.compare_exchange_weak(current, i)) {
-                }
+            if (!finiteAt(i)) {
+                lowerTo(firstBad, i);
                 break;
             }
     };
@@ -217,11 +221,6 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     cachedVelocities.resize(n);
     const Vec3* torques = engine != nullptr ? engine->getTorques().data() : nullptr;
     const bool checkTravel = !maxStepTravel2.empty();
-    auto lowerTo = [](std::atomic<int>& first, int i) {
-        int current = first.load();
-        while (i < current && !first.compare_exchange_weak(current, i)) {
-        }
-    };
     runOnThreads(threads, [&](int t) {
         int begin, end;
         blockOf(n, t, T, begin, end);
@@ -234,10 +233,9 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
             cachedPositions[i] = x[i];
             cachedVelocities[i] = v[i];
-            const double v2 = v[i].dot(v[i]);
-            if (!std::isfinite(x[i].dot(x[i]) + v2 + spins[i].dot(spins[i])))
+            if (!finiteAt(i))
                 bad = std::min(bad, i);
-            if (checkTravel && v2 * dt * dt > maxStepTravel2[i])
+            if (checkTravel && v[i].dot(v[i]) * dt * dt > maxStepTravel2[i])
                 fast = std::min(fast, i);
         }
         if (bad < n)
