@@ -69,22 +69,36 @@ def fill(n, scale, seed=1):
     return fill_block(n, RADIUS, region, seed=seed)
 
 
+def tile_offsets(tiles, spacing=0.08):
+    """Where the copies of a scene go when it is tiled ``tiles`` x ``tiles`` side by side (``spacing`` m
+    apart, more than a bowl's width)."""
+    return np.array([(spacing * a, 0.0, spacing * b) for a in range(tiles) for b in range(tiles)])
+
+
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0):
+               impeller_angle=0.0, tiles=1):
+    """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
+    own impeller (the same physics per particle at tiles**2 times the particles)."""
     scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                            name="granule")
     steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                          name="steel")
-    scene.add_particles(x, radius=RADIUS, material=granule, velocities=v, angular_velocities=w)
+    offsets = tile_offsets(tiles)
+    scene.add_particles(np.concatenate([x + o for o in offsets]), radius=RADIUS, material=granule,
+                        velocities=None if v is None else np.concatenate([v] * len(offsets)),
+                        angular_velocities=None if w is None else np.concatenate([w] * len(offsets)))
     if walls:
         bowl, impeller = meshes(scale)
         if not moving and impeller_angle != 0.0:
             # a static impeller where the stirring left the moving one
             impeller = impeller.copy()
             impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle)
-        scene.add_mesh(bowl, steel, name="bowl")
-        scene.add_mesh(impeller, steel, motion=dem.Rotation(rpm=rpm) if moving else None, name="impeller")
+        for k, o in enumerate(offsets):
+            suffix = f" {k}" if tiles > 1 else ""
+            scene.add_mesh(bowl.copy().apply_translation(o), steel, name="bowl" + suffix)
+            scene.add_mesh(impeller.copy().apply_translation(o), steel,
+                           motion=dem.Rotation(rpm=rpm, origin=o) if moving else None, name="impeller" + suffix)
     return scene
 
 
@@ -173,7 +187,7 @@ def _step_with_progress(sim, seconds, what, chunk=500):
 def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table."""
     x, v, w, angle, scale = bed
-    n = len(x)
+    n = len(x) * variant.get("tiles", 1) ** 2
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
     profile.close()
     os.environ["OPENMMDEM_PROFILE"] = profile.name
@@ -186,7 +200,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
     if variant.get("moving", True) and variant.get("walls", True):
-        sim.integrator.setMeshAngle(1, angle)   # the impeller where the stirring left it
+        for tile in range(variant.get("tiles", 1) ** 2):
+            sim.integrator.setMeshAngle(2 * tile + 1, angle)   # the impellers where the stirring left them
     sim.step(warmup)
     start = time.perf_counter()
     sim.step(steps)
@@ -271,6 +286,9 @@ def main(argv=None):
                     help="also time the custom path's CustomNonbondedForce alone (a VerletIntegrator Context)")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
+    ap.add_argument("--tiles", type=int, default=0,
+                    help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
+                         "its own bowl: the same physics per particle, so a growing cost per particle is the code's")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     args = ap.parse_args(argv)
@@ -308,6 +326,21 @@ def main(argv=None):
                 bed = shuffled(bed)
             times = ", ".join(f"{t} threads {time_cnb_alone(bed, t, steps):.3f} ms/step" for t in threads)
             print(f"  N = {n}: {times}")
+    if args.tiles > 1 or args.quick:
+        # The bed of the first size and tiles x tiles copies of it, each in its own bowl: every copy has the
+        # same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
+        # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
+        k = args.tiles if args.tiles > 1 else 2
+        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
+        if args.shuffle:
+            bed = shuffled(bed)
+        print(f"\nThe bed of {sizes[0]} tiled in copies of its bowl (CPU native, {cores} threads, {steps} steps): "
+              f"ns per particle-step")
+        for copies in (1, k):
+            r = run_case(bed, "CPU", "native", cores, steps, tiles=copies)
+            print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  (build {r['build']:.3f}, "
+                  f"pairs {r['pairs']:.3f}, walls {r['walls']:.3f}, other {r['other']:.3f} ms/step; "
+                  f"{r['stats']['pair_contacts']} pair contacts, {r['builds']} builds)")
     if args.omissions or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "

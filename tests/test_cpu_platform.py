@@ -189,3 +189,21 @@ def test_quick_benchmark_runs(tmp_path):
     assert "particle" in out.stdout or "p-steps/s" in out.stdout
     rows = [line for line in out.stdout.splitlines() if line.startswith("mipro")]
     assert len(rows) == 5 and any(" CPU " in r and " native " in r for r in rows)
+    tiles = [line for line in out.stdout.splitlines() if " particles: " in line and " ns " in line]
+    assert len(tiles) == 2 and "4000 particles" in tiles[1]
+
+
+@pytest.mark.parametrize("platform,threads", [("Reference", None), ("CPU", 2)])
+def test_steps_taken_one_call_at_a_time_equal_one_call(frozen, platform, threads):
+    """Within one step(n) call the integrator fuses a step's last half kick with the next step's first;
+    the trajectory must not depend on how the steps are grouped into calls (nor on a torque query)."""
+    scene = build(*frozen)
+    together, apart = simulation(scene, platform, threads), simulation(scene, platform, threads)
+    together.step(60)
+    for _ in range(60):
+        apart.step(1)
+    assert together.contact_statistics["pair_contacts"] > 0
+    for a, b in [(together.positions, apart.positions), (together.velocities, apart.velocities),
+                 (together.angular_velocities, apart.angular_velocities), (together.torques, apart.torques)]:
+        np.testing.assert_array_equal(a, b)
+    assert together.mesh_angle(1) == apart.mesh_angle(1)

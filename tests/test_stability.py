@@ -212,3 +212,33 @@ def test_a_sphere_faster_than_half_its_radius_per_step_is_reported():
     slow = dem.Scene(gravity=(0, 0, 0))
     slow.add_particles([[0, 0.005, 0]], radius=1e-3, material=mat, velocities=[[0, -0.4e-3 / dt, 0]])
     slow.simulation(timestep=dt).step(3)
+
+
+def test_a_step_that_fails_its_check_mid_call_leaves_exactly_its_own_end_state():
+    """step(n) takes the next step's first half kick in the same pass as a step's last one; when the end
+    state of a step fails the check (here a sphere falling ever faster), that state is put back exactly,
+    as if the steps had been taken one call at a time."""
+    mat = dem.Material(density=1750.0, restitution=0.5, friction=0.0)
+    m = dem.contact.sphere_mass(1e-3, 1750.0)
+    dt = 0.1 * math.sqrt(m / 1e4)
+    # reaches half a radius per step (the limit) after about 60 steps
+    g = 0.5e-3 / dt / (60 * dt)
+
+    def falling():
+        scene = dem.Scene(gravity=(0, -g, 0))
+        scene.add_particles([[0, 0.5, 0], [0.01, 0.5, 0]], radius=1e-3, material=mat)
+        return scene.simulation(timestep=dt)
+
+    together, apart = falling(), falling()
+    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
+        together.step(1000)
+    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
+        for _ in range(1000):
+            apart.step(1)
+    assert 50 < round(together.time / dt) < 70
+    assert together.time == apart.time
+    np.testing.assert_array_equal(together.positions, apart.positions)
+    np.testing.assert_array_equal(together.velocities, apart.velocities)
+    # and it goes on from there: a slower time step is the user's way out
+    together.integrator.setStepSize(together.integrator.getStepSize() / 4)
+    together.step(5)

@@ -59,8 +59,7 @@ void DemIntegrator::step(int steps) {
     requireContext();
     if (steps < 0)
         throw OpenMMException("DemIntegrator: the number of steps must not be negative");
-    for (int i = 0; i < steps; ++i)
-        kernel.getAs<IntegrateDemStepKernel>().execute(*context, *this);
+    kernel.getAs<IntegrateDemStepKernel>().execute(*context, *this, steps);
 }
 
 std::vector<Vec3> DemIntegrator::getAngularVelocities() const {

@@ -29,7 +29,8 @@ public:
     static std::string Name() { return "IntegrateDemStep"; }
     IntegrateDemStepKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {}
     virtual void initialize(OpenMM::ContextImpl& context, const DemIntegrator& integrator) = 0;
-    virtual void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator) = 0;
+    /** Take `steps` steps (one call, so that consecutive steps can share passes over the particles). */
+    virtual void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator, int steps) = 0;
     virtual double computeKineticEnergy(OpenMM::ContextImpl& context, const DemIntegrator& integrator) = 0;
     virtual double computeRotationalKineticEnergy(OpenMM::ContextImpl& context) = 0;
     virtual void getAngularVelocities(std::vector<OpenMM::Vec3>& omega) const = 0;

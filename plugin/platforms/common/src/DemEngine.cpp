@@ -38,7 +38,7 @@ template <class T> void readVector(std::istream& in, std::vector<T>& v) {
 template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
-const std::uint32_t CheckpointMagic = 0x44454d32;  // "DEM2"
+const std::uint32_t CheckpointMagic = 0x44454d33;  // "DEM3"
 
 // Elements whose normals differ by less than about 0.1 degree count as parallel.
 const double ParallelCosine = 1.0 - 1.5e-7;
@@ -88,6 +88,7 @@ void DemEngine::setThreadCount(int threads) {
     for (int t = 0; t < T; t++) {
         perThread[t].force.assign(t == 0 ? 0 : numParticles, Vec3());
         perThread[t].torque.assign(t == 0 ? 0 : numParticles, Vec3());
+        perThread[t].touched.assign(t == 0 ? 0 : numParticles, 0);
     }
     if (listsBuilt)
         setPartitions();
@@ -194,13 +195,16 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         meshes.push_back(mesh);
         updateMeshElements(meshes.back(), 0.0);
     }
-    torques.assign(numParticles, Vec3());
+    ownTorques.assign(numParticles, Vec3());
+    lastTorques = &ownTorques;
     wallCount.assign(numParticles, 0);
     wallCountTrial.assign(numParticles, 0);
-    // Model only what the scene needs: wall springs exist only where walls and friction do.
-    const size_t wallSlots = (anyFriction && !meshes.empty()) ? (size_t) numParticles * MaxWallContacts : 0;
-    wallHistory.assign(wallSlots, WallHistory());
-    wallHistoryTrial.assign(wallSlots, WallHistory());
+    // Model only what the scene needs: wall springs exist only where walls and friction do, and only for
+    // the particles near a wall (slots given at each list build).
+    keepWallHistory = anyFriction && !meshes.empty();
+    wallSlot.assign(numParticles, -1);
+    wallHistory.clear();
+    wallHistoryTrial.clear();
     listsBuilt = false;
     stats = DemContactStatistics();
     const char* path = std::getenv("OPENMMDEM_PROFILE");
@@ -257,8 +261,16 @@ void DemEngine::advanceMeshAngles(const std::map<std::string, double>& parameter
 }
 
 void DemEngine::updateMeshElements(Mesh& mesh, double angle) {
+    if (prepareMeshElements(mesh, angle)) {
+        rotateMeshElements(mesh, angle, 0, (int) mesh.elements.size());
+        mesh.elementsAngle = angle;
+        mesh.elementsValid = true;
+    }
+}
+
+bool DemEngine::prepareMeshElements(Mesh& mesh, double angle) {
     if (mesh.elementsValid && angle == mesh.elementsAngle)
-        return;
+        return false;
     int numTriangles = (int) mesh.triangles.size() / 3;
     if (mesh.referenceElements.empty()) {
         mesh.referenceElements.resize(numTriangles);
@@ -266,41 +278,56 @@ void DemEngine::updateMeshElements(Mesh& mesh, double angle) {
             mesh.referenceElements[t] = makeElement(mesh.reference[mesh.triangles[3 * t]], mesh.reference[mesh.triangles[3 * t + 1]],
                                                     mesh.reference[mesh.triangles[3 * t + 2]]);
     }
-    if (!mesh.rotating || angle == 0.0)
+    if (!mesh.rotating || angle == 0.0) {
         mesh.elements = mesh.referenceElements;
-    else {
-        // Rotate the element vectors of angle 0 about the axis (the package's sense: +x towards +z for
-        // +y): the same elements as building them from rotated nodes up to round-off, without a square root or a division, and
-        // always from the reference, so nothing drifts.
-        mesh.elements.resize(numTriangles);
-        const Vec3 o = mesh.origin, a = mesh.axis;
-        const double c = std::cos(angle), s = -std::sin(angle);
-        auto direction = [&](const Vec3& d) { return d * c + a.cross(d) * s + a * (a.dot(d) * (1.0 - c)); };
-        for (int t = 0; t < numTriangles; t++) {
-            const Element& r = mesh.referenceElements[t];
-            Element& e = mesh.elements[t];
-            for (int k = 0; k < 3; k++) {
-                e.node[k] = o + direction(r.node[k] - o);
-                e.side[k] = direction(r.side[k]);
-                e.edgeNormal[k] = direction(r.edgeNormal[k]);
-            }
-            e.normal = direction(r.normal);
-            e.reference = o + direction(r.reference - o);
-        }
+        mesh.elementsAngle = angle;
+        mesh.elementsValid = true;
+        return false;
     }
-    mesh.elementsAngle = angle;
-    mesh.elementsValid = true;
+    mesh.elements.resize(numTriangles);
+    return true;
+}
+
+void DemEngine::rotateMeshElements(Mesh& mesh, double angle, int begin, int end) const {
+    // Rotate the element vectors of angle 0 about the axis (the package's sense: +x towards +z for +y):
+    // the same elements as building them from rotated nodes up to round-off, without a square root or a
+    // division, and always from the reference, so nothing drifts.
+    const Vec3 o = mesh.origin, a = mesh.axis;
+    const double c = std::cos(angle), s = -std::sin(angle);
+    auto direction = [&](const Vec3& d) { return d * c + a.cross(d) * s + a * (a.dot(d) * (1.0 - c)); };
+    for (int t = begin; t < end; t++) {
+        const Element& r = mesh.referenceElements[t];
+        Element& e = mesh.elements[t];
+        for (int k = 0; k < 3; k++) {
+            e.node[k] = o + direction(r.node[k] - o);
+            e.side[k] = direction(r.side[k]);
+            e.edgeNormal[k] = direction(r.edgeNormal[k]);
+        }
+        e.normal = direction(r.normal);
+        e.reference = o + direction(r.reference - o);
+    }
 }
 
 // ---------------------------------------------------------------- neighbour lists
 
-double DemEngine::maxDisplacement2(const std::vector<Vec3>& x, int begin, int end) const {
+double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int end) {
+    // The positions along the rows of the pair list, and how far each particle has moved since the
+    // build (whose positions are kept in row order for this): one pass over the particles for both.
     double maxDisp2 = 0.0;
     bool finite = true;
-    const Vec3* p = x.data();
-    const Vec3* q = positionsAtBuild.data();
-    for (int i = begin; i < end; i++) {
-        double dx = p[i][0] - q[i][0], dy = p[i][1] - q[i][1], dz = p[i][2] - q[i][2];
+    const Vec3* __restrict p = x.data();
+    const Vec3* __restrict q = positionsAtBuild.data();
+    const int* __restrict particle = pairRowParticle.data();
+    Vec3* __restrict out = rowPositions.data();
+    // The reads of x follow the particle numbers of the rows, at random once a bed is well mixed: ask for
+    // them well ahead, as the hardware cannot guess them.
+    constexpr int Ahead = 16;
+    for (int row = begin; row < end; row++) {
+        if (row + Ahead < end)
+            __builtin_prefetch(&p[particle[row + Ahead]]);
+        const Vec3 xi = p[particle[row]];
+        out[row] = xi;
+        double dx = xi[0] - q[row][0], dy = xi[1] - q[row][1], dz = xi[2] - q[row][2];
         double d2 = dx * dx + dy * dy + dz * dz;
         maxDisp2 = std::max(maxDisp2, d2);
         finite &= std::isfinite(d2);
@@ -513,7 +540,11 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
             return count;
         }, wallStart, wallCandidates);
     }
-    positionsAtBuild = x;
+    if (keepWallHistory)
+        moveWallHistoryToNewSlots();
+    positionsAtBuild.resize(numParticles);
+    for (int row = 0; row < numParticles; row++)
+        positionsAtBuild[row] = x[pairRowParticle[row]];
     listsBuilt = true;
     setPartitions();
     stats.neighborListBuilds++;
@@ -522,14 +553,24 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
 // ---------------------------------------------------------------- evaluation
 
 double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
-                          const std::map<std::string, double>& parameters, bool clearForces) {
+                          const std::map<std::string, double>& parameters, bool clearForces,
+                          std::vector<Vec3>* torquesOut, bool clearTorques) {
+    std::vector<Vec3>& torques = torquesOut != nullptr ? *torquesOut : ownTorques;
+    if (torques.size() != (size_t) numParticles)
+        throw OpenMMException("DemForce: the torque array has the wrong size");
+    lastTorques = &torques;
     const bool timing = profile.enabled;
     double t0 = timing ? now() : 0.0, t1 = t0, t2 = t0, t3 = t0;
-    for (Mesh& mesh : meshes)
-        updateMeshElements(mesh, meshAngle(mesh));
     bool rebuild = !listsBuilt;
     if (rebuild)
         buildNeighborLists(x);
+    // The turning meshes' elements are turned in phase 1 below, a block of triangles per thread: done here,
+    // on one thread, the impeller alone would leave the other threads idle for longer than they wait
+    // spinning before they sleep, and each step would pay for waking them.
+    turningMeshes.clear();
+    for (size_t m = 0; m < meshes.size(); m++)
+        if (prepareMeshElements(meshes[m], meshAngle(meshes[m])))
+            turningMeshes.push_back((int) m);
     meshOmega.resize(meshes.size());
     for (size_t m = 0; m < meshes.size(); m++)
         meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
@@ -537,7 +578,7 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
     const int T = threadCount();
 
-    // One task, three phases separated by barriers: (1) the torques (and forces, if asked) cleared and the
+    // One task, three phases separated by barriers: (1) the torques and forces cleared (as asked) and the
     // largest displacement since the last build found, block by block (every thread then reaches the same
     // verdict; a rebuild leaves the task and comes back), (2) pair
     // contacts, thread 0 adding to the output arrays and the others to their own buffers, (3) per
@@ -548,15 +589,18 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     auto task = [&](int t) {
         ThreadScratch& s = perThread[t];
         {
+            for (int m : turningMeshes) {
+                int begin, end;
+                blockOf((int) meshes[m].elements.size(), t, T, begin, end);
+                rotateMeshElements(meshes[m], meshAngle(meshes[m]), begin, end);
+            }
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
-            std::fill(torques.begin() + begin, torques.begin() + end, Vec3());
-            for (int row = begin; row < end; row++)
-                rowPositions[row] = x[pairRowParticle[row]];
+            if (clearTorques)
+                std::fill(torques.begin() + begin, torques.begin() + end, Vec3());
             if (clearForces)
                 std::fill(forces.begin() + begin, forces.begin() + end, Vec3());
-            if (check)
-                s.maxDisp2 = maxDisplacement2(x, begin, end);
+            s.maxDisp2 = gatherRowPositions(x, begin, end);
             barrier.wait();
         }
         if (check) {
@@ -574,27 +618,37 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         resetScratch(s);
         for (int b = t; b + 1 < (int) pairSplit.size(); b += T)
             computePairs(pairSplit[b], pairSplit[b + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
-                         t == 0 ? torques.data() : s.torque.data(), s);
+                         t == 0 ? torques.data() : s.torque.data(), t == 0 ? nullptr : s.touched.data(), s);
         barrier.wait();
         if (timing && t == 0)
             t3 = now();
         for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
             const int begin = wallSplit[b], end = wallSplit[b + 1];
+            // Only the particles a thread's contacts touched (a few in a loose bed): the flags are read
+            // instead of the whole buffers, which would take memory bandwidth the other loops need.
             for (int u = 1; u < T; u++) {
                 Vec3* f = perThread[u].force.data();
                 Vec3* q = perThread[u].torque.data();
-                for (int i = begin; i < end; i++) {
-                    forces[i] += f[i];
-                    torques[i] += q[i];
-                    f[i] = Vec3();
-                    q[i] = Vec3();
-                }
+                char* touched = perThread[u].touched.data();
+                for (int i = begin; i < end; i++)
+                    if (touched[i]) {
+                        forces[i] += f[i];
+                        torques[i] += q[i];
+                        f[i] = Vec3();
+                        q[i] = Vec3();
+                        touched[i] = 0;
+                    }
             }
             if (!meshes.empty())
-                computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, s);
+                computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, torques, s);
         }
     };
     runOnThreads(pool, task);
+    for (int m : turningMeshes) {
+        meshes[m].elementsAngle = meshAngle(meshes[m]);
+        meshes[m].elementsValid = true;
+    }
+    turningMeshes.clear();   // the rerun after a rebuild finds them turned
     if (stale) {
         if (timing)
             t1 = now();
@@ -672,7 +726,7 @@ void DemEngine::computePairDamping() {
 
 void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                             const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, ThreadScratch& out) {
+                             const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, char* touched, ThreadScratch& out) {
     ContactParameters p;
     p.stiffness = stiffness;
     p.tangentialStiffness = tangentialStiffness;
@@ -694,69 +748,74 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     const bool advance = history && historyDt > 0.0;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
-    // Pass 1 finds the touching entries of a particle without branches: most list entries are not in
-    // contact (the skin), and a branch on each would be mispredicted a good part of the time.  It runs
-    // PairRowsAhead rows ahead of pass 2 and asks for what their contacts will read (springs scattered over
-    // an array with one slot per list entry, the partners' velocities in particle order), so that it is on
-    // its way from memory while the rows before are evaluated.
+    // Pass 1 finds the touching entries of consecutive rows without branches (most list entries are not in
+    // contact, the skin, and a branch on each would be mispredicted a good part of the time) and collects
+    // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
+    // will read: the springs and dashpot coefficients, scattered over arrays with one slot per list entry, and
+    // the partners' velocities, forces and torques, in particle order.  Pass 2 evaluates the previous batch
+    // only after the next one is collected, so that all of it is on its way from memory meanwhile.  A batch
+    // counts contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed
+    // number of rows ahead left too few loads in flight to hide the memory of a large system.
     const int maxEntries = maxEntriesPerParticle;
-    constexpr int Ahead = PairRowsAhead, Slots = PairRowsAhead + 1;
-    if ((int) out.found.size() < Slots * maxEntries)
-        out.found.resize(Slots * maxEntries);
-    int* __restrict touchingRing = out.found.data();
-    int countRing[Slots];
-    // What pass 2 reads and writes of a particle, in arrays in particle order that a large system keeps
-    // far from the cache: ask for it while the rows before it are evaluated.
+    constexpr int Batch = PairBatch;
+    const int capacity = Batch + maxEntries;   // a batch closes once it holds Batch contacts
+    if ((int) out.found.size() < 4 * capacity)
+        out.found.resize(4 * capacity);
+    int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
     const Vec3* wH = wHist != nullptr ? wHist->data() : nullptr;
     const Vec3* wD = wDamp != nullptr ? wDamp->data() : nullptr;
+    // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
+    // level holds beside the rows that pass 1 streams through.
     auto prefetchParticle = [&](int p) {
-        __builtin_prefetch(&vHist[p]);
-        __builtin_prefetch(&vDamp[p]);
-        __builtin_prefetch(&forces[p], 1);
-        __builtin_prefetch(&torque[p], 1);
+        __builtin_prefetch(&vHist[p], 0, 1);
+        __builtin_prefetch(&vDamp[p], 0, 1);
+        __builtin_prefetch(&forces[p], 1, 1);
+        __builtin_prefetch(&torque[p], 1, 1);
         if (wH != nullptr)
-            __builtin_prefetch(&wH[p]);
+            __builtin_prefetch(&wH[p], 0, 1);
         if (wD != nullptr)
-            __builtin_prefetch(&wD[p]);
+            __builtin_prefetch(&wD[p], 0, 1);
     };
-    auto findTouching = [&](int row, int* __restrict touching) {
-        const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
+    int nextRow = begin;
+    auto collectBatch = [&](int* __restrict batch) {
         int count = 0;
-        for (int e = start[row]; e < start[row + 1]; e++) {
-            const int jRow = index[e];
-            const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
-            const double sumR = ri + radS[jRow];
-            const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
-            touching[count] = e;
-            count += inContact;
-            if (advance)
-                active[e] &= (char) inContact;
-        }
-        if (count > 0)
-            prefetchParticle(rowParticle[row]);
-        for (int k = 0; k < count; k++) {
-            if (history)
-                __builtin_prefetch(&xiStore[touching[k]]);
-            prefetchParticle(rowParticle[index[touching[k]]]);
+        while (nextRow < end && count < Batch) {
+            const int row = nextRow++;
+            const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
+            const int first = count;
+            for (int e = start[row]; e < start[row + 1]; e++) {
+                const int jRow = index[e];
+                const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
+                const double sumR = ri + radS[jRow];
+                const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
+                batch[2 * count] = row;
+                batch[2 * count + 1] = e;
+                count += inContact;
+                if (advance)
+                    active[e] &= (char) inContact;
+            }
+            if (count > first)
+                prefetchParticle(rowParticle[row]);
+            for (int k = first; k < count; k++) {
+                const int e = batch[2 * k + 1];
+                __builtin_prefetch(&eta[e], 0, 1);
+                if (history)
+                    __builtin_prefetch(&xiStore[e], 1, 1);
+                prefetchParticle(rowParticle[index[e]]);
+            }
         }
         return count;
     };
     double energy = 0.0, maxOverlap = out.maxOverlap;
     int contacts = 0;
-    for (int row = begin; row < std::min(begin + Ahead, end); row++)
-        countRing[(row - begin) % Slots] = findTouching(row, touchingRing + ((row - begin) % Slots) * maxEntries);
-    for (int row = begin; row < end; row++) {
-        if (row + Ahead < end) {
-            const int slot = (row + Ahead - begin) % Slots;
-            countRing[slot] = findTouching(row + Ahead, touchingRing + slot * maxEntries);
-        }
-        const int* __restrict current = touchingRing + ((row - begin) % Slots) * maxEntries;
-        const int count = countRing[(row - begin) % Slots];
-        const int i = rowParticle[row];
-        const double ri = radS[row];
-        for (int k = 0; k < count; k++) {
-            const int e = current[k], jRow = index[e], j = rowParticle[jRow];
-            const double rj = radS[jRow];
+    int current = 0, currentCount = collectBatch(batches[0]);
+    while (currentCount > 0) {
+        const int nextCount = collectBatch(batches[1 - current]);
+        const int* __restrict batch = batches[current];
+        for (int k = 0; k < currentCount; k++) {
+            const int row = batch[2 * k], e = batch[2 * k + 1];
+            const int i = rowParticle[row], jRow = index[e], j = rowParticle[jRow];
+            const double ri = radS[row], rj = radS[jRow];
             Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
             const double d = std::sqrt(d2), inverseD = 1.0 / d;
@@ -798,10 +857,14 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             forces[j] -= r.forceOnI;
             torque[i] += r.torqueOnI;
             torque[j] += r.torqueOnJ;
+            if (touched != nullptr)
+                touched[i] = touched[j] = 1;
             energy += r.energy;
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
-        contacts += count;
+        contacts += currentCount;
+        current = 1 - current;
+        currentCount = nextCount;
     }
     out.energy += energy;
     out.pairContacts += contacts;
@@ -874,7 +937,8 @@ void DemEngine::findWallContacts(int i, const Vec3& x, std::vector<WallCandidate
 
 void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                             const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, ThreadScratch& out) {
+                             const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, std::vector<Vec3>& torques,
+                             ThreadScratch& out) {
     ContactParameters p;
     p.tangentialDampingRatio = tangentialDampingRatio;
     p.includeNormalSpring = true;
@@ -885,8 +949,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
         if (wallStart[i] == wallStart[i + 1])
             continue;
         findWallContacts(i, x[i], scratch, out.dropped);
-        WallHistory* oldHistory = history ? &wallHistory[(size_t) i * MaxWallContacts] : nullptr;
-        WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) i * MaxWallContacts] : nullptr;
+        WallHistory* oldHistory = history ? &wallHistory[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
+        WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         bool used[MaxWallContacts] = {false};
         for (const WallCandidate& w : scratch) {
             const Mesh& mesh = meshes[w.mesh];
@@ -961,6 +1025,38 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
     }
 }
 
+int DemEngine::setWallSlots(std::vector<int>& slotOf) const {
+    // One block of MaxWallContacts springs for each particle with wall candidates, in particle order: the
+    // wall loop then reads the springs in order, from an array that is a small part of what one slot per
+    // particle would be (a bed's particles near a wall are a thin layer of it).
+    int slots = 0;
+    slotOf.resize(numParticles);
+    for (int i = 0; i < numParticles; i++)
+        slotOf[i] = wallStart[i + 1] > wallStart[i] ? slots++ : -1;
+    return slots;
+}
+
+void DemEngine::moveWallHistoryToNewSlots() {
+    // After a rebuild, the committed wall springs move to the particles' new slots.  A particle with
+    // springs always keeps a slot: a contact lies within its reach, so it is a candidate still.
+    std::vector<int> newSlot;
+    const int slots = setWallSlots(newSlot);
+    wallHistoryTrial.resize((size_t) slots * MaxWallContacts);
+    for (int i = 0; i < numParticles; i++) {
+        if (wallCount[i] == 0)
+            continue;
+        if (newSlot[i] < 0) {
+            wallCount[i] = 0;
+            continue;
+        }
+        std::copy_n(&wallHistory[(size_t) wallSlot[i] * MaxWallContacts], wallCount[i],
+                    &wallHistoryTrial[(size_t) newSlot[i] * MaxWallContacts]);
+    }
+    wallHistory.swap(wallHistoryTrial);
+    wallHistoryTrial.resize(wallHistory.size());
+    wallSlot.swap(newSlot);
+}
+
 void DemEngine::commitHistory() {
     if (!listsBuilt)
         return;
@@ -1033,12 +1129,22 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readValue(in, stats.neighborListBuilds);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
-    if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles) && !pairStart.empty())
+    if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles ||
+         positionsAtBuild.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
     if (listsBuilt) {
         setPairRows();
         computePairDamping();
     }
+    if (wallStart.size() != (size_t) numParticles + 1 && !wallStart.empty())
+        throw OpenMMException("DemForce checkpoint does not match this System (wall candidates)");
+    int slots = 0;
+    if (listsBuilt && !wallStart.empty())
+        slots = setWallSlots(wallSlot);
+    else
+        wallSlot.assign(numParticles, -1);
+    if (keepWallHistory && listsBuilt && wallHistory.size() != (size_t) slots * MaxWallContacts)
+        throw OpenMMException("DemForce checkpoint does not match this System (wall contact history)");
     wallCountTrial.assign(numParticles, 0);
     wallHistoryTrial.assign(wallHistory.size(), WallHistory());
     if (listsBuilt)

@@ -53,12 +53,14 @@ public:
     /** The engine's threads, for the integrator's loops; null when it runs serially. */
     DemThreads* getThreads() const { return pool; }
     /**
-     * Add contact forces to `forces` (set them, with clearForces), put the torques in getTorques(); return
-     * the energy.
+     * Add contact forces to `forces` (set them, with clearForces) and the torques to `torquesOut` (the
+     * engine's own array when null; set them, with clearTorques), and return the energy.  getTorques() then
+     * gives the torques of this evaluation.  The integrator passes its own arrays, already zero when it has
+     * cleared them itself, so that nothing is copied or cleared twice.
      */
     double compute(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& velocities,
                    std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters,
-                   bool clearForces = false);
+                   bool clearForces = false, std::vector<OpenMM::Vec3>* torquesOut = nullptr, bool clearTorques = true);
 
     // ---- what the integrator sets around its one force evaluation per step ----
     void setSpins(const std::vector<OpenMM::Vec3>* spins) { this->spins = spins; }
@@ -74,7 +76,7 @@ public:
     double getMeshAngle(int mesh) const;
     void setMeshAngle(int mesh, double angle);
 
-    const std::vector<OpenMM::Vec3>& getTorques() const { return torques; }
+    const std::vector<OpenMM::Vec3>& getTorques() const { return *lastTorques; }
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
     DemContactStatistics getStatistics() const {
@@ -88,7 +90,7 @@ public:
 private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
-    static constexpr int PairRowsAhead = 8;   // how far the pair loop's first pass runs ahead of the second
+    static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
     struct PairMaterial { double zeta, friction, rollingFriction; };
     struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
     struct Mesh {
@@ -113,6 +115,7 @@ private:
     /** What one thread owns during an evaluation or a list build; sized once, reused every step. */
     struct ThreadScratch {
         std::vector<OpenMM::Vec3> force, torque;  // pair forces of threads > 0, kept zero between uses
+        std::vector<char> touched;                // which particles of force and torque are not zero
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
@@ -134,23 +137,30 @@ private:
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();
     void setPairRows();
-    double maxDisplacement2(const std::vector<OpenMM::Vec3>& positions, int begin, int end) const;
+    /** Gather rows [begin, end) of rowPositions; return their largest squared displacement since the build. */
+    double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end);
     bool displacementNeedsRebuild(double maxDisp2) const;
     void updateMeshElements(Mesh& mesh, double angle);
+    /** Ready mesh.elements for `angle`; true when they must still be turned (rotateMeshElements), false when done. */
+    bool prepareMeshElements(Mesh& mesh, double angle);
+    void rotateMeshElements(Mesh& mesh, double angle, int begin, int end) const;
     double meshAngle(const Mesh& mesh) const;
     OpenMM::Vec3 meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const;
     void computePairs(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
                       const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
                       const std::vector<OpenMM::Vec3>* wDamp, OpenMM::Vec3* force, OpenMM::Vec3* torque,
-                      ThreadScratch& out);
+                      char* touched, ThreadScratch& out);
     void computeWalls(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
                       const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
-                      const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces, ThreadScratch& out);
+                      const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces,
+                      std::vector<OpenMM::Vec3>& torques, ThreadScratch& out);
     void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
     const PairMaterial& pairMaterial(int a, int b) const { return pairMaterials[a * numMaterials + b]; }
     void resetScratch(ThreadScratch& s) const;
     template <class Engine, class F> static void forEachCheckpointVector(Engine& engine, F&& f);
     void setPartitions();
+    int setWallSlots(std::vector<int>& slotOf) const;
+    void moveWallHistoryToNewSlots();
 
     std::unique_ptr<DemThreads> ownedThreads;
     DemThreads* pool = nullptr;
@@ -166,11 +176,12 @@ private:
     bool includeNormalSpring, wallVelocityAtContactPoint, anyFriction = false;
     std::vector<Mesh> meshes;
     std::vector<OpenMM::Vec3> meshOmega;  // of the current evaluation
+    std::vector<int> turningMeshes;       // meshes whose elements the current evaluation turns in parallel
 
     // neighbour lists, rebuilt when something has moved more than the skin allows
     bool listsBuilt = false;
     double skin = 0.0;
-    std::vector<OpenMM::Vec3> positionsAtBuild;
+    std::vector<OpenMM::Vec3> positionsAtBuild;        // in row order
     std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
     std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
@@ -183,7 +194,9 @@ private:
     std::vector<char> pairActive;
     std::vector<int> wallStart, wallCandidates;        // CSR of (mesh, triangle) pairs
     std::vector<int> wallCount, wallCountTrial;
-    std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per particle
+    std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per wall slot
+    std::vector<int> wallSlot;                         // each particle's slot, -1 for one without wall candidates
+    bool keepWallHistory = false;
     std::vector<int> pairSplit, wallSplit;             // blocks of particles, dealt to the threads in turn; set at each build
     std::vector<long long> wallWeight;                 // prefix of the per-particle work of the wall phase
     // list-build scratch, kept to avoid reallocating
@@ -202,7 +215,8 @@ private:
     const std::vector<OpenMM::Vec3>* dampingSpins = nullptr;
     double historyDt = 0.0, guardDt = 0.0;
 
-    std::vector<OpenMM::Vec3> torques;
+    std::vector<OpenMM::Vec3> ownTorques;                      // for evaluations that bring no torque array
+    const std::vector<OpenMM::Vec3>* lastTorques = &ownTorques;  // the torques of the last evaluation
     DemContactStatistics stats;
     Profile profile;
 };

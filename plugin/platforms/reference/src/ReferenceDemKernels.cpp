@@ -73,6 +73,7 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     cachedTorques.assign(n, Vec3());
     predictedVelocities.assign(n, Vec3());
     predictedSpins.assign(n, Vec3());
+    cachedSpins.assign(n, Vec3());
     forcesValid = false;
     engine = nullptr;
     onlyForceGroup = -1;
@@ -106,24 +107,31 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     }
 }
 
-void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator, bool copyTorques) {
-    if (engine != nullptr && onlyForceGroup >= 0 && (integrator.getIntegrationForceGroups() & (1 << onlyForceGroup)) != 0) {
-        // The DemForce is the System's only force: evaluate it here, into the integrator's own array,
+bool ReferenceIntegrateDemStepKernel::evaluatesDirectly(const DemIntegrator& integrator) const {
+    return engine != nullptr && onlyForceGroup >= 0 && (integrator.getIntegrationForceGroups() & (1 << onlyForceGroup)) != 0;
+}
+
+void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator, bool outputsZero) {
+    if (evaluatesDirectly(integrator)) {
+        // The DemForce is the System's only force: evaluate it here, into the integrator's own arrays,
         // without the platform's per-evaluation work for forces that are not there (on the CPU platform
         // a float copy of the positions and the clearing and summing of per-thread force buffers).
         // The forces are the same to the bit: those buffers would only add zeros.
         ReferencePlatform::PlatformData& data = platformData(context);
-        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), true);
+        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), !outputsZero,
+                        &cachedTorques, !outputsZero);
     }
     else {
         context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
         cachedForces = *platformData(context).forces;
+        if (engine != nullptr)
+            cachedTorques = engine->getTorques();
     }
-    if (engine != nullptr && copyTorques)
-        cachedTorques = engine->getTorques();
 }
 
-void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegrator& integrator) {
+void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegrator& integrator, int steps) {
+    if (steps <= 0)
+        return;
     ReferencePlatform::PlatformData& data = platformData(context);
     std::vector<Vec3>& x = *data.positions;
     std::vector<Vec3>& v = *data.velocities;
@@ -137,7 +145,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         engine->setDampingInputs(nullptr, nullptr);
     }
     // A NaN spreads to every particle it touches within a step: name the first one before it does.  A
-    // state set from outside is checked here; the state a step leaves is checked at its end (below).
+    // state set from outside is checked here; the state each step leaves is checked at its end (below).
     // The per-particle loops run on the engine's threads: none (serial) on Reference, the CPU platform's
     // Threads on CPU.
     DemThreads* threads = engine != nullptr ? engine->getThreads() : nullptr;
@@ -178,90 +186,129 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     if (!forcesValid)
         evaluateForces(context, integrator);
 
-    // First half kick and drift.
+    // Velocity Verlet: a half kick and a drift, the one force evaluation, the second half kick.  Within
+    // one call the second half kick of a step and the first of the next are one pass over the particles
+    // (the loops are bound by memory, not arithmetic): the same operations in the same order as one step
+    // per call, so the trajectory does not depend on how the steps are grouped into calls.
+    // Plain pointers for the loops: through the vectors, the compiler would reload each one's data after
+    // every store.
+    Vec3* __restrict xp = x.data();
+    Vec3* __restrict vp = v.data();
+    Vec3* __restrict wp = spins.data();
+    Vec3* __restrict force = cachedForces.data();
+    Vec3* __restrict torque = cachedTorques.data();
+    Vec3* __restrict vPredicted = predictedVelocities.data();
+    Vec3* __restrict wPredicted = predictedSpins.data();
+    const double* __restrict invMass = inverseMass.data();
+    const double* __restrict invInertia = inverseInertia.data();
+    auto firstHalfKickAndDrift = [=](int i) {
+        Vec3 a = force[i] * invMass[i] + g;
+        Vec3 alpha = torque[i] * invInertia[i];
+        vp[i] += a * (0.5 * dt);
+        wp[i] += alpha * (0.5 * dt);
+        xp[i] += vp[i] * dt;
+        if (predicted) {
+            vPredicted[i] = vp[i] + a * (0.5 * dt);
+            wPredicted[i] = wp[i] + alpha * (0.5 * dt);
+        }
+    };
     runOnThreads(threads, [&](int t) {
         int begin, end;
         blockOf(n, t, T, begin, end);
-        for (int i = begin; i < end; i++) {
-            Vec3 a = cachedForces[i] * inverseMass[i] + g;
-            Vec3 alpha = cachedTorques[i] * inverseInertia[i];
-            v[i] += a * (0.5 * dt);
-            spins[i] += alpha * (0.5 * dt);
-            x[i] += v[i] * dt;
-            if (predicted) {
-                predictedVelocities[i] = v[i] + a * (0.5 * dt);
-                predictedSpins[i] = spins[i] + alpha * (0.5 * dt);
-            }
-        }
+        for (int i = begin; i < end; i++)
+            firstHalfKickAndDrift(i);
     });
-    if (engine != nullptr) {
-        engine->advanceMeshAngles(context.getParameters(), dt);
-        engine->setHistoryDt(dt);
-        if (predicted)
-            engine->setDampingInputs(&predictedVelocities, &predictedSpins);
-    }
-    try {
-        evaluateForces(context, integrator, false);   // the second half kick takes the torques
-    }
-    catch (...) {
+    cachedPositions.resize(n);
+    cachedVelocities.resize(n);
+    const bool checkTravel = !maxStepTravel2.empty();
+    // Evaluated here, the forces and torques of a step are cleared by the pass that last reads them (the
+    // line is at hand there), not by the engine in a pass of its own.
+    const bool direct = evaluatesDirectly(integrator);
+    bool outputsZero = false;
+    for (int step = 0; step < steps; step++) {
+        const bool another = step + 1 < steps;
+        if (engine != nullptr) {
+            engine->advanceMeshAngles(context.getParameters(), dt);
+            engine->setHistoryDt(dt);
+            if (predicted)
+                engine->setDampingInputs(&predictedVelocities, &predictedSpins);
+        }
+        try {
+            evaluateForces(context, integrator, outputsZero);
+        }
+        catch (...) {
+            if (engine != nullptr) {
+                engine->setHistoryDt(0.0);
+                engine->setDampingInputs(nullptr, nullptr);
+            }
+            forcesValid = false;
+            throw;
+        }
         if (engine != nullptr) {
             engine->setHistoryDt(0.0);
             engine->setDampingInputs(nullptr, nullptr);
+            engine->commitHistory();
         }
-        forcesValid = false;
-        throw;
-    }
-    if (engine != nullptr) {
-        engine->setHistoryDt(0.0);
-        engine->setDampingInputs(nullptr, nullptr);
-        engine->commitHistory();
-    }
-    // Second half kick; keep the state the cached forces belong to.
-    cachedPositions.resize(n);
-    cachedVelocities.resize(n);
-    const Vec3* torques = engine != nullptr ? engine->getTorques().data() : nullptr;
-    const bool checkTravel = !maxStepTravel2.empty();
-    runOnThreads(threads, [&](int t) {
-        int begin, end;
-        blockOf(n, t, T, begin, end);
-        // One pass over the particles: the kick, the copies, and the two checks of the state it leaves.
-        int bad = n, fast = n;
-        for (int i = begin; i < end; i++) {
-            if (torques != nullptr)
-                cachedTorques[i] = torques[i];
-            v[i] += (cachedForces[i] * inverseMass[i] + g) * (0.5 * dt);
-            spins[i] += cachedTorques[i] * (inverseInertia[i] * 0.5 * dt);
-            cachedPositions[i] = x[i];
-            cachedVelocities[i] = v[i];
-            if (!finiteAt(i))
-                bad = std::min(bad, i);
-            if (checkTravel && v[i].dot(v[i]) * dt * dt > maxStepTravel2[i])
-                fast = std::min(fast, i);
+        // Second half kick; keep the state the cached forces belong to (and, when another step follows in
+        // this pass, its spins, so that a failed check can put the step's end state back exactly).
+        Vec3* __restrict xKept = cachedPositions.data();
+        Vec3* __restrict vKept = cachedVelocities.data();
+        Vec3* __restrict wKept = cachedSpins.data();
+        const double* __restrict travel2 = checkTravel ? maxStepTravel2.data() : nullptr;
+        runOnThreads(threads, [&](int t) {
+            int begin, end;
+            blockOf(n, t, T, begin, end);
+            int bad = n, fast = n;
+            for (int i = begin; i < end; i++) {
+                vp[i] += (force[i] * invMass[i] + g) * (0.5 * dt);
+                wp[i] += torque[i] * (invInertia[i] * 0.5 * dt);
+                xKept[i] = xp[i];
+                vKept[i] = vp[i];
+                if (!std::isfinite(xp[i].dot(xp[i]) + vp[i].dot(vp[i]) + wp[i].dot(wp[i])))
+                    bad = std::min(bad, i);
+                if (checkTravel && vp[i].dot(vp[i]) * dt * dt > travel2[i])
+                    fast = std::min(fast, i);
+                if (another) {
+                    wKept[i] = wp[i];
+                    firstHalfKickAndDrift(i);
+                    if (direct) {
+                        force[i] = Vec3();
+                        torque[i] = Vec3();
+                    }
+                }
+            }
+            if (bad < n)
+                lowerTo(firstBad, bad);
+            if (fast < n)
+                lowerTo(firstFast, fast);
+        });
+        outputsZero = another && direct;
+        forcesValid = !outputsZero;   // until the next evaluation fills them again
+        if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
+            cachedParameters = context.getParameters();
+        data.time += dt;
+        data.stepCount++;
+        if (firstBad.load() < n || firstFast.load() < n) {
+            if (another) {
+                // The next step's half kick has been taken: back to the end of this one.
+                x = cachedPositions;
+                v = cachedVelocities;
+                spins = cachedSpins;
+            }
+            if (firstBad.load() < n) {
+                forcesValid = false;
+                reportNonFinite();
+            }
+            int fast = firstFast.load();
+            double speed = std::sqrt(v[fast].dot(v[fast]));
+            double radius = 2.0 * std::sqrt(maxStepTravel2[fast]);
+            std::ostringstream message;
+            message.precision(3);
+            message << "DemIntegrator: particle " << fast << " moves " << speed * dt / radius << " of its radius per step at step "
+                    << data.stepCount << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
+                    << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
+            throw OpenMMException(message.str());
         }
-        if (bad < n)
-            lowerTo(firstBad, bad);
-        if (fast < n)
-            lowerTo(firstFast, fast);
-    });
-    forcesValid = true;
-    if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
-        cachedParameters = context.getParameters();
-    data.time += dt;
-    data.stepCount++;
-    if (firstBad.load() < n) {
-        forcesValid = false;
-        reportNonFinite();
-    }
-    int fast = firstFast.load();
-    if (fast < n) {
-        double speed = std::sqrt(v[fast].dot(v[fast]));
-        double radius = 2.0 * std::sqrt(maxStepTravel2[fast]);
-        std::ostringstream message;
-        message.precision(3);
-        message << "DemIntegrator: particle " << fast << " moves " << speed * dt / radius << " of its radius per step at step "
-                << data.stepCount << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
-                << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
-        throw OpenMMException(message.str());
     }
 }
 

@@ -23,7 +23,7 @@ class ReferenceIntegrateDemStepKernel : public IntegrateDemStepKernel {
 public:
     ReferenceIntegrateDemStepKernel(std::string name, const OpenMM::Platform& platform) : IntegrateDemStepKernel(name, platform) {}
     void initialize(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
-    void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator, int steps);
     double computeKineticEnergy(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
     double computeRotationalKineticEnergy(OpenMM::ContextImpl& context);
     void getAngularVelocities(std::vector<OpenMM::Vec3>& omega) const { omega = spins; }
@@ -37,15 +37,20 @@ protected:
     /** The engine of the System's DemForce, or null when it has none. */
     DemEngine* getEngine() const { return engine; }
 private:
-    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, bool copyTorques = true);
+    /** Is the DemForce the System's only force, evaluated by the integrator itself? */
+    bool evaluatesDirectly(const DemIntegrator& integrator) const;
+    /** Fill cachedForces and cachedTorques; outputsZero: they are zero already (the last pass cleared them). */
+    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, bool outputsZero = false);
     DemEngine* engine = nullptr;
     int onlyForceGroup = -1;   // the DemForce's group when it is the System's only force, else -1
     std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;
     std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
     // The forces of the end of the last step serve the next one unless the state was changed from
     // outside.  OpenMM reports every change (including loading a checkpoint, which restores the same
-    // state), so a reported change is checked against the state the forces belong to.
-    std::vector<OpenMM::Vec3> cachedPositions, cachedVelocities;
+    // state), so a reported change is checked against the state the forces belong to.  With the spins,
+    // that state is also what a step of a multi-step call goes back to when its end fails a check (the
+    // next step's first half kick has been taken by then).
+    std::vector<OpenMM::Vec3> cachedPositions, cachedVelocities, cachedSpins;
     std::map<std::string, double> cachedParameters;
     bool forcesValid = false, maybeChanged = false;
 };
