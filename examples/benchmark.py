@@ -285,6 +285,9 @@ def main(argv=None):
     ap.add_argument("--cnb-alone", action="store_true",
                     help="also time the custom path's CustomNonbondedForce alone (a VerletIntegrator Context)")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="time each CPU case this many times and keep the fastest (this machine's neighbours slow "
+                         "single runs down by up to 2x)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--tiles", type=int, default=0,
                     help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
@@ -314,9 +317,12 @@ def main(argv=None):
         rows.append(ref)
         for path in paths:
             for t in threads:
-                rows.append(run_case(bed, "CPU", path, t, steps))
-                log(f"N={n} {path} threads={t}: {rows[-1]['rate']:.3g} particle-steps/s")
-    print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir:g} s, {RPM:g} RPM, dt {DT:g} s, {cores} cores")
+                runs = [run_case(bed, "CPU", path, t, steps) for _ in range(max(1, args.repeat))]
+                rows.append(max(runs, key=lambda row: row["rate"]))
+                rates = ", ".join(f"{r['rate']:.3g}" for r in runs)
+                log(f"N={n} {path} threads={t}: {rates} particle-steps/s")
+    print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir:g} s, {RPM:g} RPM, dt {DT:g} s, {cores} cores"
+          + (f"; CPU cases the fastest of {args.repeat} runs" if args.repeat > 1 else ""))
     print(fmt_table(rows, yardstick))
     if args.cnb_alone or args.quick:
         print("\nThe custom path's CustomNonbondedForce alone (OpenMM VerletIntegrator, CPU platform, same beds):")
