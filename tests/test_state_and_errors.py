@@ -239,3 +239,15 @@ def test_other_forces_and_force_groups_are_honoured(platform):
     assert pushed[0][1] == pytest.approx(alone[0][1], rel=1e-9)          # and the contact as before
     excluded = velocity_after(3, dem_group=1)
     assert np.all(excluded == 0.0)                                       # the DemForce is not integrated
+
+
+def test_a_checkpoint_of_another_format_is_refused_by_name():
+    """The engine's part of a checkpoint starts with its format tag; a file written by another version
+    (here the tag changed from DEM3 to DEM2) is refused with both formats named, not misread."""
+    sim = frictional_bed().simulation(C=0.1)
+    sim.step(5)
+    data = sim.context.createCheckpoint()
+    tag = b"3MED"   # "DEM3", stored least significant byte first
+    assert data.count(tag) == 1
+    with pytest.raises(openmm.OpenMMException, match="format 'DEM2', this build reads 'DEM3'"):
+        sim.context.loadCheckpoint(data.replace(tag, b"2MED"))

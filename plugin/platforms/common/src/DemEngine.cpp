@@ -2,6 +2,7 @@
 #include "DemParallel.h"
 #include "openmm/OpenMMException.h"
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <istream>
 #include <ostream>
+#include <string>
 #include <utility>
 
 using namespace OpenMMDem;
@@ -39,6 +41,16 @@ template <class T> void writeValue(std::ostream& out, const T& x) { out.write((c
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
 const std::uint32_t CheckpointMagic = 0x44454d33;  // "DEM3"
+
+/** The four characters of a checkpoint format tag, most significant first ("DEM3"). */
+std::string formatName(std::uint32_t magic) {
+    std::string name;
+    for (int shift = 24; shift >= 0; shift -= 8) {
+        char c = (char) ((magic >> shift) & 0xff);
+        name += std::isprint((unsigned char) c) ? c : '?';
+    }
+    return name;
+}
 
 // Elements whose normals differ by less than about 0.1 degree count as parallel.
 const double ParallelCosine = 1.0 - 1.5e-7;
@@ -1108,9 +1120,13 @@ void DemEngine::readCheckpoint(std::istream& in) {
     int n;
     std::uint64_t numMeshes;
     readValue(in, magic);
+    if (in && magic != CheckpointMagic)
+        throw OpenMMException("DemForce checkpoint has format '" + formatName(magic) + "', this build reads '" +
+                              formatName(CheckpointMagic) + "': it was written by another version of openmm-dem, "
+                              "or is not a DemForce checkpoint");
     readValue(in, n);
     readValue(in, numMeshes);
-    if (!in || magic != CheckpointMagic || n != numParticles || numMeshes != meshes.size())
+    if (!in || n != numParticles || numMeshes != meshes.size())
         throw OpenMMException("DemForce checkpoint does not match this System (particles or meshes differ)");
     for (Mesh& mesh : meshes) {
         readValue(in, mesh.angleBase);
