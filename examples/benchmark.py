@@ -307,11 +307,13 @@ def main(argv=None):
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
+    def bed_for(n):
+        bed = stirred_bed(n, args.cache, settle, stir, cores, log)
+        return shuffled(bed) if args.shuffle else bed
+
     rows, yardstick = [], {}
     for n in sizes:
-        bed = stirred_bed(n, args.cache, settle, stir, cores, log)
-        if args.shuffle:
-            bed = shuffled(bed)
+        bed = bed_for(n)
         ref = run_case(bed, "Reference", "native", 1, ref_steps)
         yardstick[n] = ref["rate"]
         rows.append(ref)
@@ -327,9 +329,7 @@ def main(argv=None):
     if args.cnb_alone or args.quick:
         print("\nThe custom path's CustomNonbondedForce alone (OpenMM VerletIntegrator, CPU platform, same beds):")
         for n in sizes:
-            bed = stirred_bed(n, args.cache, settle, stir, cores, log)
-            if args.shuffle:
-                bed = shuffled(bed)
+            bed = bed_for(n)
             times = ", ".join(f"{t} threads {time_cnb_alone(bed, t, steps):.3f} ms/step" for t in threads)
             print(f"  N = {n}: {times}")
     if args.tiles > 1 or args.quick:
@@ -337,9 +337,7 @@ def main(argv=None):
         # same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
         # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
         k = args.tiles if args.tiles > 1 else 2
-        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
-        if args.shuffle:
-            bed = shuffled(bed)
+        bed = bed_for(sizes[0])
         print(f"\nThe bed of {sizes[0]} tiled in copies of its bowl (CPU native, {cores} threads, {steps} steps): "
               f"ns per particle-step")
         for copies in (1, k):

@@ -58,8 +58,8 @@ class Scene:
         for users who want another elastic law; it costs OpenMM's own neighbour search and pair loop on
         top of everything else and is single precision on the CPU platform.  Measured
         (examples/benchmark.py, 18,000 particles in the stirred Mi-Pro bed, CPU platform, 2 threads):
-        native 1.5e7-2.2e7 particle-steps/s, custom 5e6-6.4e6; on Reference the custom path is about
-        30x slower.
+        native 2.0e7-2.5e7 particle-steps/s, custom 5.7e6-6.9e6 (OpenMM's CustomNonbondedForce alone
+        costs more than the whole native step); on Reference the custom path is about 30x slower.
     neighbor_list_factor : float
         The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
     wall_velocity : {"reference_point", "contact_point"}

@@ -1051,7 +1051,7 @@ int DemEngine::setWallSlots(std::vector<int>& slotOf) const {
 void DemEngine::moveWallHistoryToNewSlots() {
     // After a rebuild, the committed wall springs move to the particles' new slots.  A particle with
     // springs always keeps a slot: a contact lies within its reach, so it is a candidate still.
-    std::vector<int> newSlot;
+    std::vector<int>& newSlot = newWallSlot;
     const int slots = setWallSlots(newSlot);
     wallHistoryTrial.resize((size_t) slots * MaxWallContacts);
     for (int i = 0; i < numParticles; i++) {

@@ -205,7 +205,7 @@ private:
         std::vector<int> packed, large;            // (mesh, triangle) of each id; ids tested everywhere
         std::vector<int> cellStart, cellTriangles, fill;  // CSR of the ids in each grid cell
     } wallBuild;
-    std::vector<int> newStart, newIndex, newRowParticle, newRowOf;
+    std::vector<int> newStart, newIndex, newRowParticle, newRowOf, newWallSlot;
     std::vector<OpenMM::Vec3> newXi;
     std::vector<char> newActive;
 

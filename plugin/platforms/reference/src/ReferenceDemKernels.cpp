@@ -156,7 +156,12 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         while (i < current && !first.compare_exchange_weak(current, i)) {
         }
     };
-    auto finiteAt = [&](int i) { return std::isfinite(x[i].dot(x[i]) + v[i].dot(v[i]) + spins[i].dot(spins[i])); };
+    // Through plain pointers in the loops below: through the vectors, the compiler would reload each one's
+    // data after every store.
+    Vec3* __restrict xp = x.data();
+    Vec3* __restrict vp = v.data();
+    Vec3* __restrict wp = spins.data();
+    auto finiteAt = [=](int i) { return std::isfinite(xp[i].dot(xp[i]) + vp[i].dot(vp[i]) + wp[i].dot(wp[i])); };
     auto findNonFinite = [&](int begin, int end) {
         for (int i = begin; i < end; i++)
             if (!finiteAt(i)) {
@@ -171,6 +176,19 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                                   (!std::isfinite(x[i].dot(x[i])) ? "position" : !std::isfinite(v[i].dot(v[i])) ? "velocity" : "angular velocity") +
                                   " at step " + std::to_string(data.stepCount) +
                                   " (the simulation became unstable: reduce the time step, or check the input)");
+    };
+    auto reportTooFast = [&]() {
+        int i = firstFast.load();
+        if (i >= n)
+            return;
+        double speed = std::sqrt(v[i].dot(v[i]));
+        double radius = 2.0 * std::sqrt(maxStepTravel2[i]);
+        std::ostringstream message;
+        message.precision(3);
+        message << "DemIntegrator: particle " << i << " moves " << speed * dt / radius << " of its radius per step at step "
+                << data.stepCount << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
+                << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
+        throw OpenMMException(message.str());
     };
     if (!forcesValid || maybeChanged) {
         runOnThreads(threads, [&](int t) {
@@ -190,11 +208,6 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     // one call the second half kick of a step and the first of the next are one pass over the particles
     // (the loops are bound by memory, not arithmetic): the same operations in the same order as one step
     // per call, so the trajectory does not depend on how the steps are grouped into calls.
-    // Plain pointers for the loops: through the vectors, the compiler would reload each one's data after
-    // every store.
-    Vec3* __restrict xp = x.data();
-    Vec3* __restrict vp = v.data();
-    Vec3* __restrict wp = spins.data();
     Vec3* __restrict force = cachedForces.data();
     Vec3* __restrict torque = cachedTorques.data();
     Vec3* __restrict vPredicted = predictedVelocities.data();
@@ -264,7 +277,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                 wp[i] += torque[i] * (invInertia[i] * 0.5 * dt);
                 xKept[i] = xp[i];
                 vKept[i] = vp[i];
-                if (!std::isfinite(xp[i].dot(xp[i]) + vp[i].dot(vp[i]) + wp[i].dot(wp[i])))
+                if (!finiteAt(i))
                     bad = std::min(bad, i);
                 if (checkTravel && vp[i].dot(vp[i]) * dt * dt > travel2[i])
                     fast = std::min(fast, i);
@@ -299,15 +312,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                 forcesValid = false;
                 reportNonFinite();
             }
-            int fast = firstFast.load();
-            double speed = std::sqrt(v[fast].dot(v[fast]));
-            double radius = 2.0 * std::sqrt(maxStepTravel2[fast]);
-            std::ostringstream message;
-            message.precision(3);
-            message << "DemIntegrator: particle " << fast << " moves " << speed * dt / radius << " of its radius per step at step "
-                    << data.stepCount << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
-                    << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
-            throw OpenMMException(message.str());
+            reportTooFast();
         }
     }
 }
