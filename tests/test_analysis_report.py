@@ -15,7 +15,7 @@ from openmmdem.analysis import AnalysisError, analyze_run, load_run, main  # noq
 
 FIGURES = ["fig07_near_wall", "fig08_snapshots", "fig09_horizontal_sections",
            "fig10_vertical_sections", "fig11_tangential_profile", "fig12_packing_horizontal",
-           "fig13_packing_vertical"]
+           "fig13_packing_vertical", "mixing_index"]
 ARRAYS = ["horizontal_sections", "vertical_sections", "tangential_profile", "near_wall"]
 
 
@@ -58,6 +58,9 @@ def test_analyze_run_writes_everything(run_dir):
         assert z["v_t"].shape == (12, 16, 16) and np.nanmax(np.abs(z["v_t"])) < 1e-12
         assert z["packing_density"].shape == (12, 16, 16)
     assert set(rep.files) >= set(FIGURES + ARRAYS + ["analysis"])
+    mix = s["mixing_index"]
+    assert mix["time"][0] == pytest.approx(4.99) and len(mix["time"]) == 30  # the whole main run
+    assert abs(mix["plane"]["M"][0]) < 0.05 and mix["cell_size"] == 9e-3 and mix["n_min"] == 10
 
 
 def test_main_and_out_folder(run_dir, tmp_path, capsys):

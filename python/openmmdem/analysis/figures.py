@@ -12,7 +12,8 @@ from matplotlib.figure import Figure
 from .nearwall import PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED
 
 __all__ = ["plot_horizontal_sections", "plot_vertical_sections", "plot_packing_horizontal",
-           "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots"]
+           "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots",
+           "plot_mixing"]
 
 MM = 1e3
 
@@ -199,4 +200,25 @@ def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_
             ax.set_xlabel("x (mm)", fontsize=8)
             ax.set_ylabel(f"{lab} (mm)", fontsize=8)
     fig.colorbar(sc, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="speed (m/s)")
+    return _save(fig, path)
+
+
+def plot_mixing(mixing, path):
+    """The Lacey mixing index against time for each labelling of ``mixing`` (the dict of
+    :func:`~openmmdem.analysis.mixing.mixing_over_time`), with the random bed's +-2 sd band."""
+    fig = Figure(figsize=(6.5, 4.0), layout="constrained")
+    ax = fig.subplots()
+    t = np.asarray(mixing["time"], float)
+    for k, split in enumerate(s for s in ("plane", "height") if s in mixing):
+        m = np.asarray(mixing[split]["M"], float)
+        sd = np.asarray(mixing[split]["random_sd"], float)
+        ax.plot(t, m, color=f"C{k}", label=f"{split} halves: {mixing['splits'][split]}")
+        ax.fill_between(t, 1 - 2 * sd, 1 + 2 * sd, color=f"C{k}", alpha=0.15, lw=0)
+    ax.axhline(1.0, color="0.4", ls="--", lw=0.8, label="random (shaded: +-2 sd of a random bed)")
+    ax.axhline(0.0, color="0.4", ls=":", lw=0.8)
+    ax.set_xlabel("time since the impeller started (s)")
+    ax.set_ylabel("Lacey mixing index M")
+    ax.set_title(f"cells of {mixing['cell_size'] * MM:g} mm, at least {mixing['n_min']} particles",
+                 fontsize=9)
+    ax.legend(fontsize=7)
     return _save(fig, path)

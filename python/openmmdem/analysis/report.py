@@ -18,6 +18,7 @@ from .cutcell import ExcludedRegion, box_free_volumes, wedge_free_volumes
 from .frames import blade_centre_angle, impeller_motion, to_blade_frame
 from .grids import BOWL_HEIGHT, BOWL_RADIUS, HorizontalGrid, VerticalGrid
 from .io import AnalysisError, load_run
+from .mixing import DEFAULT_CELL_SIZE, DEFAULT_N_MIN, mixing_over_time
 from .nearwall import (PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED, NearWallAccumulator,
                        NearWallWindow)
 from .packing import packing_density
@@ -89,12 +90,15 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 n_slabs=12, wedge_deg=10.0, fold_deg=120.0, vertical_cell=4.5e-3,
                 heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, profile_min_samples=10,
                 section_min_samples=1, window=None, n_sub=8, snapshot_times=None, chunk_size=100,
-                source="auto", dcd=None, topology=None, figures_too=True):
+                source="auto", dcd=None, topology=None, figures_too=True,
+                mixing_cell=DEFAULT_CELL_SIZE, mixing_n_min=DEFAULT_N_MIN, mixing_points=500):
     """Analyse ``run_dir`` and write into ``out`` (default: the run directory).
 
     t_min, t_max: the time window (s); t_min defaults to the paper's 5 s steady state, or to
     the first save point (with a warning) for runs that end before 5 s.  The other keywords
-    are the cells and bands of each analysis (SI).  Returns an :class:`AnalysisReport`.
+    are the cells and bands of each analysis (SI); mixing_cell (m), mixing_n_min and
+    mixing_points are the Lacey index's sampling cells, least particles per cell and most save
+    points (:mod:`.mixing`).  Returns an :class:`AnalysisReport`.
     Raises :class:`AnalysisError` for bad input.
     """
     run = load_run(run_dir, source=source, dcd=dcd, topology=topology)
@@ -162,6 +166,8 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     save("near_wall", time=near.time, frame_mean=near.frame_mean, mean=near.mean,
          crossing_mean=near.crossing_mean)
 
+    mixing = mixing_over_time(run, cell_size=mixing_cell, n_min=mixing_n_min, max_points=mixing_points)
+
     if figures_too:
         impeller = (imp_v, imp_t) if imp is not None else None
         pics = {
@@ -174,6 +180,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 lambda p: figures.plot_packing_horizontal(hpd, hgrid, p, impeller, bowl_r),
             "fig13_packing_vertical": lambda p: figures.plot_packing_vertical(vpd, vgrid, p),
             "fig07_near_wall": lambda p: figures.plot_near_wall(near, p),
+            "mixing_index": lambda p: figures.plot_mixing(mixing, p),
         }
         for name, draw in pics.items():
             files[name] = draw(out / f"{name}.png")
@@ -205,6 +212,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                                 "radii": prof.r_centres, "velocities": prof.v_t[k],
                                 "samples": prof.count[k]} for k, h in enumerate(prof.heights)],
         "grids": {"horizontal": asdict(hgrid), "vertical": asdict(vgrid), "cut_cell_n_sub": n_sub},
+        "mixing_index": mixing,
         "paper_reference": PAPER_REFERENCE,
         "notes": notes,
         "files": {k: Path(v).name for k, v in files.items()},
