@@ -19,6 +19,7 @@ from .frames import blade_centre_angle, impeller_motion, to_blade_frame
 from .grids import BOWL_HEIGHT, BOWL_RADIUS, HorizontalGrid, VerticalGrid
 from .io import AnalysisError, load_run
 from .mixing import DEFAULT_CELL_SIZE, DEFAULT_N_MIN, mixing_over_time
+from .observations import bed_height, paper_observations
 from .nearwall import (PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED, NearWallAccumulator,
                        NearWallWindow)
 from .packing import packing_density
@@ -166,6 +167,10 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     save("near_wall", time=near.time, frame_mean=near.frame_mean, mean=near.mean,
          crossing_mean=near.crossing_mean)
 
+    omega_mean = float(np.mean(motion.omega[frames.start:frames.stop]))
+    bed = bed_height(run.read_frames(0, 1).positions[0], run.radii)
+    observations = paper_observations(prof, vsec, vpd, omega=omega_mean, bowl_radius=bowl_r,
+                                      bed_height=bed)
     mixing = mixing_over_time(run, cell_size=mixing_cell, n_min=mixing_n_min, max_points=mixing_points)
 
     if figures_too:
@@ -213,6 +218,8 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                                 "samples": prof.count[k]} for k, h in enumerate(prof.heights)],
         "grids": {"horizontal": asdict(hgrid), "vertical": asdict(vgrid), "cut_cell_n_sub": n_sub},
         "mixing_index": mixing,
+        "bed_height_at_start": bed,
+        "paper_observations": observations,
         "paper_reference": PAPER_REFERENCE,
         "notes": notes,
         "files": {k: Path(v).name for k, v in files.items()},
