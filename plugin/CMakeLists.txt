@@ -33,13 +33,18 @@ target_link_libraries(OpenMMDem PRIVATE ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../OpenMM.libs/lib"
                       BUILD_RPATH "${OPENMM_DIR}/lib")
 
-# Reference platform kernels, with the contact engine both platforms share (platforms/common); they
-# would also serve the CPU platform, which shares its PlatformData, but the CPU library below replaces
-# them there.
+# The double-precision contact engine of the Reference and CPU platforms (engine/: one file per thing it
+# owns, see engine/DemEngine.h).  platforms/common is left for the shared GPU code, as in OpenMM.
+set(DEM_ENGINE_SOURCES
+    engine/DemEngine.cpp engine/DemMeshes.cpp engine/DemPairList.cpp engine/DemPairContacts.cpp
+    engine/DemWallContacts.cpp engine/DemCheckpoint.cpp)
+
+# Reference platform kernels, with the engine; they would also serve the CPU platform, which shares its
+# PlatformData, but the CPU library below replaces them there.
 add_library(OpenMMDemReference SHARED
-    platforms/common/src/DemEngine.cpp platforms/reference/src/ReferenceDemKernels.cpp
+    ${DEM_ENGINE_SOURCES} platforms/reference/src/ReferenceDemKernels.cpp
     platforms/reference/src/ReferenceDemKernelFactory.cpp)
-target_include_directories(OpenMMDemReference PRIVATE platforms/reference/src platforms/common/src)
+target_include_directories(OpenMMDemReference PRIVATE platforms/reference/src engine)
 target_link_libraries(OpenMMDemReference PRIVATE OpenMMDem ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDemReference PROPERTIES INSTALL_RPATH "$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib"
                       BUILD_RPATH "${OPENMM_DIR}/lib;${CMAKE_CURRENT_BINARY_DIR}")
@@ -49,7 +54,7 @@ set_target_properties(OpenMMDemReference PROPERTIES INSTALL_RPATH "$ORIGIN/..:$O
 find_library(OPENMM_CPU_LIBRARY OpenMMCPU PATHS "${OPENMM_DIR}/lib/plugins" "${OPENMM_DIR}/lib" NO_DEFAULT_PATH REQUIRED)
 add_library(OpenMMDemCPU SHARED
     platforms/cpu/src/CpuDemKernels.cpp platforms/cpu/src/CpuDemKernelFactory.cpp)
-target_include_directories(OpenMMDemCPU PRIVATE platforms/cpu/src platforms/reference/src platforms/common/src
+target_include_directories(OpenMMDemCPU PRIVATE platforms/cpu/src platforms/reference/src engine
                            "${OPENMM_DIR}/include/openmm/cpu")
 target_link_libraries(OpenMMDemCPU PRIVATE OpenMMDemReference OpenMMDem ${OPENMM_CPU_LIBRARY} ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDemCPU PROPERTIES
@@ -88,7 +93,7 @@ if(OPENMMDEM_BUILD_TESTS)
     enable_testing()
     foreach(name TestReferenceDemForce TestReferenceDemIntegrator TestReferenceDemWalls TestDemSerialization)
         add_executable(${name} tests/${name}.cpp)
-        target_include_directories(${name} PRIVATE platforms/reference/src platforms/common/src)
+        target_include_directories(${name} PRIVATE platforms/reference/src engine)
         target_link_libraries(${name} PRIVATE OpenMMDem OpenMMDemReference ${OPENMM_LIBRARY})
         set_target_properties(${name} PROPERTIES BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
         add_test(NAME ${name} COMMAND ${name})

@@ -36,6 +36,11 @@ namespace OpenMMDem {
  * thread order.  Results then differ from the serial ones by the order of floating-point sums only, and
  * repeat bit for bit for a given number of threads.
  *
+ * The engine's parts are in the files named after what they own: DemEngine.cpp (set-up, threads, the
+ * evaluation's phases, the rebuild as a whole, the history commit, the profile), DemMeshes.cpp (mesh
+ * topology and motion), DemPairList.cpp (the pair neighbour list), DemPairContacts.cpp (the pair loop),
+ * DemWallContacts.cpp (wall candidates, wall contacts and the wall springs' slots) and DemCheckpoint.cpp.
+ *
  * Setting the environment variable OPENMMDEM_PROFILE to a file name makes the engine time its parts
  * (neighbour lists, pair contacts, wall contacts, whole evaluations; the first evaluation apart) and append
  * one line of JSON with the totals to that file when it is destroyed; examples/benchmark.py reads it.
@@ -132,7 +137,13 @@ private:
         double first = -1.0;  // the first evaluation, excluded from the totals
     };
 
+    // meshes (DemMeshes.cpp)
+    void initializeMeshes(const DemForce& force);
+    // neighbour lists: the rebuild as a whole (DemEngine.cpp), the pair list (DemPairList.cpp), the wall
+    // candidates (DemWallContacts.cpp)
     void buildNeighborLists(const std::vector<OpenMM::Vec3>& positions);
+    void buildPairList(const std::vector<OpenMM::Vec3>& positions, double cutoff);
+    void buildWallCandidates(const std::vector<OpenMM::Vec3>& positions);
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();

@@ -1,0 +1,309 @@
+// The engine's orchestration: set-up from the DemForce, threads and their work partitions, the
+// evaluation (its phases and their order), the neighbour-list rebuild as a whole, the history commit and
+// the profile.  What each phase does lives in the file named after what it owns (DemMeshes.cpp,
+// DemPairList.cpp, DemPairContacts.cpp, DemWallContacts.cpp, DemCheckpoint.cpp).
+#include "DemEngine.h"
+#include "DemParallel.h"
+#include "openmm/OpenMMException.h"
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+using namespace OpenMMDem;
+using namespace OpenMM;
+using namespace OpenMMDem::ContactLaws;
+using namespace OpenMMDem::TriangleGeometry;
+
+namespace {
+
+double now() {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+} // namespace
+
+DemEngine::~DemEngine() {
+    if (!profile.enabled || profile.evaluations == 0)
+        return;
+    std::ofstream out(profile.path, std::ios::app);
+    out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
+        << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
+        << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
+        << ", \"build_s\": " << profile.build << ", \"pairs_s\": " << profile.pairs
+        << ", \"walls_s\": " << profile.walls << ", \"first_s\": " << profile.first << "}\n";
+}
+
+int DemEngine::threadCount() const {
+    return numThreadsOf(pool);
+}
+
+void DemEngine::setThreadCount(int threads) {
+    if (threads < 1)
+        threads = 1;
+    if (threads != threadCount() || perThread.size() != (size_t) threads) {
+        ownedThreads.reset(threads > 1 ? new DemThreads(threads) : nullptr);
+        pool = ownedThreads.get();
+    }
+    int T = threadCount();
+    perThread.resize(T);
+    for (int t = 0; t < T; t++) {
+        perThread[t].force.assign(t == 0 ? 0 : numParticles, Vec3());
+        perThread[t].torque.assign(t == 0 ? 0 : numParticles, Vec3());
+        perThread[t].touched.assign(t == 0 ? 0 : numParticles, 0);
+    }
+    if (listsBuilt)
+        setPartitions();
+}
+
+void DemEngine::setPartitions() {
+    // Pair phase: blocks of about equal numbers of list entries.  Wall phase: each particle costs the
+    // reduction of the per-thread buffers plus its candidate triangles.
+    int T = threadCount();
+    wallWeight.resize(numParticles + 1);
+    for (int i = 0; i <= numParticles; i++)
+        wallWeight[i] = (long long) i + 8LL * wallStart[i];
+    // Many more blocks than threads, dealt out in turn: the work per particle varies through the bed (the
+    // particles at the bottom touch more neighbours and walls than the loose ones above), and particle
+    // numbers follow the fill, layer by layer, so one contiguous block per thread would be unbalanced.
+    const int blocks = T == 1 ? 1 : BlocksPerThread * T;
+    splitByWeight(pairStart, numParticles, blocks, pairSplit);
+    splitByWeight(wallWeight, numParticles, blocks, wallSplit);
+}
+
+void DemEngine::resetScratch(ThreadScratch& s) const {
+    s.energy = 0.0;
+    s.wallEnergy = 0.0;
+    s.pairContacts = s.face = s.edge = s.vertex = 0;
+    s.dropped = 0;
+    s.maxOverlap = 0.0;
+}
+
+void DemEngine::initialize(const System& system, const DemForce& force) {
+    numParticles = force.getNumParticles();
+    numMaterials = force.getNumMaterials();
+    radius.resize(numParticles);
+    mass.resize(numParticles);
+    inertia.resize(numParticles);
+    inverseInertia.resize(numParticles);
+    material.resize(numParticles);
+    maxRadius = 0.0;
+    for (int i = 0; i < numParticles; i++) {
+        force.getParticleParameters(i, radius[i], material[i]);
+        mass[i] = system.getParticleMass(i);
+        inertia[i] = 0.4 * mass[i] * radius[i] * radius[i];
+        inverseInertia[i] = 1.0 / inertia[i];
+        maxRadius = std::max(maxRadius, radius[i]);
+    }
+    pairMaterials.resize(numMaterials * numMaterials);
+    for (int a = 0; a < numMaterials; a++)
+        for (int b = 0; b < numMaterials; b++) {
+            double e, mu, muR;
+            force.getPairParameters(a, b, e, mu, muR);
+            pairMaterials[a * numMaterials + b] = {dampingRatio(e), mu, muR};
+        }
+    stiffness = force.getStiffness();
+    tangentialStiffness = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * stiffness;
+    tangentialDampingRatio = force.getTangentialDampingRatio();
+    neighborListFactor = force.getNeighborListFactor();
+    rollingModel = force.getRollingModel();
+    includeNormalSpring = force.getIncludeNormalSpring();
+    wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
+    anyFriction = false;
+    for (const PairMaterial& p : pairMaterials)
+        anyFriction |= (p.friction > 0.0);
+
+    initializeMeshes(force);
+    ownTorques.assign(numParticles, Vec3());
+    lastTorques = &ownTorques;
+    wallCount.assign(numParticles, 0);
+    wallCountTrial.assign(numParticles, 0);
+    // Model only what the scene needs: wall springs exist only where walls and friction do, and only for
+    // the particles near a wall (slots given at each list build).
+    keepWallHistory = anyFriction && !meshes.empty();
+    wallSlot.assign(numParticles, -1);
+    wallHistory.clear();
+    wallHistoryTrial.clear();
+    listsBuilt = false;
+    stats = DemContactStatistics();
+    const char* path = std::getenv("OPENMMDEM_PROFILE");
+    profile = Profile();
+    if (path != nullptr && path[0] != 0) {
+        profile.enabled = true;
+        profile.path = path;
+    }
+    setThreadCount(threadCount());
+}
+
+// ---------------------------------------------------------------- neighbour lists
+
+void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
+    for (int i = 0; i < numParticles; i++)
+        if (!std::isfinite(x[i].dot(x[i])))
+            throw OpenMMException("DemForce: particle " + std::to_string(i) +
+                                  " has a non-finite position (the simulation became unstable: reduce the time step)");
+    double cutoff = neighborListFactor * 2.0 * maxRadius;
+    skin = cutoff - 2.0 * maxRadius;
+    // The pair list first: it fills the cell grid that the wall candidates are found through.
+    buildPairList(x, cutoff);
+    buildWallCandidates(x);
+    if (keepWallHistory)
+        moveWallHistoryToNewSlots();
+    positionsAtBuild.resize(numParticles);
+    for (int row = 0; row < numParticles; row++)
+        positionsAtBuild[row] = x[pairRowParticle[row]];
+    listsBuilt = true;
+    setPartitions();
+    stats.neighborListBuilds++;
+}
+
+// ---------------------------------------------------------------- evaluation
+
+double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
+                          const std::map<std::string, double>& parameters, bool clearForces,
+                          std::vector<Vec3>* torquesOut, bool clearTorques) {
+    std::vector<Vec3>& torques = torquesOut != nullptr ? *torquesOut : ownTorques;
+    if (torques.size() != (size_t) numParticles)
+        throw OpenMMException("DemForce: the torque array has the wrong size");
+    lastTorques = &torques;
+    const bool timing = profile.enabled;
+    double t0 = timing ? now() : 0.0, t1 = t0, t2 = t0, t3 = t0;
+    bool rebuild = !listsBuilt;
+    if (rebuild)
+        buildNeighborLists(x);
+    // The turning meshes' elements are turned in phase 1 below, a block of triangles per thread: done here,
+    // on one thread, the impeller alone would leave the other threads idle for longer than they wait
+    // spinning before they sleep, and each step would pay for waking them.
+    turningMeshes.clear();
+    for (size_t m = 0; m < meshes.size(); m++)
+        if (prepareMeshElements(meshes[m], meshAngle(meshes[m])))
+            turningMeshes.push_back((int) m);
+    meshOmega.resize(meshes.size());
+    for (size_t m = 0; m < meshes.size(); m++)
+        meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
+    const std::vector<Vec3>& vDamp = dampingVelocities != nullptr ? *dampingVelocities : v;
+    const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
+    const int T = threadCount();
+
+    // One task, three phases separated by barriers: (1) the torques and forces cleared (as asked) and the
+    // largest displacement since the last build found, block by block (every thread then reaches the same
+    // verdict; a rebuild leaves the task and comes back), (2) pair
+    // contacts, thread 0 adding to the output arrays and the others to their own buffers, (3) per
+    // particle, the other threads' pair forces added in thread order (zeroing the buffers for the next
+    // evaluation), then the particle's wall contacts.  Each particle is written by one thread only in (3).
+    SpinBarrier barrier(T);
+    bool check = !rebuild, stale = false;
+    auto task = [&](int t) {
+        ThreadScratch& s = perThread[t];
+        {
+            for (int m : turningMeshes) {
+                int begin, end;
+                blockOf((int) meshes[m].elements.size(), t, T, begin, end);
+                rotateMeshElements(meshes[m], meshAngle(meshes[m]), begin, end);
+            }
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            if (clearTorques)
+                std::fill(torques.begin() + begin, torques.begin() + end, Vec3());
+            if (clearForces)
+                std::fill(forces.begin() + begin, forces.begin() + end, Vec3());
+            s.maxDisp2 = gatherRowPositions(x, begin, end);
+            barrier.wait();
+        }
+        if (check) {
+            double m = 0.0;
+            for (int u = 0; u < T; u++)
+                m = std::max(m, perThread[u].maxDisp2);
+            if (displacementNeedsRebuild(m)) {
+                if (t == 0)
+                    stale = true;
+                return;
+            }
+        }
+        if (timing && t == 0)
+            t2 = now();
+        resetScratch(s);
+        for (int b = t; b + 1 < (int) pairSplit.size(); b += T)
+            computePairs(pairSplit[b], pairSplit[b + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
+                         t == 0 ? torques.data() : s.torque.data(), t == 0 ? nullptr : s.touched.data(), s);
+        barrier.wait();
+        if (timing && t == 0)
+            t3 = now();
+        for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
+            const int begin = wallSplit[b], end = wallSplit[b + 1];
+            // Only the particles a thread's contacts touched (a few in a loose bed): the flags are read
+            // instead of the whole buffers, which would take memory bandwidth the other loops need.
+            for (int u = 1; u < T; u++) {
+                Vec3* f = perThread[u].force.data();
+                Vec3* q = perThread[u].torque.data();
+                char* touched = perThread[u].touched.data();
+                for (int i = begin; i < end; i++)
+                    if (touched[i]) {
+                        forces[i] += f[i];
+                        torques[i] += q[i];
+                        f[i] = Vec3();
+                        q[i] = Vec3();
+                        touched[i] = 0;
+                    }
+            }
+            if (!meshes.empty())
+                computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, torques, s);
+        }
+    };
+    runOnThreads(pool, task);
+    for (int m : turningMeshes) {
+        meshes[m].elementsAngle = meshAngle(meshes[m]);
+        meshes[m].elementsValid = true;
+    }
+    turningMeshes.clear();   // the rerun after a rebuild finds them turned
+    if (stale) {
+        if (timing)
+            t1 = now();
+        buildNeighborLists(x);
+        rebuild = true;
+        check = false;
+        runOnThreads(pool, task);
+    }
+    double pairEnergy = 0.0, wallEnergy = 0.0;
+    stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
+    stats.maxOverlap = 0.0;
+    for (const ThreadScratch& s : perThread) {
+        pairEnergy += s.energy;
+        wallEnergy += s.wallEnergy;
+        stats.pairContacts += s.pairContacts;
+        stats.wallFaceContacts += s.face;
+        stats.wallEdgeContacts += s.edge;
+        stats.wallVertexContacts += s.vertex;
+        stats.maxOverlap = std::max(stats.maxOverlap, s.maxOverlap);
+        if (historyDt > 0.0)
+            stats.duplicateWallContactsRemoved += s.dropped;
+    }
+    if (timing) {
+        double t4 = now();
+        if (profile.first < 0.0) {
+            // The first evaluation builds everything from scratch: keep it out of the means.
+            profile.first = t4 - t0;
+            return pairEnergy + wallEnergy;
+        }
+        profile.evaluations++;
+        profile.builds += rebuild ? 1 : 0;
+        // check: mesh update and displacement check; build: the rebuild (when one was needed)
+        profile.check += (stale ? t1 : t2) - t0;
+        profile.build += stale ? t2 - t1 : 0.0;
+        profile.pairs += t3 - t2;
+        profile.walls += t4 - t3;
+        profile.total += t4 - t0;
+    }
+    return pairEnergy + wallEnergy;
+}
+
+void DemEngine::commitHistory() {
+    if (!listsBuilt)
+        return;
+    // Pair springs were updated in place by the in-step evaluation.  Wall contacts: every evaluation
+    // writes every particle's trial count (zero without wall contacts), so a swap is all a commit needs.
+    wallHistory.swap(wallHistoryTrial);
+    wallCount.swap(wallCountTrial);
+}

@@ -1,0 +1,157 @@
+// Pair contacts: the two-pass walk over the pair list (touching entries found without branches and
+// batched, their evaluation prefetched) and the contact law applied to each.
+#include "DemEngine.h"
+#include <algorithm>
+#include <cmath>
+
+using namespace OpenMMDem;
+using namespace OpenMM;
+using namespace OpenMMDem::ContactLaws;
+using namespace OpenMMDem::TriangleGeometry;
+
+void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
+                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
+                             const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, char* touched, ThreadScratch& out) {
+    ContactParameters p;
+    p.stiffness = stiffness;
+    p.tangentialStiffness = tangentialStiffness;
+    p.tangentialDampingRatio = tangentialDampingRatio;
+    p.includeNormalSpring = includeNormalSpring;
+    // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
+    // reload every member pointer after each store.
+    // Positions and radii in row order: the same numbers as xv and radius, laid out along the list.
+    const Vec3* __restrict xs = rowPositions.data();
+    const double* __restrict radS = rowRadius.data();
+    const int* __restrict start = pairStart.data();
+    const int* __restrict rowParticle = pairRowParticle.data();
+    const int* __restrict index = pairIndex.data();
+    const double* __restrict eta = pairEta.data();
+    const bool history = anyFriction;
+    // The integrator's in-step evaluation (historyDt > 0) is committed right after it, so it updates the
+    // springs in place; any other evaluation (getState, historyDt = 0) reads them and writes nothing.
+    // A spring is valid only while its entry is active, so ending a contact just clears the flag.
+    const bool advance = history && historyDt > 0.0;
+    Vec3* xiStore = history ? pairXi.data() : nullptr;
+    char* active = history ? pairActive.data() : nullptr;
+    // Pass 1 finds the touching entries of consecutive rows without branches (most list entries are not in
+    // contact, the skin, and a branch on each would be mispredicted a good part of the time) and collects
+    // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
+    // will read: the springs and dashpot coefficients, scattered over arrays with one slot per list entry, and
+    // the partners' velocities, forces and torques, in particle order.  Pass 2 evaluates the previous batch
+    // only after the next one is collected, so that all of it is on its way from memory meanwhile.  A batch
+    // counts contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed
+    // number of rows ahead left too few loads in flight to hide the memory of a large system.
+    const int maxEntries = maxEntriesPerParticle;
+    constexpr int Batch = PairBatch;
+    const int capacity = Batch + maxEntries;   // a batch closes once it holds Batch contacts
+    if ((int) out.found.size() < 4 * capacity)
+        out.found.resize(4 * capacity);
+    int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
+    const Vec3* wH = wHist != nullptr ? wHist->data() : nullptr;
+    const Vec3* wD = wDamp != nullptr ? wDamp->data() : nullptr;
+    // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
+    // level holds beside the rows that pass 1 streams through.
+    auto prefetchParticle = [&](int p) {
+        __builtin_prefetch(&vHist[p], 0, 1);
+        __builtin_prefetch(&vDamp[p], 0, 1);
+        __builtin_prefetch(&forces[p], 1, 1);
+        __builtin_prefetch(&torque[p], 1, 1);
+        if (wH != nullptr)
+            __builtin_prefetch(&wH[p], 0, 1);
+        if (wD != nullptr)
+            __builtin_prefetch(&wD[p], 0, 1);
+    };
+    int nextRow = begin;
+    auto collectBatch = [&](int* __restrict batch) {
+        int count = 0;
+        while (nextRow < end && count < Batch) {
+            const int row = nextRow++;
+            const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
+            const int first = count;
+            for (int e = start[row]; e < start[row + 1]; e++) {
+                const int jRow = index[e];
+                const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
+                const double sumR = ri + radS[jRow];
+                const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
+                batch[2 * count] = row;
+                batch[2 * count + 1] = e;
+                count += inContact;
+                if (advance)
+                    active[e] &= (char) inContact;
+            }
+            if (count > first)
+                prefetchParticle(rowParticle[row]);
+            for (int k = first; k < count; k++) {
+                const int e = batch[2 * k + 1];
+                __builtin_prefetch(&eta[e], 0, 1);
+                if (history)
+                    __builtin_prefetch(&xiStore[e], 1, 1);
+                prefetchParticle(rowParticle[index[e]]);
+            }
+        }
+        return count;
+    };
+    double energy = 0.0, maxOverlap = out.maxOverlap;
+    int contacts = 0;
+    int current = 0, currentCount = collectBatch(batches[0]);
+    while (currentCount > 0) {
+        const int nextCount = collectBatch(batches[1 - current]);
+        const int* __restrict batch = batches[current];
+        for (int k = 0; k < currentCount; k++) {
+            const int row = batch[2 * k], e = batch[2 * k + 1];
+            const int i = rowParticle[row], jRow = index[e], j = rowParticle[jRow];
+            const double ri = radS[row], rj = radS[jRow];
+            Vec3 dx = xs[row] - xs[jRow];
+            const double d2 = dx.dot(dx), sumR = ri + rj;
+            const double d = std::sqrt(d2), inverseD = 1.0 / d;
+            ContactState s;
+            s.normal = dx * inverseD;
+            s.overlap = sumR - d;
+            s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
+            s.armJ = d - s.armI;
+            s.eta = eta[e];
+            s.rollingInverseInertia = rowInverseInertia[row] + rowInverseInertia[jRow];
+            const Vec3& n = s.normal;
+            s.historyVelocity = vHist[i] - vHist[j];
+            s.dampingVelocity = vDamp[i] - vDamp[j];
+            s.relativeSpin = Vec3();
+            if (wHist != nullptr) {
+                const Vec3 &wi = (*wHist)[i], &wj = (*wHist)[j];
+                s.historyVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
+            }
+            if (wDamp != nullptr) {
+                const Vec3 &wi = (*wDamp)[i], &wj = (*wDamp)[j];
+                s.dampingVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
+                s.relativeSpin = wi - wj;
+            }
+            const PairMaterial& pm = pairMaterial(rowMaterial[row], rowMaterial[jRow]);
+            p.friction = pm.friction;
+            if (pm.rollingFriction > 0.0)
+                p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
+                                                         ? contactCircleRadius(d, ri, rj)
+                                                         : ri * rj / sumR);
+            else
+                p.rollingArm = 0.0;
+            Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
+            ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
+            if (advance) {
+                xiStore[e] = xi;
+                active[e] = 1;
+            }
+            forces[i] += r.forceOnI;
+            forces[j] -= r.forceOnI;
+            torque[i] += r.torqueOnI;
+            torque[j] += r.torqueOnJ;
+            if (touched != nullptr)
+                touched[i] = touched[j] = 1;
+            energy += r.energy;
+            maxOverlap = std::max(maxOverlap, s.overlap);
+        }
+        contacts += currentCount;
+        current = 1 - current;
+        currentCount = nextCount;
+    }
+    out.energy += energy;
+    out.pairContacts += contacts;
+    out.maxOverlap = maxOverlap;
+}

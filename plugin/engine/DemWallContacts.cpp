@@ -1,0 +1,286 @@
+// Wall contacts: the candidate triangles of each particle (found through the pair list's cell grid),
+// the finite-wall contact search with its seam rules, the contact law applied to each contact, and the
+// wall springs' slots (one block per particle near a wall), moved at each rebuild.
+#include "DemEngine.h"
+#include "PerParticleLists.h"
+#include <algorithm>
+#include <cmath>
+
+using namespace OpenMMDem;
+using namespace OpenMM;
+using namespace OpenMMDem::ContactLaws;
+using namespace OpenMMDem::TriangleGeometry;
+
+namespace {
+
+// Elements whose normals differ by less than about 0.1 degree count as parallel.
+const double ParallelCosine = 1.0 - 1.5e-7;
+
+} // namespace
+
+void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
+    // Wall candidates: triangles within radius + skin of each particle, found through the same cells.
+    wallStart.assign(numParticles + 1, 0);
+    wallCandidates.clear();
+    if (!meshes.empty()) {
+        // Each triangle goes into the cells that its bounding box, padded by the largest reach, overlaps
+        // and that lie near its plane; a triangle spanning very many cells is tested against every
+        // particle instead.  Cells list their triangles in (mesh, triangle) order, as the contact search
+        // expects.
+        const double pad = maxRadius + skin, slab = pad + 0.5 * std::sqrt(3.0) * grid.size;
+        std::vector<int>& packed = wallBuild.packed;
+        std::vector<int>& largeTriangles = wallBuild.large;
+        std::vector<int>& cellTriStart = wallBuild.cellStart;
+        std::vector<int>& cellTri = wallBuild.cellTriangles;
+        packed.clear();
+        largeTriangles.clear();
+        cellTriStart.assign(grid.numCells() + 1, 0);
+        auto forEachCell = [&](const Element& e, auto&& visit) {
+            Vec3 lo = e.node[0], hi = e.node[0];
+            for (int k = 1; k < 3; k++)
+                for (int d = 0; d < 3; d++) {
+                    lo[d] = std::min(lo[d], e.node[k][d]);
+                    hi[d] = std::max(hi[d], e.node[k][d]);
+                }
+            lo -= Vec3(pad, pad, pad);
+            hi += Vec3(pad, pad, pad);
+            if (!grid.overlaps(lo, hi))
+                return true;   // no particle can reach it
+            int cl[3], ch[3];
+            grid.coordinates(lo, cl);
+            grid.coordinates(hi, ch);
+            if (double(ch[0] - cl[0] + 1) * double(ch[1] - cl[1] + 1) * double(ch[2] - cl[2] + 1) > 4096.0)
+                return false;
+            for (int ix = cl[0]; ix <= ch[0]; ix++)
+                for (int iy = cl[1]; iy <= ch[1]; iy++)
+                    for (int iz = cl[2]; iz <= ch[2]; iz++)
+                        // (a border cell of a clamped grid also holds particles outside it: no slab test there)
+                        if (grid.clamped || std::fabs((grid.cellCentre(ix, iy, iz) - e.node[0]).dot(e.normal)) <= slab)
+                            visit(grid.index(ix, iy, iz));
+            return true;
+        };
+        for (size_t m = 0; m < meshes.size(); m++) {
+            Mesh& mesh = meshes[m];
+            updateMeshElements(mesh, meshAngle(mesh));
+            mesh.angleAtBuild = meshAngle(mesh);
+            for (size_t t = 0; t < mesh.elements.size(); t++) {
+                int id = (int) packed.size() / 2;
+                packed.push_back((int) m);
+                packed.push_back((int) t);
+                if (!forEachCell(mesh.elements[t], [&](int c) { cellTriStart[c + 1]++; }))
+                    largeTriangles.push_back(id);
+            }
+        }
+        for (int c = 0; c < grid.numCells(); c++)
+            cellTriStart[c + 1] += cellTriStart[c];
+        cellTri.resize(cellTriStart[grid.numCells()]);
+        wallBuild.fill.assign(cellTriStart.begin(), cellTriStart.end() - 1);
+        for (int id = 0; id < (int) packed.size() / 2; id++)
+            forEachCell(meshes[packed[2 * id]].elements[packed[2 * id + 1]], [&](int c) { cellTri[wallBuild.fill[c]++] = id; });
+        buildPerParticleLists([&](int i, ThreadScratch& s) {
+            const int c = grid.particleCell[i];
+            const double reach = radius[i] + skin;
+            s.found.assign(cellTri.begin() + cellTriStart[c], cellTri.begin() + cellTriStart[c + 1]);
+            if (!largeTriangles.empty()) {
+                s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
+                std::inplace_merge(s.found.begin(), s.found.end() - largeTriangles.size(), s.found.end());
+            }
+            int count = 0;
+            for (int id : s.found) {
+                int m = packed[2 * id], tri = packed[2 * id + 1];
+                if (closestDistanceSquared(meshes[m].elements[tri], x[i]) < reach * reach) {
+                    s.entries.push_back(m);
+                    s.entries.push_back(tri);
+                    count++;
+                }
+            }
+            return count;
+        }, wallStart, wallCandidates);
+    }
+}
+
+void DemEngine::findWallContacts(int i, const Vec3& x, std::vector<WallCandidate>& found, long long& droppedOut) const {
+    found.clear();
+    double r = radius[i], r2 = r * r;
+    // Two distances closer than this count as equal (round-off), and two contact points closer than
+    // sqrt of it as one point.
+    double tol2 = 1e-14 * r2;
+    long long dropped = 0;
+    for (int c = wallStart[i]; c < wallStart[i + 1]; c++) {
+        int m = wallCandidates[2 * c], t = wallCandidates[2 * c + 1];
+        const Mesh& mesh = meshes[m];
+        const Element& e = mesh.elements[t];
+        // Planar penetration test of the finite wall method.
+        if (std::fabs(planeDistance(e, x)) >= r)
+            continue;
+        int feature;
+        Vec3 q = closestPoint(e, x, feature);
+        Vec3 dq = x - q;
+        double D = dq.dot(dq);
+        if (D >= r2)
+            continue;
+        // An edge or vertex contact is only real if no element sharing that edge or vertex is strictly
+        // closer: then the sphere touches the mesh there, not a seam between two elements.
+        bool closerNeighbor = false, parallel = false;
+        if (isEdge(feature)) {
+            int other = mesh.edgeNeighbor[3 * t + (feature - Edge0)];
+            if (other >= 0 && closestDistanceSquared(mesh.elements[other], x) < D - tol2) {
+                closerNeighbor = true;
+                parallel = std::fabs(mesh.elements[other].normal.dot(e.normal)) > ParallelCosine;
+            }
+        }
+        else if (isVertex(feature)) {
+            int vertex = mesh.triangles[3 * t + (feature - Vertex0)];
+            for (int f = mesh.fanStart[vertex]; f < mesh.fanStart[vertex + 1] && !closerNeighbor; f++)
+                if (mesh.fan[f] != t && closestDistanceSquared(mesh.elements[mesh.fan[f]], x) < D - tol2) {
+                    closerNeighbor = true;
+                    parallel = std::fabs(mesh.elements[mesh.fan[f]].normal.dot(e.normal)) > ParallelCosine;
+                }
+        }
+        if (closerNeighbor) {
+            if (parallel)
+                dropped++;  // the same contact seen through a connected parallel element
+            continue;
+        }
+        // The same contact point found through two connected elements: keep the closer one.
+        bool merged = false;
+        for (WallCandidate& w : found)
+            if (w.mesh == m) {
+                Vec3 dp = w.point - q;
+                if (dp.dot(dp) <= tol2) {
+                    // the same point through two elements that share it (an edge or a vertex)
+                    if (std::fabs(meshes[m].elements[w.triangle].normal.dot(e.normal)) > ParallelCosine)
+                        dropped++;
+                    if (D < w.distance2 || (D == w.distance2 && t < w.triangle))
+                        w = {m, t, feature, q, D};
+                    merged = true;
+                    break;
+                }
+            }
+        if (!merged)
+            found.push_back({m, t, feature, q, D});
+    }
+    droppedOut += dropped;
+}
+
+void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
+                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
+                             const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, std::vector<Vec3>& torques,
+                             ThreadScratch& out) {
+    ContactParameters p;
+    p.tangentialDampingRatio = tangentialDampingRatio;
+    p.includeNormalSpring = true;
+    const bool history = anyFriction;
+    std::vector<WallCandidate>& scratch = out.wall;
+    for (int i = begin; i < end; i++) {
+        wallCountTrial[i] = 0;
+        if (wallStart[i] == wallStart[i + 1])
+            continue;
+        findWallContacts(i, x[i], scratch, out.dropped);
+        WallHistory* oldHistory = history ? &wallHistory[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
+        WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
+        bool used[MaxWallContacts] = {false};
+        for (const WallCandidate& w : scratch) {
+            const Mesh& mesh = meshes[w.mesh];
+            const Element& e = mesh.elements[w.triangle];
+            double dist = std::sqrt(w.distance2);
+            ContactState s;
+            s.normal = dist > 0.0 ? (x[i] - w.point) / dist : e.normal;
+            s.overlap = radius[i] - dist;
+            s.armI = dist;
+            s.armJ = 0.0;
+            s.eta = 2.0 * pairMaterial(material[i], mesh.material).zeta * std::sqrt(mass[i] * mesh.stiffness);
+            s.rollingInverseInertia = inverseInertia[i];
+            const Vec3& n = s.normal;
+            Vec3 wallVelocity;
+            if (mesh.rotating) {
+                Vec3 at = wallVelocityAtContactPoint ? w.point : e.reference;
+                wallVelocity = meshOmega[w.mesh].cross(at - mesh.origin);
+            }
+            s.historyVelocity = vHist[i] - wallVelocity;
+            s.dampingVelocity = vDamp[i] - wallVelocity;
+            s.relativeSpin = Vec3();
+            if (wHist != nullptr)
+                s.historyVelocity += (*wHist)[i].cross(n * (-s.armI));
+            if (wDamp != nullptr) {
+                s.dampingVelocity += (*wDamp)[i].cross(n * (-s.armI));
+                s.relativeSpin = (*wDamp)[i] - meshOmega[w.mesh];
+            }
+            const PairMaterial& pm = pairMaterial(material[i], mesh.material);
+            p.stiffness = mesh.stiffness;
+            p.tangentialStiffness = tangentialStiffness * (mesh.stiffness / stiffness);
+            p.friction = pm.friction;
+            if (pm.rollingFriction > 0.0)
+                p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
+                                                         ? std::sqrt(std::max(radius[i] * radius[i] - dist * dist, 0.0))
+                                                         : radius[i]);
+            else
+                p.rollingArm = 0.0;
+            // History: the same element, else the committed contact of this mesh whose normal is closest
+            // (a sphere rolling onto the next element of a surface keeps its spring).  A frictionless
+            // scene keeps none.
+            Vec3 xi;
+            if (history) {
+                int match = -1;
+                double best = 0.8;
+                for (int k = 0; k < wallCount[i]; k++)
+                    if (!used[k] && oldHistory[k].mesh == w.mesh) {
+                        double score = oldHistory[k].triangle == w.triangle ? 2.0 : oldHistory[k].normal.dot(n);
+                        if (score > best) {
+                            best = score;
+                            match = k;
+                        }
+                    }
+                if (match >= 0) {
+                    used[match] = true;
+                    xi = oldHistory[match].xi;
+                }
+            }
+            ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
+            if (history && wallCountTrial[i] < MaxWallContacts)
+                newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, n, xi};
+            forces[i] += r.forceOnI;
+            torques[i] += r.torqueOnI;
+            out.wallEnergy += 0.5 * mesh.stiffness * s.overlap * s.overlap;
+            if (w.feature == Face)
+                out.face++;
+            else if (isEdge(w.feature))
+                out.edge++;
+            else
+                out.vertex++;
+            out.maxOverlap = std::max(out.maxOverlap, s.overlap);
+        }
+    }
+}
+
+int DemEngine::setWallSlots(std::vector<int>& slotOf) const {
+    // One block of MaxWallContacts springs for each particle with wall candidates, in particle order: the
+    // wall loop then reads the springs in order, from an array that is a small part of what one slot per
+    // particle would be (a bed's particles near a wall are a thin layer of it).
+    int slots = 0;
+    slotOf.resize(numParticles);
+    for (int i = 0; i < numParticles; i++)
+        slotOf[i] = wallStart[i + 1] > wallStart[i] ? slots++ : -1;
+    return slots;
+}
+
+void DemEngine::moveWallHistoryToNewSlots() {
+    // After a rebuild, the committed wall springs move to the particles' new slots.  A particle with
+    // springs always keeps a slot: a contact lies within its reach, so it is a candidate still.
+    std::vector<int>& newSlot = newWallSlot;
+    const int slots = setWallSlots(newSlot);
+    wallHistoryTrial.resize((size_t) slots * MaxWallContacts);
+    for (int i = 0; i < numParticles; i++) {
+        if (wallCount[i] == 0)
+            continue;
+        if (newSlot[i] < 0) {
+            wallCount[i] = 0;
+            continue;
+        }
+        std::copy_n(&wallHistory[(size_t) wallSlot[i] * MaxWallContacts], wallCount[i],
+                    &wallHistoryTrial[(size_t) newSlot[i] * MaxWallContacts]);
+    }
+    wallHistory.swap(wallHistoryTrial);
+    wallHistoryTrial.resize(wallHistory.size());
+    wallSlot.swap(newSlot);
+}
