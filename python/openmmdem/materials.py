@@ -1,5 +1,5 @@
 """Materials of granules and walls."""
-import math
+from .units import quantity
 
 
 __all__ = ["Material"]
@@ -10,8 +10,9 @@ class Material:
 
     Parameters
     ----------
-    density : float
-        kg/m^3 (used for granules' masses; ignored for walls).
+    density : float or openmm.unit.Quantity
+        kg/m^3 (used for granules' masses; ignored for walls); a Quantity of a density is converted
+        (``1.75 * unit.gram / unit.centimeter**3``).
     restitution : float
         Normal coefficient of restitution e in (0, 1] (Eq. 10); sets the dashpot through Eq. 12.
     friction : float
@@ -26,18 +27,12 @@ class Material:
     """
 
     def __init__(self, density=1000.0, restitution=0.9, friction=0.3, rolling_friction=0.0, name=None):
-        density = float(density)
-        if not math.isfinite(density) or density <= 0:
-            raise ValueError(f"density must be positive and finite (kg/m^3), got {density}")
-        restitution = float(restitution)
-        if not (0.0 < restitution <= 1.0):
-            raise ValueError(f"restitution must be in (0, 1], got {restitution}")
-        friction = float(friction)
-        if not math.isfinite(friction) or friction < 0:
-            raise ValueError(f"friction must be >= 0 and finite, got {friction}")
-        rolling_friction = float(rolling_friction)
-        if not math.isfinite(rolling_friction) or rolling_friction < 0:
-            raise ValueError(f"rolling_friction must be >= 0 and finite, got {rolling_friction}")
+        density = quantity(density, "density", "density", positive=True)
+        restitution = quantity(restitution, "restitution", minimum=0.0, exclusive_min=True, maximum=1.0)
+        friction = quantity(friction, "friction", minimum=0.0)
+        rolling_friction = quantity(rolling_friction, "rolling_friction", minimum=0.0)
+        if name is not None and not isinstance(name, str):
+            raise TypeError(f"name must be a string or None, got {name!r}")
         self.density = density
         self.restitution = restitution
         self.friction = friction

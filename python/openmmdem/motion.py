@@ -9,13 +9,15 @@ import math
 
 import numpy as np
 
+from .units import quantity, vector
+
 __all__ = ["Rotation", "rotate_about_axis", "angular_velocity_vector"]
 
 
 def _unit(axis):
-    axis = np.asarray(axis, dtype=float).reshape(3)
+    axis = vector(axis, "rotation axis", nonzero=True)
     norm = np.linalg.norm(axis)
-    if not np.isfinite(norm) or norm == 0.0:
+    if not np.isfinite(norm) or norm == 0.0:  # finite entries whose norm overflows or underflows
         raise ValueError(f"rotation axis must be a finite non-zero 3-vector, got {axis.tolist()}")
     return axis / norm
 
@@ -39,7 +41,7 @@ def rotate_about_axis(points, angle, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0
 
 def angular_velocity_vector(rpm, axis=(0.0, 1.0, 0.0)):
     """The angular velocity (rad/s, a 3-vector) of a turn at ``rpm`` in the package's sense."""
-    return -_unit(axis) * (2.0 * math.pi * float(rpm) / 60.0)
+    return -_unit(axis) * (2.0 * math.pi * quantity(rpm, "rpm", "rpm") / 60.0)
 
 
 class Rotation:
@@ -47,23 +49,20 @@ class Rotation:
 
     Parameters
     ----------
-    rpm : float
-        Initial speed in revolutions per minute (positive: +x towards +z for axis +y).
+    rpm : float or openmm.unit.Quantity
+        Initial speed in revolutions per minute (positive: +x towards +z for axis +y); a Quantity
+        may be an angular speed (``2 * unit.radian / unit.second``) or a rate read as revolutions
+        per time (``250 / unit.minute``).
     axis : 3-vector
         Direction of the rotation axis (normalised here).
-    origin : 3-vector
+    origin : 3-vector or openmm.unit.Quantity
         A point on the axis, in metres.
     """
 
     def __init__(self, rpm=0.0, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0)):
-        rpm = float(rpm)
-        if not math.isfinite(rpm):
-            raise ValueError(f"rpm must be finite, got {rpm}")
-        self.rpm = rpm
+        self.rpm = quantity(rpm, "rpm", "rpm")
         self.axis = _unit(axis)
-        self.origin = np.asarray(origin, dtype=float).reshape(3)
-        if not np.all(np.isfinite(self.origin)):
-            raise ValueError(f"rotation origin must be finite, got {self.origin.tolist()}")
+        self.origin = vector(origin, "rotation origin", "length")
 
     @property
     def omega(self):

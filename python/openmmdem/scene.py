@@ -8,7 +8,7 @@ from . import contact
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
-from .units import si, to_openmm
+from .units import array, choice, quantity, to_openmm, vector
 
 __all__ = ["Scene"]
 
@@ -21,17 +21,15 @@ _WALL_VELOCITY = ("reference_point", "contact_point")
 SPRING_ENERGY = "0.5*dem_k*delta^2*step(delta); delta = radius1 + radius2 - r"
 
 
-def _array3(name, values, n):
-    arr = np.asarray(si(values, "length") if name == "positions" else values, dtype=float)
-    if arr.ndim == 1 and arr.shape == (3,) and n in (None, 1):
-        arr = arr.reshape(1, 3)
-    if arr.ndim != 2 or arr.shape[1] != 3 or (n is not None and arr.shape[0] != n):
-        want = f"({n}, 3)" if n is not None else "(N, 3)"
-        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
-    bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
-    if bad.size:
-        raise ValueError(f"{name} of particle {int(bad[0])} is not finite: {arr[bad[0]].tolist()}")
-    return arr
+def _array3(name, values, n, kind):
+    """An (n, 3) SI array of per-particle vectors (one 3-vector is taken as one particle)."""
+    try:
+        single = np.shape(getattr(values, "_value", values)) == (3,)
+    except ValueError:  # ragged: array() says so
+        single = False
+    if n in (None, 1) and single:
+        return array(values, name, kind, shape=(3,), row="component").reshape(1, 3)
+    return array(values, name, kind, shape=(n, 3), row="particle")
 
 
 class Scene:
@@ -69,34 +67,19 @@ class Scene:
     def __init__(self, stiffness=1e4, gravity=(0.0, -9.81, 0.0), tangential_stiffness=None,
                  tangential_damping_ratio=0.0, rolling_model="contact_circle", normal_force="native",
                  neighbor_list_factor=1.5, wall_velocity="reference_point"):
-        stiffness = float(si(stiffness, "stiffness"))
-        if not math.isfinite(stiffness) or stiffness <= 0:
-            raise ValueError(f"stiffness must be positive and finite (N/m), got {stiffness}")
-        self.stiffness = stiffness
-        gravity = np.asarray(si(gravity, "acceleration"), dtype=float)
-        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
-            raise ValueError(f"gravity must be a finite 3-vector in m/s^2, got {gravity.tolist()}")
-        self.gravity = gravity
+        self.stiffness = quantity(stiffness, "stiffness", "stiffness", positive=True)
+        self.gravity = vector(gravity, "gravity", "acceleration")
         if tangential_stiffness is not None:
-            tangential_stiffness = float(si(tangential_stiffness, "stiffness"))
-            if not math.isfinite(tangential_stiffness) or tangential_stiffness <= 0:
-                raise ValueError(f"tangential_stiffness must be positive (N/m), got {tangential_stiffness}")
+            tangential_stiffness = quantity(tangential_stiffness, "tangential_stiffness", "stiffness",
+                                            positive=True)
         self.tangential_stiffness = tangential_stiffness
-        if not (float(tangential_damping_ratio) >= 0):
-            raise ValueError(f"tangential_damping_ratio must be >= 0, got {tangential_damping_ratio}")
-        self.tangential_damping_ratio = float(tangential_damping_ratio)
-        if rolling_model not in _ROLLING_MODELS:
-            raise ValueError(f"rolling_model must be one of {sorted(_ROLLING_MODELS)}, got {rolling_model!r}")
-        self.rolling_model = rolling_model
-        if normal_force not in _NORMAL_FORCE:
-            raise ValueError(f"normal_force must be one of {_NORMAL_FORCE}, got {normal_force!r}")
-        self.normal_force = normal_force
-        if not (float(neighbor_list_factor) > 1.0):
-            raise ValueError(f"neighbor_list_factor (k_ab) must be > 1, got {neighbor_list_factor}")
-        self.neighbor_list_factor = float(neighbor_list_factor)
-        if wall_velocity not in _WALL_VELOCITY:
-            raise ValueError(f"wall_velocity must be one of {_WALL_VELOCITY}, got {wall_velocity!r}")
-        self.wall_velocity = wall_velocity
+        self.tangential_damping_ratio = quantity(tangential_damping_ratio, "tangential_damping_ratio",
+                                                 minimum=0.0)
+        self.rolling_model = choice(rolling_model, "rolling_model", sorted(_ROLLING_MODELS))
+        self.normal_force = choice(normal_force, "normal_force", _NORMAL_FORCE)
+        self.neighbor_list_factor = quantity(neighbor_list_factor, "neighbor_list_factor (k_ab)",
+                                             minimum=1.0, exclusive_min=True)
+        self.wall_velocity = choice(wall_velocity, "wall_velocity", _WALL_VELOCITY)
         self.materials = []
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
@@ -118,19 +101,25 @@ class Scene:
 
         positions (N, 3) m; radius m (scalar or (N,)); velocities (N, 3) m/s; angular_velocities (N, 3) rad/s.
         """
-        positions = _array3("positions", positions, None)
+        positions = _array3("positions", positions, None, "length")
         n = positions.shape[0]
-        radius = np.asarray(si(radius, "length"), dtype=float)
-        radius = np.full(n, float(radius)) if radius.ndim == 0 else radius
-        if radius.shape != (n,):
-            raise ValueError(f"radius must be a scalar or have shape ({n},), got {radius.shape}")
-        bad = np.flatnonzero(~(np.isfinite(radius) & (radius > 0)))
+        if np.ndim(getattr(radius, "_value", radius)) == 0:
+            radius = np.full(n, quantity(radius, "radius", "length", positive=True))
+        else:
+            try:
+                shape = np.shape(getattr(radius, "_value", radius))
+            except ValueError:  # ragged
+                shape = "ragged"
+            if shape != (n,):
+                raise ValueError(f"radius must be a scalar or have shape ({n},), got {shape}")
+            radius = array(radius, "radius", "length", shape=(n,), row="particle")
+        bad = np.flatnonzero(~(radius > 0))
         if bad.size:
-            raise ValueError(f"radius of particle {int(bad[0])} must be positive and finite, got {radius[bad[0]]}")
+            raise ValueError(f"radius of particle {int(bad[0])} must be positive, got {radius[bad[0]]}")
         mat = self._material_index(material)
-        v = np.zeros((n, 3)) if velocities is None else _array3("velocities", si(velocities, "velocity"), n)
+        v = np.zeros((n, 3)) if velocities is None else _array3("velocities", velocities, n, "velocity")
         w = np.zeros((n, 3)) if angular_velocities is None else _array3(
-            "angular_velocities", si(angular_velocities, "angular_velocity"), n)
+            "angular_velocities", angular_velocities, n, "angular_velocity")
         start = self.num_particles
         self._positions.append(positions)
         self._radii.append(radius)
@@ -144,7 +133,9 @@ class Scene:
         a, b = self._material_index(material1), self._material_index(material2)
         base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
                 for f in ("restitution", "friction", "rolling_friction")]
-        values = [base[k] if v is None else float(v) for k, v in enumerate((restitution, friction, rolling_friction))]
+        values = [base[k] if v is None else quantity(v, label)
+                  for k, (label, v) in enumerate((("restitution", restitution), ("friction", friction),
+                                                  ("rolling_friction", rolling_friction)))]
         Material(restitution=values[0], friction=values[1], rolling_friction=values[2])  # validates
         self._pairs[(min(a, b), max(a, b))] = tuple(values)
 
@@ -163,9 +154,7 @@ class Scene:
         if motion is not None and not isinstance(motion, Rotation):
             raise TypeError(f"motion must be None or an openmmdem.Rotation, got {type(motion).__name__}")
         if stiffness is not None:
-            stiffness = float(si(stiffness, "stiffness"))
-            if not math.isfinite(stiffness) or stiffness <= 0:
-                raise ValueError(f"mesh stiffness must be positive (N/m), got {stiffness}")
+            stiffness = quantity(stiffness, "mesh stiffness", "stiffness", positive=True)
         self._material_index(material)
         self.meshes.append({"mesh": mesh, "material": material, "motion": motion, "stiffness": stiffness,
                             "name": label})

@@ -1,5 +1,4 @@
 """A running DEM scene: an OpenMM Context with SI views of its state."""
-import math
 import os
 
 import numpy as np
@@ -7,7 +6,7 @@ import openmm
 from openmm import unit
 
 from .plugin import DemForce, DemIntegrator
-from .units import from_openmm, si, to_openmm
+from .units import InputTypeError, choice, count, from_openmm, quantity, thread_count, to_openmm
 
 __all__ = ["Simulation"]
 
@@ -20,6 +19,8 @@ SUPPORTED_PLATFORMS = ("Reference", "CPU")
 
 def _platform(name):
     names = [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]
+    if not isinstance(name, str):
+        raise InputTypeError(f"platform must be the name of an OpenMM platform ({', '.join(names)}), got {name!r}")
     if name not in names:
         raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
     if name not in SUPPORTED_PLATFORMS:
@@ -54,6 +55,28 @@ def _warn_about_initial_overlaps(scene, tolerance=0.01):
             RuntimeWarning, stacklevel=3)
 
 
+def _properties(properties, platform):
+    """OpenMM platform properties as str -> str, with "Threads" held to :func:`thread_count`'s
+    rule (OpenMM itself takes any string, and a huge count stalls the machine)."""
+    if properties is None:
+        return {}
+    if not isinstance(properties, dict):
+        raise InputTypeError(f"properties must be a dict of OpenMM platform properties, got {properties!r}")
+    props = {}
+    for key, value in properties.items():
+        if not isinstance(key, str) or not isinstance(value, (str, int)) or isinstance(value, bool):
+            raise InputTypeError(f"properties must map names to strings, got {key!r}: {value!r}")
+        props[key] = str(value)
+    if "Threads" in props:
+        text = props["Threads"].strip()
+        if not text.isdigit():
+            raise ValueError(f"properties['Threads'] must be a positive whole number, got {props['Threads']!r}")
+        if platform != "CPU":
+            raise ValueError(f"the Threads property applies to the CPU platform, not {platform!r}")
+        props["Threads"] = str(thread_count(int(text), "properties['Threads']"))
+    return props
+
+
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
@@ -64,14 +87,12 @@ class Simulation:
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
                  properties=None):
         self.scene = scene
-        if damping not in _DAMPING:
-            raise ValueError(f"damping must be one of {sorted(_DAMPING)}, got {damping!r}")
+        choice(damping, "damping", sorted(_DAMPING))
+        openmm_platform = _platform(platform)
         critical = scene.critical_timestep()
         if timestep is None:
-            timestep = scene.default_timestep(C)
-        timestep = float(si(timestep, "time"))
-        if not math.isfinite(timestep) or timestep <= 0:
-            raise ValueError(f"timestep must be positive and finite (s), got {timestep}")
+            timestep = scene.default_timestep(quantity(C, "C", positive=True))
+        timestep = quantity(timestep, "timestep", "time", positive=True)
         if timestep > critical:
             raise ValueError(
                 f"timestep {timestep:.4g} s exceeds the critical step 2*sqrt(m*/k) = {critical:.4g} s of the "
@@ -83,16 +104,16 @@ class Simulation:
         g = to_openmm(scene.gravity, "acceleration")
         self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())
         self.integrator.setDampingScheme(_DAMPING[damping])
-        props = dict(properties or {})
+        props = _properties(properties, platform)
         if threads is not None:
-            threads = int(threads)
-            if threads < 1:
-                raise ValueError(f"threads must be >= 1, got {threads}")
+            threads = thread_count(threads)
             if platform != "CPU":
                 raise ValueError(f"threads applies to the CPU platform, not {platform!r}")
+            if "Threads" in props and int(props["Threads"]) != threads:
+                raise ValueError(f"threads = {threads} and properties['Threads'] = {props['Threads']!r} disagree")
             props["Threads"] = str(threads)
         self.platform_name = platform
-        self.context = openmm.Context(self.system, self.integrator, _platform(platform), props)
+        self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
         self.context.setPositions(to_openmm(scene.positions, "length"))
         self.context.setVelocities(to_openmm(scene.velocities, "velocity"))
         self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())
@@ -101,17 +122,18 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def step(self, n):
-        """Advance ``n`` steps."""
-        n = int(n)
-        if n < 0:
-            raise ValueError(f"the number of steps must not be negative, got {n}")
+        """Advance ``n`` steps (an integer: ``step(2.9)`` and ``step("3")`` are refused)."""
+        n = count(n, "the number of steps", minimum=0, maximum=2**31 - 1)
         self.integrator.step(n)
 
     def steps_for(self, seconds):
-        seconds = float(si(seconds, "time"))
-        if not math.isfinite(seconds) or seconds < 0:
-            raise ValueError(f"duration must be >= 0 (s), got {seconds}")
-        return int(round(seconds / self.timestep))
+        """The whole number of steps nearest to ``seconds`` (s, or a Quantity of time)."""
+        seconds = quantity(seconds, "duration", "time", minimum=0.0)
+        steps = round(seconds / self.timestep)
+        if steps > 2**31 - 1:
+            raise ValueError(f"duration {seconds:g} s is {steps:.3g} steps of {self.timestep:.3g} s, more than "
+                             "one call can take (2^31 - 1); run it in parts")
+        return int(steps)
 
     def run(self, seconds):
         """Advance by ``seconds`` of simulated time (rounded to whole steps)."""
@@ -193,28 +215,34 @@ class Simulation:
                 "tangential_history_slots": s.tangentialHistorySlots}
 
     # ------------------------------------------------------------------ meshes
+    def _mesh(self, mesh_index):
+        n = self.dem_force.getNumMeshes()
+        index = count(mesh_index, "mesh index", minimum=None)
+        if not 0 <= index < n:
+            raise IndexError(f"mesh index {index} out of range (the scene has {n} meshes)")
+        return index
+
     def _rotating(self, mesh_index):
-        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
-            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        mesh_index = self._mesh(mesh_index)
         if not self.dem_force.getMeshIsRotating(mesh_index):
             raise ValueError(f"mesh {mesh_index} has no motion; give it motion=Rotation(...) in add_mesh")
+        return mesh_index
 
     def set_rpm(self, mesh_index, rpm):
-        """Change a rotating mesh's speed (revolutions per minute) from the next step on."""
-        self._rotating(mesh_index)
-        rpm = float(rpm)
-        if not math.isfinite(rpm):
-            raise ValueError(f"rpm must be finite, got {rpm}")
+        """Change a rotating mesh's speed (revolutions per minute, or a Quantity as for
+        :class:`Rotation`) from the next step on."""
+        mesh_index = self._rotating(mesh_index)
+        rpm = quantity(rpm, "rpm", "rpm")
         self.context.setParameter(DemForce.getMeshRpmParameterName(mesh_index), rpm)
 
     def rpm(self, mesh_index):
-        self._rotating(mesh_index)
+        """A rotating mesh's current speed in RPM."""
+        mesh_index = self._rotating(mesh_index)
         return self.context.getParameter(DemForce.getMeshRpmParameterName(mesh_index))
 
     def mesh_angle(self, mesh_index):
         """Angle (rad) a mesh has turned through, in the package's sense (0 for a static mesh)."""
-        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
-            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        mesh_index = self._mesh(mesh_index)
         return self.integrator.getMeshAngle(mesh_index)
 
     @property
