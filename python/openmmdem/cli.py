@@ -111,6 +111,11 @@ def _parser():
     m.add_argument("--normal-force", choices=("native", "custom"), default=None,
                    help="who computes the elastic normal spring: native (default, DemForce, fast) or "
                    "custom (an editable CustomNonbondedForce, same law, ~50x slower on Reference)")
+    m.add_argument("--save-fields", default=None, metavar="F1,F2,...",
+                   help="per-particle datasets of frames.h5: positions (always kept), velocities, "
+                   "angular_velocities, forces (default all)")
+    m.add_argument("--float32", action="store_true",
+                   help="store frames.h5's per-particle datasets in single precision (half the disk)")
     m.add_argument("--no-analysis", action="store_true", help="skip the analysis after the run")
     m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
     m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
@@ -174,17 +179,20 @@ def _mipro(a):
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(a.out or f"runs/mipro-{params.name}-{stamp}")
     options = RunOptions(platform=a.platform, threads=a.threads, checkpoint_every=a.checkpoint_every,
-                         progress=False if a.quiet else None)
+                         progress=False if a.quiet else None, **_output_options(a))
+    disk = _disk_check(params, options, out, a)
     if a.dry_run:
         if (out / "frames.h5").exists() and not a.overwrite:
             raise _BadArguments(f"{out} already holds a run; a dry run would overwrite its summary.json")
         dry_run(params, out, options)
+        print(disk)
         print(f"resolved parameters written to {out / 'summary.json'}")
         return 0
     print(f"openmmdem mipro: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
           f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
     if params.trades_away:
         print("this preset trades away: " + "; ".join(params.trades_away))
+    print(disk)
     try:
         summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite)
     except ResumeError as exc:
@@ -206,6 +214,43 @@ def _mipro(a):
     if not a.no_analysis:
         _analyse(out)
     return 0
+
+
+def _output_options(a):
+    from .study.disk import SAVE_FIELDS, parse_save_fields
+
+    try:
+        fields = SAVE_FIELDS if a.save_fields is None else parse_save_fields(a.save_fields)
+    except ValueError as exc:
+        raise _BadArguments(str(exc)) from None
+    return {"save_fields": fields, "float32": a.float32}
+
+
+def _disk_check(params, options, out, a):
+    """The line saying the disk the run needs; a run (not a dry run) that the disk cannot
+    hold is refused (exit 2)."""
+    from .study.checkpoint import ResumeError, load_state
+    from .study.disk import DiskSpaceError, check_disk, format_bytes, free_bytes
+    from .study.procedure import disk_needed
+
+    done = 0
+    if a.resume:
+        try:
+            done = (load_state(out) or {}).get("frames_written", 0)
+        except ResumeError:
+            done = 0
+    need = disk_needed(params, options, done)
+    line = (f"disk: up to {format_bytes(need['total'])} (frames.h5 {format_bytes(need['frames_h5'])} "
+            f"uncompressed, {'float32' if options.float32 else 'float64'} "
+            f"{','.join(options.save_fields)}; trajectory.dcd {format_bytes(need['dcd'])}); "
+            f"{format_bytes(free_bytes(out))} free")
+    try:
+        check_disk(out, need["total"])
+    except DiskSpaceError as exc:
+        if not a.dry_run:
+            raise _BadArguments(str(exc)) from None
+        line += " (not enough: the run would be refused)"
+    return line
 
 
 def _analyse(out):

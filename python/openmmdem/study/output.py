@@ -87,13 +87,16 @@ class FramesWriter:
     ``masses`` (N,) kg, ``materials`` (N,) material index; group ``meshes/<i>`` with the mesh's
     ``vertices`` (V, 3) m at angle 0 and ``triangles`` (T, 3), attributes ``name``, ``axis``,
     ``origin`` (m), ``rotating``.  File attribute ``parameters``: the run's parameters as JSON.
+    ``fields`` picks the per-particle datasets written (positions always; attribute
+    ``saved_fields`` lists them) and ``float32`` stores them in single precision.
 
     Each per-particle frame is one gzip-compressed chunk; the file is flushed after every frame
     so that it stays readable after an exception, a kill or Ctrl-C (HDF5 leaves the file in its
     last flushed state).  ``append=True`` reopens an existing file and cuts it to ``keep`` frames.
     """
 
-    def __init__(self, path, sim, parameters, append=False, keep=None):
+    def __init__(self, path, sim, parameters, append=False, keep=None, fields=tuple(_PER_PARTICLE),
+                 float32=False):
         self.path = Path(path)
         n = len(sim.radii)
         m = len(sim.mesh_angles)
@@ -103,6 +106,8 @@ class FramesWriter:
             if held != n or self.f["mesh_angles"].shape[1] != m:
                 self.f.close()
                 raise ValueError(f"{self.path} holds another system ({held} particles, not {n})")
+            # a resumed run keeps the fields and precision the file was started with
+            self.fields = tuple(k for k in _PER_PARTICLE if k in self.f)
             self.truncate(self.count if keep is None else keep)
             self.f.attrs["parameters"] = json.dumps(parameters, default=_json_default)
             return
@@ -114,8 +119,15 @@ class FramesWriter:
         comp = dict(compression="gzip", compression_opts=4, shuffle=True)
         self._grow("time", (), np.float64, "s", chunk=1024, **comp)
         self._grow("step", (), np.int64, "1", chunk=1024, **comp)
-        for name, units in _PER_PARTICLE.items():
-            self._grow(name, (n, 3), np.float64, units, chunk=1, **comp)
+        unknown = set(fields) - set(_PER_PARTICLE)
+        if unknown or "positions" not in fields:
+            raise ValueError(f"fields must include positions and be among {list(_PER_PARTICLE)}, "
+                             f"got {list(fields)}")
+        self.fields = tuple(k for k in _PER_PARTICLE if k in fields)
+        f.attrs["saved_fields"] = ",".join(self.fields)
+        for name in self.fields:
+            self._grow(name, (n, 3), np.float32 if float32 else np.float64, _PER_PARTICLE[name],
+                       chunk=1, **comp)
         self._grow("mesh_angles", (m,), np.float64, "rad", chunk=1024, **comp)
         self._static("radii", sim.radii, "m")
         self._static("masses", sim.masses, "kg")
@@ -143,14 +155,14 @@ class FramesWriter:
     @property
     def count(self):
         """Frames held (the shortest dataset: a write cut short leaves one longer)."""
-        names = ["time", "step", "mesh_angles"] + list(_PER_PARTICLE)
+        names = ["time", "step", "mesh_angles"] + list(self.fields)
         return min(len(self.f[k]) for k in names)
 
     def truncate(self, n):
         """Cut every per-save dataset to its first ``n`` frames."""
         if n > self.count:
             raise ValueError(f"{self.path} has {self.count} frames, cannot keep {n}")
-        for k in ["time", "step", "mesh_angles"] + list(_PER_PARTICLE):
+        for k in ["time", "step", "mesh_angles"] + list(self.fields):
             d = self.f[k]
             d.resize(n, axis=0)
         self.f.flush()
@@ -162,7 +174,7 @@ class FramesWriter:
                   "positions": frame.positions, "velocities": frame.velocities,
                   "angular_velocities": frame.angular_velocities, "forces": frame.forces}
         # time last: a reader that trusts `time` never sees a frame whose data is missing.
-        for k in ["step", "mesh_angles"] + list(_PER_PARTICLE) + ["time"]:
+        for k in ["step", "mesh_angles"] + list(self.fields) + ["time"]:
             d = self.f[k]
             d.resize(i + 1, axis=0)
             d[i] = values[k]

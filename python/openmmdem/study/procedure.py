@@ -23,6 +23,7 @@ from .. import __version__
 from ..materials import Material
 from ..motion import Rotation
 from ..scene import Scene
+from .disk import SAVE_FIELDS, estimate_disk
 from .checkpoint import CHECKPOINT_STATE, Checkpointer, ResumeError, load_state
 from .fill import FillRegion, fill_block
 from .guards import InstabilityError, StabilityMonitor, guarded_step, outside_container, pair_overlaps
@@ -48,13 +49,16 @@ class RunOptions:
     """How (not what) to run: platform ("Reference", "CPU", "OpenCL"), threads (CPU),
     checkpoint_every (s of simulated main run between checkpoints), monitor_every (steps between
     stability checks), max_overlap (fraction of the diameter that counts as unstable), progress
-    (True, False, None = on a terminal only)."""
+    (True, False, None = on a terminal only), save_fields (the per-particle datasets of
+    frames.h5; positions always) and float32 (store them in single precision)."""
     platform: str = "Reference"
     threads: int = None
     checkpoint_every: float = 0.1
     monitor_every: int = 100
     max_overlap: float = 0.2
     progress: bool = None
+    save_fields: tuple = SAVE_FIELDS
+    float32: bool = False
 
 
 # ------------------------------------------------------------------------------ the scene
@@ -246,8 +250,16 @@ def _table2(params):
 
 def _run_info(options):
     return {"platform": options.platform, "threads": options.threads,
+            "save_fields": list(options.save_fields), "float32": bool(options.float32),
             "checkpoint_every": options.checkpoint_every, "monitor_every": options.monitor_every,
             "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__}
+
+
+def disk_needed(params, options=RunOptions(), frames_done=0):
+    """The disk (bytes, a dict: frames_h5, dcd, checkpoints, total) the main run still needs
+    after ``frames_done`` saved frames (:func:`~openmmdem.study.disk.estimate_disk`)."""
+    return estimate_disk(params.n_particles, params.n_saves + 1 - int(frames_done), 2,
+                         options.save_fields, options.float32)
 
 
 def dry_run(params, out, options=RunOptions()):
@@ -263,7 +275,8 @@ def dry_run(params, out, options=RunOptions()):
                "planned_steps": {"settle_at_most": settle_steps, "jog": 2 * params.jog_steps,
                                  "main": main_steps},
                "planned_particle_steps_at_most":
-                   params.n_particles * (settle_steps + 2 * params.jog_steps + main_steps)}
+                   params.n_particles * (settle_steps + 2 * params.jog_steps + main_steps),
+               "disk_bytes_at_most": disk_needed(params, options)}
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / SUMMARY, summary)
     return summary
@@ -325,7 +338,8 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
             main_start_step = sim.step_count
             write_topology(out / TOPOLOGY, sim.positions)
             stats, start = _Stats(), 0
-            frames = FramesWriter(out / FRAMES, sim, new)
+            frames = FramesWriter(out / FRAMES, sim, new, fields=options.save_fields,
+                                  float32=options.float32)
             dcd = DcdWriter(out / DCD, sim, params.save_steps)
         else:
             Checkpointer.restore(sim, out, state)
