@@ -35,9 +35,10 @@ template <class T> void readVector(std::istream& in, std::vector<T>& v) {
 template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
-const std::uint32_t CheckpointMagic = 0x44454d33;  // "DEM3"
+// DEM4: DEM3 and the sums of the loads on the meshes.
+const std::uint32_t CheckpointMagic = 0x44454d34;  // "DEM4"
 
-/** The four characters of a checkpoint format tag, most significant first ("DEM3"). */
+/** The four characters of a checkpoint format tag, most significant first ("DEM4"). */
 std::string formatName(std::uint32_t magic) {
     std::string name;
     for (int shift = 24; shift >= 0; shift -= 8) {
@@ -82,6 +83,9 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     forEachCheckpointVector(*this, [&](const auto& v) { writeVector(out, v); });
     writeValue(out, stats.duplicateWallContactsRemoved);
     writeValue(out, stats.neighborListBuilds);
+    writeVector(out, meshForceSum);
+    writeVector(out, meshTorqueSum);
+    writeValue(out, meshLoadSteps);
 }
 
 void DemEngine::readCheckpoint(std::istream& in) {
@@ -112,8 +116,13 @@ void DemEngine::readCheckpoint(std::istream& in) {
     forEachCheckpointVector(*this, [&](auto& v) { readVector(in, v); });
     readValue(in, stats.duplicateWallContactsRemoved);
     readValue(in, stats.neighborListBuilds);
+    readVector(in, meshForceSum);
+    readVector(in, meshTorqueSum);
+    readValue(in, meshLoadSteps);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
+    if (meshForceSum.size() != meshes.size() || meshTorqueSum.size() != meshes.size())
+        throw OpenMMException("DemForce checkpoint does not match this System (loads on the meshes)");
     if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles ||
          positionsAtBuild.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");

@@ -79,6 +79,8 @@ void DemEngine::resetScratch(ThreadScratch& s) const {
     s.pairContacts = s.face = s.edge = s.vertex = 0;
     s.dropped = 0;
     s.maxOverlap = 0.0;
+    s.meshForce.assign(meshes.size(), Vec3());
+    s.meshTorque.assign(meshes.size(), Vec3());
 }
 
 void DemEngine::initialize(const System& system, const DemForce& force) {
@@ -134,7 +136,16 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         profile.enabled = true;
         profile.path = path;
     }
+    meshForce.assign(meshes.size(), Vec3());
+    meshTorque.assign(meshes.size(), Vec3());
+    resetMeshLoadSums();
     setThreadCount(threadCount());
+}
+
+void DemEngine::resetMeshLoadSums() {
+    meshForceSum.assign(meshes.size(), Vec3());
+    meshTorqueSum.assign(meshes.size(), Vec3());
+    meshLoadSteps = 0;
 }
 
 // ---------------------------------------------------------------- neighbour lists
@@ -280,6 +291,15 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         if (historyDt > 0.0)
             stats.duplicateWallContactsRemoved += s.dropped;
     }
+    // The loads on the meshes, in thread order: the same sums for a given number of threads.
+    std::fill(meshForce.begin(), meshForce.end(), Vec3());
+    std::fill(meshTorque.begin(), meshTorque.end(), Vec3());
+    if (!meshes.empty())
+        for (const ThreadScratch& s : perThread)
+            for (size_t m = 0; m < meshes.size(); m++) {
+                meshForce[m] += s.meshForce[m];
+                meshTorque[m] += s.meshTorque[m];
+            }
     if (timing) {
         double t4 = now();
         if (profile.first < 0.0) {
@@ -300,6 +320,13 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
 }
 
 void DemEngine::commitHistory() {
+    // Once per step, after its one in-step evaluation: that evaluation's loads on the meshes count
+    // towards the means (an evaluation outside a step, such as a getState, never does).
+    for (size_t m = 0; m < meshes.size(); m++) {
+        meshForceSum[m] += meshForce[m];
+        meshTorqueSum[m] += meshTorque[m];
+    }
+    meshLoadSteps++;
     if (!listsBuilt)
         return;
     // Pair springs were updated in place by the in-step evaluation.  Wall contacts: every evaluation

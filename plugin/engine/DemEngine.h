@@ -82,6 +82,21 @@ public:
     void setMeshAngle(int mesh, double angle);
 
     const std::vector<OpenMM::Vec3>& getTorques() const { return *lastTorques; }
+
+    // ---- loads on the meshes ----
+    /**
+     * The force (kJ/mol/nm) and torque (kJ/mol) the particles exert on each mesh in the last evaluation,
+     * world axes; the torque is about the mesh's rotation origin (the world origin for a static mesh) and
+     * includes the reaction of every rolling-friction couple.  Summed in the wall pass, per thread, and
+     * reduced in thread order.
+     */
+    const std::vector<OpenMM::Vec3>& getMeshForces() const { return meshForce; }
+    const std::vector<OpenMM::Vec3>& getMeshTorques() const { return meshTorque; }
+    /** Sums of the loads over the committed steps since the last reset (commitHistory adds each step's). */
+    const std::vector<OpenMM::Vec3>& getMeshForceSums() const { return meshForceSum; }
+    const std::vector<OpenMM::Vec3>& getMeshTorqueSums() const { return meshTorqueSum; }
+    long long getMeshLoadSteps() const { return meshLoadSteps; }
+    void resetMeshLoadSums();
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
     DemContactStatistics getStatistics() const {
@@ -124,6 +139,7 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
+        std::vector<OpenMM::Vec3> meshForce, meshTorque;  // this thread's part of the loads on each mesh
         int pairContacts, face, edge, vertex;
         long long dropped;
         double maxOverlap;
@@ -229,6 +245,9 @@ private:
     std::vector<OpenMM::Vec3> ownTorques;                      // for evaluations that bring no torque array
     const std::vector<OpenMM::Vec3>* lastTorques = &ownTorques;  // the torques of the last evaluation
     DemContactStatistics stats;
+    // loads on the meshes: of the last evaluation, and summed over the committed steps since a reset
+    std::vector<OpenMM::Vec3> meshForce, meshTorque, meshForceSum, meshTorqueSum;
+    long long meshLoadSteps = 0;
     Profile profile;
 };
 

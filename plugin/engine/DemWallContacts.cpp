@@ -241,6 +241,11 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                 newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, n, xi};
             forces[i] += r.forceOnI;
             torques[i] += r.torqueOnI;
+            // The reaction on the mesh: minus the force on the particle, acting at the contact point, and
+            // the wall's share of the couples (torqueOnJ: the rolling-friction reaction).
+            const Vec3 loadOrigin = mesh.rotating ? mesh.origin : Vec3();
+            out.meshForce[w.mesh] -= r.forceOnI;
+            out.meshTorque[w.mesh] += (w.point - loadOrigin).cross(-r.forceOnI) + r.torqueOnJ;
             out.wallEnergy += 0.5 * mesh.stiffness * s.overlap * s.overlap;
             if (w.feature == Face)
                 out.face++;

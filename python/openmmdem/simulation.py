@@ -221,6 +221,83 @@ class Simulation:
     def mesh_angles(self):
         return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
 
+    # ------------------------------------------------------------------ loads on the meshes
+    def _check_mesh(self, mesh_index):
+        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
+            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+
+    def _mesh_loads(self):
+        """(forces (M, 3) N, torques (M, 3) N m) on the meshes, evaluated at the current state."""
+        self._state(getForces=True)   # one evaluation of the current state, as for `forces`
+        f, t = self.dem_force.getMeshLoadsFlat(self.context)
+        return (from_openmm(np.asarray(f).reshape(-1, 3), "force"),
+                from_openmm(np.asarray(t).reshape(-1, 3), "torque"))
+
+    def mesh_force(self, mesh_index):
+        """Force the particles exert on a mesh in the current state.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The force in N, world axes: minus the sum of the mesh's contact forces on the particles,
+            evaluated at the current positions and velocities (as :attr:`forces` is).
+        """
+        self._check_mesh(mesh_index)
+        return self._mesh_loads()[0][mesh_index]
+
+    def mesh_torque(self, mesh_index):
+        """Torque the particles exert on a mesh in the current state.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The torque in N m, world axes, about the mesh's rotation origin (the world origin for a
+            static mesh): the sum over its contacts of (contact point - origin) x (force on the mesh),
+            plus the reactions of the rolling-friction couples.  For an impeller turning at angular
+            velocity w (rad/s) the power it delivers to the bed is ``-mesh_torque(i) @ w`` (W).
+        """
+        self._check_mesh(mesh_index)
+        return self._mesh_loads()[1][mesh_index]
+
+    def mean_mesh_loads(self, reset=True):
+        """Mean loads on every mesh over the steps taken since the last reset.
+
+        Each step contributes the loads of its own force evaluation, so the means are exact time
+        averages over the window (checkpoints carry the sums behind them).
+
+        Parameters
+        ----------
+        reset : bool
+            Start a new window after reading this one (the default).
+
+        Returns
+        -------
+        dict
+            ``"forces"``: ndarray (M, 3), N; ``"torques"``: ndarray (M, 3), N m, about each mesh's
+            rotation origin (the world origin for a static mesh); ``"steps"``: int, the number of steps
+            averaged.  With no step since the last reset the means are NaN and ``"steps"`` is 0.
+        """
+        f, t, steps = self.dem_force.getMeshLoadSumsFlat(self.context)
+        f = np.asarray(f, float).reshape(-1, 3)
+        t = np.asarray(t, float).reshape(-1, 3)
+        if steps > 0:
+            f, t = f / steps, t / steps
+        else:
+            f, t = np.full_like(f, np.nan), np.full_like(t, np.nan)
+        if reset:
+            self.dem_force.resetMeshLoadSums(self.context)
+        return {"forces": from_openmm(f, "force"), "torques": from_openmm(t, "torque"), "steps": int(steps)}
+
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path):
         """Write a checkpoint (positions, velocities, spins, friction history, mesh angles, speeds).

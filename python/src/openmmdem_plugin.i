@@ -104,6 +104,7 @@ public:
     bool getMeshIsRotating(int index) const;
     static std::string getMeshRpmParameterName(int index);
     DemContactStatistics getContactStatistics(OpenMM::Context& context) const;
+    void resetMeshLoadSums(OpenMM::Context& context) const;
     bool usesPeriodicBoundaryConditions() const;
     %extend {
         PyObject* getMaterialParameters(int index) const {
@@ -155,6 +156,18 @@ public:
         /** Torques in kJ/mol of the last evaluation, flat. */
         PyObject* getTorquesFlat(OpenMM::Context& context) const {
             return flatList(self->getTorques(context));
+        }
+        /** (forces kJ/mol/nm, torques kJ/mol) on the meshes in the last evaluation, each flat. */
+        PyObject* getMeshLoadsFlat(OpenMM::Context& context) const {
+            std::vector<OpenMM::Vec3> f, t;
+            self->getMeshLoads(context, f, t);
+            return Py_BuildValue("(NN)", flatList(f), flatList(t));
+        }
+        /** (force sums, torque sums, steps) since the last reset, the sums flat. */
+        PyObject* getMeshLoadSumsFlat(OpenMM::Context& context) const {
+            std::vector<OpenMM::Vec3> f, t;
+            long long steps = self->getMeshLoadSums(context, f, t);
+            return Py_BuildValue("(NNL)", flatList(f), flatList(t), steps);
         }
     }
 };

@@ -220,6 +220,21 @@ std::vector<Vec3> DemForce::getTorques(Context& context) const {
     return torques;
 }
 
+void DemForce::getMeshLoads(Context& context, std::vector<Vec3>& forces, std::vector<Vec3>& torques) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    impl.getKernel().getAs<CalcDemForceKernel>().getMeshLoads(forces, torques);
+}
+
+long long DemForce::getMeshLoadSums(Context& context, std::vector<Vec3>& forces, std::vector<Vec3>& torques) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    return impl.getKernel().getAs<CalcDemForceKernel>().getMeshLoadSums(forces, torques);
+}
+
+void DemForce::resetMeshLoadSums(Context& context) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    impl.getKernel().getAs<CalcDemForceKernel>().resetMeshLoadSums();
+}
+
 ForceImpl* DemForce::createImpl() const {
     return new DemForceImpl(*this);
 }

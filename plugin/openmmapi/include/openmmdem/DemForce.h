@@ -129,6 +129,20 @@ public:
     DemContactStatistics getContactStatistics(OpenMM::Context& context) const;
     /** Torques (kJ/mol) of the last force evaluation in a Context. */
     std::vector<OpenMM::Vec3> getTorques(OpenMM::Context& context) const;
+    /**
+     * The loads the particles exert on each mesh in the last force evaluation in a Context, in world
+     * axes: forces in kJ/mol/nm, and torques in kJ/mol about each mesh's rotation origin (the world
+     * origin for a static mesh), the reactions of the rolling-friction couples included.
+     */
+    void getMeshLoads(OpenMM::Context& context, std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const;
+    /**
+     * The loads on each mesh summed over the steps taken since the Context was created or the sums were
+     * last reset (one term per step: its in-step evaluation); returns the number of steps.  Checkpoints
+     * carry the sums.
+     */
+    long long getMeshLoadSums(OpenMM::Context& context, std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const;
+    /** Start the sums of getMeshLoadSums afresh. */
+    void resetMeshLoadSums(OpenMM::Context& context) const;
 
     bool usesPeriodicBoundaryConditions() const { return false; }
 

@@ -21,6 +21,11 @@ public:
     virtual double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy) = 0;
     virtual DemContactStatistics getStatistics() const = 0;
     virtual void getTorques(std::vector<OpenMM::Vec3>& torques) const = 0;
+    /** The loads on the meshes of the last evaluation (see DemForce::getMeshLoads). */
+    virtual void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const = 0;
+    /** Their sums over the committed steps since the last reset; returns the number of steps. */
+    virtual long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const = 0;
+    virtual void resetMeshLoadSums() = 0;
 };
 
 /** Takes one step of a DemIntegrator. */

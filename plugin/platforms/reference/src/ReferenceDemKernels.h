@@ -13,6 +13,16 @@ public:
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     DemContactStatistics getStatistics() const { return engine.getStatistics(); }
     void getTorques(std::vector<OpenMM::Vec3>& torques) const { torques = engine.getTorques(); }
+    void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces = engine.getMeshForces();
+        torques = engine.getMeshTorques();
+    }
+    long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces = engine.getMeshForceSums();
+        torques = engine.getMeshTorqueSums();
+        return engine.getMeshLoadSteps();
+    }
+    void resetMeshLoadSums() { engine.resetMeshLoadSums(); }
     DemEngine& getEngine() { return engine; }
 private:
     DemEngine engine;
