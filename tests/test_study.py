@@ -26,7 +26,8 @@ from openmmdem.study import validation
 TABLE2 = {"particle_radius": 1e-3, "n_particles": 18000, "friction_particle_particle": 0.3,
           "friction_particle_geometry": 0.3, "particle_density": 1750.0, "restitution": 0.9,
           "timestep": 5.41e-6, "stiffness": 1e4, "rpm": 250.0}
-PER_SAVE = ("time", "step", "positions", "velocities", "angular_velocities", "forces", "mesh_angles")
+PER_SAVE = ("time", "step", "positions", "velocities", "angular_velocities", "forces", "mesh_angles",
+            "mesh_forces", "mesh_torques", "impeller_power")
 
 
 def tiny(**kw):
@@ -202,7 +203,7 @@ def test_resumed_run_equals_uninterrupted_bit_for_bit(tmp_path):
     assert resumed["resumed_from_frame"] == 7
     a, b = _arrays(tmp_path / "whole" / "frames.h5"), _arrays(tmp_path / "cut" / "frames.h5")
     for k in PER_SAVE:
-        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k]), k
+        assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True), k
     assert np.abs(a["velocities"]).max() > 0 and whole["max_overlap_fraction"] > 0   # moving, in contact
     assert (tmp_path / "whole" / "trajectory.dcd").read_bytes()[276:] == \
         (tmp_path / "cut" / "trajectory.dcd").read_bytes()[276:]   # same frames after the header

@@ -13,7 +13,7 @@ from .nearwall import PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED
 
 __all__ = ["plot_horizontal_sections", "plot_vertical_sections", "plot_packing_horizontal",
            "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots",
-           "plot_mixing"]
+           "plot_mixing", "plot_impeller_torque"]
 
 MM = 1e3
 
@@ -221,4 +221,25 @@ def plot_mixing(mixing, path):
     ax.set_title(f"cells of {mixing['cell_size'] * MM:g} mm, at least {mixing['n_min']} particles",
                  fontsize=9)
     ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def plot_impeller_torque(loads, path):
+    """The impeller's drive torque and power per save (each the mean since the previous save)
+    against time, with the window's mean and its +-2 SEM band (the dict of
+    :func:`~openmmdem.analysis.loads.impeller_loads`)."""
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    t = np.asarray(loads["series"]["time"], float)
+    for ax, key, label in ((axes[0], "torque_Nm", "drive torque (N m)"),
+                           (axes[1], "power_W", "power (W)")):
+        y = np.asarray(loads["series"][key], float)
+        st = loads[key]
+        ax.plot(t, y, lw=0.7, color="0.45", label="mean over each save interval")
+        ax.axhline(st["mean"], color="C0",
+                   label=f"mean {st['mean']:.4g} +- {st['sem']:.2g} (SEM, tau_int {st['tau_int_s']:.2g} s)")
+        ax.axhspan(st["mean"] - 2 * st["sem"], st["mean"] + 2 * st["sem"], color="C0", alpha=0.2, lw=0)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    axes[1].set_xlabel("time since the impeller started (s)")
     return _save(fig, path)

@@ -18,6 +18,7 @@ from .cutcell import ExcludedRegion, box_free_volumes, wedge_free_volumes
 from .frames import blade_centre_angle, impeller_motion, to_blade_frame
 from .grids import BOWL_HEIGHT, BOWL_RADIUS, HorizontalGrid, VerticalGrid
 from .io import AnalysisError, load_run
+from .loads import impeller_loads
 from .mixing import DEFAULT_CELL_SIZE, DEFAULT_N_MIN, mixing_over_time
 from .observations import bed_height, paper_observations
 from .nearwall import (PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED, NearWallAccumulator,
@@ -146,7 +147,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     files = {}
     units = json.dumps({"centres/edges/radii/heights": "m", "v_*": "m/s", "*volume*": "m^3",
                         "count": "samples (particle x save point)", "packing_density": "1",
-                        "time": "s", "angle": "rad"})
+                        "time": "s", "angle": "rad", "torque": "N m", "power": "W"})
 
     def save(name, **arrays):
         path = out / f"{name}.npz"
@@ -171,6 +172,13 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     bed = bed_height(run.read_frames(0, 1).positions[0], run.radii)
     observations = paper_observations(prof, vsec, vpd, omega=omega_mean, bowl_radius=bowl_r,
                                       bed_height=bed)
+    loads = impeller_loads(run, frames, motion.omega) if imp is not None else None
+    if loads is None:
+        notes.append("frames.h5 holds no mesh loads (a file of an older version): no torque or power")
+    else:
+        series = loads.pop("series")
+        save("impeller_loads", time=series["time"], torque=series["torque_Nm"],
+             power=series["power_W"])
     mixing = mixing_over_time(run, cell_size=mixing_cell, n_min=mixing_n_min, max_points=mixing_points)
 
     if figures_too:
@@ -186,6 +194,8 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
             "fig13_packing_vertical": lambda p: figures.plot_packing_vertical(vpd, vgrid, p),
             "fig07_near_wall": lambda p: figures.plot_near_wall(near, p),
             "mixing_index": lambda p: figures.plot_mixing(mixing, p),
+            **({"impeller_torque": lambda p: figures.plot_impeller_torque(dict(loads, series=series), p)}
+               if loads is not None else {}),
         }
         for name, draw in pics.items():
             files[name] = draw(out / f"{name}.png")
@@ -206,7 +216,11 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
         "impeller": {"omega_source": motion.source, "omega_mean": float(np.mean(omega_window)),
                      "rpm_mean": float(np.mean(omega_window) * 60 / (2 * math.pi)),
                      "rpm_parameter": run.rpm, "reference_angle": ref_angle,
-                     "blade_centre_angle": blade},
+                     "blade_centre_angle": blade,
+                     **({k: loads[k] for k in ("torque_Nm", "power_W", "mean_torque_vector_Nm",
+                                               "mean_force_on_impeller_N", "definitions")}
+                        if loads is not None else {}),
+                     **({"loads_window": loads["window"]} if loads is not None else {})},
         "near_wall_tangential_velocity": near.crossing_mean,
         "near_wall": {"crossing_mean": near.crossing_mean, "sample_mean": near.mean,
                       "std": near.std, "n_samples": near.n_samples, "n_crossings": near.n_crossings,

@@ -27,15 +27,27 @@ __all__ = ["FRAMES", "DCD", "TOPOLOGY", "SUMMARY", "FramesWriter", "DcdWriter", 
 FRAMES, DCD, TOPOLOGY, SUMMARY = "frames.h5", "trajectory.dcd", "topology.cif", "summary.json"
 
 _PER_PARTICLE = {"positions": "m", "velocities": "m/s", "angular_velocities": "rad/s", "forces": "N"}
+# The loads the particles put on the meshes, per save: (name, shape per frame, units).
+_LOADS = (("mesh_forces", ("M", 3), "N"), ("mesh_torques", ("M", 3), "N m"), ("impeller_power", (), "W"))
+_LOADS_AVERAGING = ("mean over the time steps since the previous save (exact: every step's own force "
+                    "evaluation); NaN at frame 0, which no main-run step precedes")
+_LOADS_DESCRIPTION = {
+    "mesh_forces": "force the particles exert on each mesh, world axes",
+    "mesh_torques": "torque the particles exert on each mesh about its rotation origin (the world "
+                    "origin for a static mesh), world axes",
+    "impeller_power": "power the impeller delivers to the particles, -torque . omega (omega the "
+                      "impeller's angular velocity vector)"}
 
 
 class Frame:
     """One save point, SI: time (s, since the main run started), step (the Context's step count),
     positions, velocities (m, m/s), angular_velocities (rad/s), forces (N, contacts only, gravity
-    excluded), all (N, 3); mesh_angles (M,) rad; ``state`` the OpenMM State the DCD is written from."""
+    excluded), all (N, 3); mesh_angles (M,) rad; ``state`` the OpenMM State the DCD is written from;
+    mesh_forces, mesh_torques (M, 3) N and N m and impeller_power (W): the means over the steps
+    since the previous save (None: not known, written as NaN)."""
 
     __slots__ = ("time", "step", "positions", "velocities", "angular_velocities", "forces",
-                 "mesh_angles", "state")
+                 "mesh_angles", "state", "mesh_forces", "mesh_torques", "impeller_power")
 
     def __init__(self, **kw):
         for k in self.__slots__:
@@ -89,6 +101,8 @@ class FramesWriter:
     ``origin`` (m), ``rotating``.  File attribute ``parameters``: the run's parameters as JSON.
     ``fields`` picks the per-particle datasets written (positions always; attribute
     ``saved_fields`` lists them) and ``float32`` stores them in single precision.
+    ``mesh_forces``, ``mesh_torques`` (F, M, 3) N and N m and ``impeller_power`` (F,) W are the
+    means over the steps since the previous save (attribute ``averaging``).
 
     Each per-particle frame is one gzip-compressed chunk; the file is flushed after every frame
     so that it stays readable after an exception, a kill or Ctrl-C (HDF5 leaves the file in its
@@ -108,6 +122,7 @@ class FramesWriter:
                 raise ValueError(f"{self.path} holds another system ({held} particles, not {n})")
             # a resumed run keeps the fields and precision the file was started with
             self.fields = tuple(k for k in _PER_PARTICLE if k in self.f)
+            self._grow_loads(m)
             self.truncate(self.count if keep is None else keep)
             self.f.attrs["parameters"] = json.dumps(parameters, default=_json_default)
             return
@@ -129,6 +144,7 @@ class FramesWriter:
             self._grow(name, (n, 3), np.float32 if float32 else np.float64, _PER_PARTICLE[name],
                        chunk=1, **comp)
         self._grow("mesh_angles", (m,), np.float64, "rad", chunk=1024, **comp)
+        self._grow_loads(m)
         self._static("radii", sim.radii, "m")
         self._static("masses", sim.masses, "kg")
         self._static("materials", sim.scene.material_indices.astype(np.int32), "1")
@@ -144,6 +160,20 @@ class FramesWriter:
             g.attrs["origin_units"] = "m"
         f.flush()
 
+    def _grow_loads(self, m):
+        """The meshes' loads, each the mean over the steps since the previous save (a file of an
+        older version gains them on resume, NaN for the frames it already held)."""
+        held = len(self.f["time"])
+        for name, shape, units in _LOADS:
+            if name in self.f:
+                continue
+            shape = tuple(m if d == "M" else d for d in shape)
+            d = self.f.create_dataset(name, shape=(held,) + shape, maxshape=(None,) + shape,
+                                      dtype=np.float64, chunks=(1024,) + shape, fillvalue=np.nan)
+            d.attrs["units"] = units
+            d.attrs["averaging"] = _LOADS_AVERAGING
+            d.attrs["description"] = _LOADS_DESCRIPTION[name]
+
     def _grow(self, name, shape, dtype, units, chunk, **kw):
         d = self.f.create_dataset(name, shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
                                   chunks=(chunk,) + shape, **kw)
@@ -155,14 +185,14 @@ class FramesWriter:
     @property
     def count(self):
         """Frames held (the shortest dataset: a write cut short leaves one longer)."""
-        names = ["time", "step", "mesh_angles"] + list(self.fields)
+        names = ["time", "step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS]
         return min(len(self.f[k]) for k in names)
 
     def truncate(self, n):
         """Cut every per-save dataset to its first ``n`` frames."""
         if n > self.count:
             raise ValueError(f"{self.path} has {self.count} frames, cannot keep {n}")
-        for k in ["time", "step", "mesh_angles"] + list(self.fields):
+        for k in ["time", "step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS]:
             d = self.f[k]
             d.resize(n, axis=0)
         self.f.flush()
@@ -173,8 +203,11 @@ class FramesWriter:
         values = {"time": frame.time, "step": frame.step, "mesh_angles": frame.mesh_angles,
                   "positions": frame.positions, "velocities": frame.velocities,
                   "angular_velocities": frame.angular_velocities, "forces": frame.forces}
+        for k, _, _ in _LOADS:
+            v = getattr(frame, k)
+            values[k] = np.nan if v is None else v
         # time last: a reader that trusts `time` never sees a frame whose data is missing.
-        for k in ["step", "mesh_angles"] + list(self.fields) + ["time"]:
+        for k in ["step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS] + ["time"]:
             d = self.f[k]
             d.resize(i + 1, axis=0)
             d[i] = values[k]

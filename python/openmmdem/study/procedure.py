@@ -21,7 +21,7 @@ import openmm
 
 from .. import __version__
 from ..materials import Material
-from ..motion import Rotation
+from ..motion import Rotation, angular_velocity_vector
 from ..scene import Scene
 from .disk import SAVE_FIELDS, estimate_disk
 from .checkpoint import CHECKPOINT_STATE, Checkpointer, ResumeError, load_state
@@ -31,6 +31,7 @@ from .output import (DCD, FRAMES, SUMMARY, TOPOLOGY, DcdWriter, FramesWriter, re
                      write_json, write_topology)
 from .presets import TABLE2_KEYS, MiproParameters
 from .progress import Progress
+from .results import run_results
 
 __all__ = ["RunOptions", "SettleWarning", "build_scene", "make_simulation", "settle", "jog",
            "main_run", "run_mipro", "dry_run", "BOWL", "IMPELLER"]
@@ -205,9 +206,18 @@ def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame
     n_total = params.n_saves + 1
     step_s = params.save_steps * sim.timestep
 
+    axis = sim.scene.meshes[IMPELLER]["motion"].axis
+
     def save(index):
         t = (sim.step_count - main_start_step) * sim.timestep
         frame = read_frame(sim, t)
+        # the loads are means since the last reset; resetting here (before the checkpoint) makes
+        # each frame's window the steps since the previous save, on a resumed run too
+        loads = sim.mean_mesh_loads(reset=True)
+        if index > 0:
+            frame.mesh_forces, frame.mesh_torques = loads["forces"], loads["torques"]
+            omega = angular_velocity_vector(sim.rpm(IMPELLER), axis)
+            frame.impeller_power = float(-loads["torques"][IMPELLER] @ omega)
         frames.append(frame)
         dcd.append(frame)
         stats.add(sim, frame)
@@ -373,6 +383,11 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
     finally:
         flush()
         summary["status"] = status
+        if status == "complete":
+            try:
+                summary.update(run_results(out))
+            except Exception as exc:  # the run is done; its numbers can be had from the analysis
+                summary["results_error"] = f"{type(exc).__name__}: {exc}"
         summary.update(_final(sim, stats, stepper, n,
                               time.perf_counter() - t_start))
         summary["files"] = {k: str(out / v) for k, v in
