@@ -209,11 +209,24 @@ def _mipro(a):
           f"particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
           f"{100 * summary['mean_overlap_fraction']:.3g}%; {summary['particles_outside_bowl']} particles "
           "outside the bowl")
+    _print_results(summary)
     for key in ("trajectory", "topology", "frames", "summary"):
         print(f"  {key:10s} {summary['files'][key]}")
     if not a.no_analysis:
         _analyse(out)
     return 0
+
+
+def _print_results(summary):
+    """The impeller's torque and power and the final mixing index, when the run has them."""
+    imp, mix = summary.get("impeller"), summary.get("mixing")
+    if imp:
+        t, p, w = imp["torque_Nm"], imp["power_W"], imp["window"]
+        print(f"impeller over {w['t_min']:.3g}-{w['t_max']:.3g} s: torque {t['mean']:.4g} +- {t['sem']:.2g} "
+              f"N m, power {p['mean']:.4g} +- {p['sem']:.2g} W (mean +- standard error)")
+    if mix and mix.get("lacey_final") is not None:
+        print(f"Lacey mixing index at {mix['time_s']:.3g} s: {mix['lacey_final']:.3f} (plane halves), "
+              f"{mix['lacey_final_height']:.3f} (height halves)")
 
 
 def _output_options(a):

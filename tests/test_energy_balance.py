@@ -1,0 +1,53 @@
+"""Energy balance of a stirred bed: the impeller's work -integral(tau . omega) dt equals the change
+of kinetic (translational and rotational), gravitational and stored elastic energy, plus what the
+contacts dissipate.  Small bed (200 particles on the blades), Reference platform."""
+import warnings
+
+import numpy as np
+import pytest
+from openmm import unit
+
+from openmmdem.motion import angular_velocity_vector
+from openmmdem.study import RunOptions, preset
+from openmmdem.study.procedure import IMPELLER, make_simulation
+from openmmdem.units import from_openmm
+
+RPM = 250.0
+
+
+def _energies(sim, g):
+    """(kinetic incl. rotational, gravitational potential, stored elastic) in J."""
+    st = sim.context.getState(getEnergy=True)
+    elastic = from_openmm(st.getPotentialEnergy().value_in_unit(unit.kilojoule_per_mole), "energy")
+    kinetic = sim.kinetic_energy + sim.rotational_kinetic_energy
+    return np.array([kinetic, float(np.sum(sim.masses * g * sim.positions[:, 1])), elastic])
+
+
+def _stir(**physics):
+    """Drop 200 particles onto the resting impeller for 0.05 s, then turn it at 250 RPM for 0.02 s.
+    Returns (impeller work J, energies before, energies after, sim)."""
+    p = preset("quick", n_particles=200, **physics)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = make_simulation(p, RunOptions(platform="Reference"))
+    sim.step(sim.steps_for(0.05))
+    sim.set_rpm(IMPELLER, RPM)
+    sim.mean_mesh_loads(reset=True)
+    before = _energies(sim, p.gravity)
+    sim.step(sim.steps_for(0.02))
+    loads = sim.mean_mesh_loads(reset=True)
+    omega = angular_velocity_vector(RPM, sim.scene.meshes[IMPELLER]["motion"].axis)
+    # the impeller is the only wall that moves: its work on the particles is
+    # sum F_wall->particle . (omega x (x - o)) dt = -tau . omega dt, tau the particles' torque on it
+    work = float(-loads["torques"][IMPELLER] @ omega) * loads["steps"] * sim.timestep
+    return work, before, _energies(sim, p.gravity), sim
+
+
+def test_without_dissipation_the_impeller_work_is_the_energy_gained():
+    # e = 1 (no dashpot) and no friction: nothing dissipates, so W = delta(KE + PE + elastic)
+    work, before, after, _ = _stir(restitution=1.0, friction_particle_particle=0.0,
+                                   friction_particle_geometry=0.0, rolling_friction=0.0)
+    gained = float(np.sum(after - before))
+    assert work > 1e-5                           # the blades push the bed: ~1.8e-4 J here
+    # tolerance: 1% of the work (the time integration's energy error; measured ~0.1%)
+    assert gained == pytest.approx(work, rel=0.01), (work, after - before)
