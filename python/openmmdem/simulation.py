@@ -250,10 +250,6 @@ class Simulation:
         return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
 
     # ------------------------------------------------------------------ loads on the meshes
-    def _check_mesh(self, mesh_index):
-        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
-            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
-
     def _mesh_loads(self):
         """(forces (M, 3) N, torques (M, 3) N m) on the meshes, evaluated at the current state."""
         self._state(getForces=True)   # one evaluation of the current state, as for `forces`
@@ -275,8 +271,7 @@ class Simulation:
             The force in N, world axes: minus the sum of the mesh's contact forces on the particles,
             evaluated at the current positions and velocities (as :attr:`forces` is).
         """
-        self._check_mesh(mesh_index)
-        return self._mesh_loads()[0][mesh_index]
+        return self._mesh_loads()[0][self._mesh(mesh_index)]
 
     def mesh_torque(self, mesh_index):
         """Torque the particles exert on a mesh in the current state.
@@ -294,8 +289,7 @@ class Simulation:
             plus the reactions of the rolling-friction couples.  For an impeller turning at angular
             velocity w (rad/s) the power it delivers to the bed is ``-mesh_torque(i) @ w`` (W).
         """
-        self._check_mesh(mesh_index)
-        return self._mesh_loads()[1][mesh_index]
+        return self._mesh_loads()[1][self._mesh(mesh_index)]
 
     def mean_mesh_loads(self, reset=True):
         """Mean loads on every mesh over the steps taken since the last reset.
