@@ -47,6 +47,7 @@ def drop_test(steps=None, restitution=0.5):
     system = openmm.System()
     system.addParticle(mass * DA)
     dem = DemForce(k * N_PER_M)
+    dem.setIncludeNormalSpring(False)   # the CustomNonbondedForce below carries k*delta
     bead = dem.addMaterial(restitution, 0.0, 0.0)   # restitution, sliding friction, rolling friction
     dem.addParticle(r * NM, bead)
     floor = np.array([[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]]) * NM
@@ -82,6 +83,7 @@ def bowl_scene(steps=2000, dcd=None):
     positions = grid * 2.5e-3 + [5e-4, 0.01, 0] + rng.uniform(-1e-4, 1e-4, grid.shape)   # m
     system = openmm.System()
     dem = DemForce(k * N_PER_M)
+    dem.setIncludeNormalSpring(False)   # the CustomNonbondedForce below carries k*delta
     bead = dem.addMaterial(0.9, 0.3, 0.0)
     wall = dem.addMaterial(0.9, 0.3, 0.0)
     for _ in positions:

@@ -99,13 +99,7 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         inverseInertia[i] = 1.0 / inertia[i];
         maxRadius = std::max(maxRadius, radius[i]);
     }
-    pairMaterials.resize(numMaterials * numMaterials);
-    for (int a = 0; a < numMaterials; a++)
-        for (int b = 0; b < numMaterials; b++) {
-            double e, mu, muR;
-            force.getPairParameters(a, b, e, mu, muR);
-            pairMaterials[a * numMaterials + b] = {dampingRatio(e), mu, muR};
-        }
+    setPairMaterials(force);
     stiffness = force.getStiffness();
     tangentialStiffness = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * stiffness;
     tangentialDampingRatio = force.getTangentialDampingRatio();
@@ -113,9 +107,6 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     rollingModel = force.getRollingModel();
     includeNormalSpring = force.getIncludeNormalSpring();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
-    anyFriction = false;
-    for (const PairMaterial& p : pairMaterials)
-        anyFriction |= (p.friction > 0.0);
 
     initializeMeshes(force);
     ownTorques.assign(numParticles, Vec3());
@@ -140,6 +131,72 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     meshTorque.assign(meshes.size(), Vec3());
     resetMeshLoadSums();
     setThreadCount(threadCount());
+}
+
+void DemEngine::setPairMaterials(const DemForce& force) {
+    pairMaterials.resize(numMaterials * numMaterials);
+    for (int a = 0; a < numMaterials; a++)
+        for (int b = 0; b < numMaterials; b++) {
+            double e, mu, muR;
+            force.getPairParameters(a, b, e, mu, muR);
+            pairMaterials[a * numMaterials + b] = {dampingRatio(e), mu, muR};
+        }
+    anyFriction = false;
+    for (const PairMaterial& p : pairMaterials)
+        anyFriction |= (p.friction > 0.0);
+}
+
+void DemEngine::updateParameters(const System& system, const DemForce& force) {
+    // Only the materials' and pairs' values may change in a Context; everything the lists, the meshes
+    // and the particles' constants were built from must be as it was.
+    const std::string what = "DemForce.updateParametersInContext: ";
+    if (force.getNumParticles() != numParticles || force.getNumMaterials() != numMaterials ||
+        force.getNumMeshes() != (int) meshes.size())
+        throw OpenMMException(what + "the numbers of particles, materials and meshes must be those of the Context (" +
+                              std::to_string(numParticles) + ", " + std::to_string(numMaterials) + ", " +
+                              std::to_string(meshes.size()) + "); make a new Context for another scene");
+    for (int i = 0; i < numParticles; i++) {
+        double r;
+        int m;
+        force.getParticleParameters(i, r, m);
+        if (r != radius[i] || m != material[i])
+            throw OpenMMException(what + "particle " + std::to_string(i) + " has another radius or material than in "
+                                  "the Context; only the materials' and pairs' values can be updated");
+    }
+    const double kt = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * force.getStiffness();
+    if (force.getStiffness() != stiffness || kt != tangentialStiffness ||
+        force.getTangentialDampingRatio() != tangentialDampingRatio || force.getNeighborListFactor() != neighborListFactor ||
+        force.getRollingModel() != rollingModel || force.getIncludeNormalSpring() != includeNormalSpring ||
+        force.getWallVelocityAtContactPoint() != wallVelocityAtContactPoint)
+        throw OpenMMException(what + "the stiffnesses, damping ratio, neighbour-list factor, rolling model and spring "
+                              "and wall-velocity choices cannot change in a Context; only the materials' and pairs' values can");
+    for (int m = 0; m < (int) meshes.size(); m++) {
+        std::vector<Vec3> vertices;
+        std::vector<int> triangles;
+        int meshMaterial;
+        double k;
+        force.getMeshParameters(m, vertices, triangles, meshMaterial, k);
+        if (meshMaterial != meshes[m].material)
+            throw OpenMMException(what + "mesh " + std::to_string(m) + " has another material than in the Context");
+    }
+    const bool hadFriction = anyFriction;
+    setPairMaterials(force);
+    if (anyFriction != hadFriction) {
+        // Friction turned on or off in the whole scene: the springs are kept only where friction is, so
+        // their storage appears (empty: every contact starts without a spring) or goes.
+        keepWallHistory = anyFriction && !meshes.empty();
+        pairXi.assign(anyFriction ? pairIndex.size() : 0, Vec3());
+        pairActive.assign(anyFriction ? pairIndex.size() : 0, 0);
+        wallCount.assign(numParticles, 0);
+        wallCountTrial.assign(numParticles, 0);
+        int slots = keepWallHistory && listsBuilt ? setWallSlots(wallSlot) : 0;
+        if (slots == 0)
+            wallSlot.assign(numParticles, -1);
+        wallHistory.assign((size_t) slots * MaxWallContacts, WallHistory());
+        wallHistoryTrial.assign(wallHistory.size(), WallHistory());
+    }
+    if (listsBuilt)
+        computePairDamping();   // the dashpot of each list entry follows its pair's restitution
 }
 
 void DemEngine::resetMeshLoadSums() {

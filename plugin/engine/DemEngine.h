@@ -52,6 +52,8 @@ public:
     DemEngine& operator=(const DemEngine&) = delete;
     ~DemEngine();
     void initialize(const OpenMM::System& system, const DemForce& force);
+    /** Take the materials' and pairs' values of `force` (DemForce::updateParametersInContext); an error names anything else that changed. */
+    void updateParameters(const OpenMM::System& system, const DemForce& force);
     /** Run on this many threads (1: serially, on the calling thread); results do not depend on the number beyond round-off. */
     void setThreadCount(int threads);
     int threadCount() const;
@@ -153,6 +155,7 @@ private:
         double first = -1.0;  // the first evaluation, excluded from the totals
     };
 
+    void setPairMaterials(const DemForce& force);
     // meshes (DemMeshes.cpp)
     void initializeMeshes(const DemForce& force);
     // neighbour lists: the rebuild as a whole (DemEngine.cpp), the pair list (DemPairList.cpp), the wall

@@ -105,8 +105,21 @@ public:
     static std::string getMeshRpmParameterName(int index);
     DemContactStatistics getContactStatistics(OpenMM::Context& context) const;
     void resetMeshLoadSums(OpenMM::Context& context) const;
+    void updateParametersInContext(OpenMM::Context& context);
     bool usesPeriodicBoundaryConditions() const;
     %extend {
+        /** The DemForce behind a generic Force (as System.getForce and XmlSerializer return it), as
+            OpenMM's plugins do it; an error for any other Force.  The System keeps ownership. */
+        static OpenMMDem::DemForce& cast(OpenMM::Force& force) {
+            OpenMMDem::DemForce* dem = dynamic_cast<OpenMMDem::DemForce*>(&force);
+            if (dem == NULL)
+                throw OpenMM::OpenMMException("DemForce.cast: this Force is not a DemForce");
+            return *dem;
+        }
+        /** Whether a generic Force is a DemForce. */
+        static bool isinstance(OpenMM::Force& force) {
+            return dynamic_cast<OpenMMDem::DemForce*>(&force) != NULL;
+        }
         PyObject* getMaterialParameters(int index) const {
             double e, mu, muR;
             self->getMaterialParameters(index, e, mu, muR);

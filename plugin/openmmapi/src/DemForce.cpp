@@ -24,7 +24,7 @@ void requirePositiveFinite(double value, const char* what) {
 
 DemForce::DemForce(double stiffness)
     : tangentialStiffness(0.0), tangentialDampingRatio(0.0), neighborListFactor(1.5),
-      rollingModel(RollingContactCircle), includeNormalSpring(false), wallVelocityAtContactPoint(false) {
+      rollingModel(RollingContactCircle), includeNormalSpring(true), wallVelocityAtContactPoint(false) {
     setStiffness(stiffness);
 }
 
@@ -233,6 +233,10 @@ long long DemForce::getMeshLoadSums(Context& context, std::vector<Vec3>& forces,
 void DemForce::resetMeshLoadSums(Context& context) const {
     DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
     impl.getKernel().getAs<CalcDemForceKernel>().resetMeshLoadSums();
+}
+
+void DemForce::updateParametersInContext(Context& context) {
+    dynamic_cast<DemForceImpl&>(getImplInContext(context)).updateParametersInContext(getContextImpl(context));
 }
 
 ForceImpl* DemForce::createImpl() const {

@@ -42,6 +42,11 @@ std::map<std::string, double> DemForceImpl::getDefaultParameters() {
     return parameters;
 }
 
+void DemForceImpl::updateParametersInContext(ContextImpl& context) {
+    kernel.getAs<CalcDemForceKernel>().copyParametersToContext(context, owner);
+    context.systemChanged();
+}
+
 std::vector<std::string> DemForceImpl::getKernelNames() {
     return {CalcDemForceKernel::Name()};
 }

@@ -29,7 +29,7 @@ struct DemContactStatistics {
  *
  * Particle–particle contacts: a contact exists while the overlap delta = r_i + r_j - d > 0.
  * Forces on particle i (n points from j to i, v_n = relative normal velocity, negative approaching):
- *   - elastic normal spring k*delta (only if includeNormalSpring is true: by default a
+ *   - elastic normal spring k*delta (by default; with setIncludeNormalSpring(false) a
  *     CustomNonbondedForce built alongside carries it, and this force only evaluates k*delta
  *     for the Coulomb and rolling limits);
  *   - normal dashpot -eta*v_n with eta = 2*zeta*sqrt(m* k), zeta = -ln(e)/sqrt(pi^2 + ln(e)^2)
@@ -71,7 +71,8 @@ public:
     void setTangentialDampingRatio(double ratio);
     RollingModel getRollingModel() const { return rollingModel; }
     void setRollingModel(RollingModel model) { rollingModel = model; }
-    /** If true this force also computes the elastic normal spring between particles (the "native" path). */
+    /** If true (the default) this force also computes the elastic normal spring between particles (the
+     * "native" path); false when a CustomNonbondedForce in the same System carries it. */
     bool getIncludeNormalSpring() const { return includeNormalSpring; }
     void setIncludeNormalSpring(bool include) { includeNormalSpring = include; }
     /** Neighbour-list factor k_ab: list cutoff a = k_ab * (2 r_max), the paper's a = k_ab b (default 1.5). */
@@ -143,6 +144,14 @@ public:
     long long getMeshLoadSums(OpenMM::Context& context, std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const;
     /** Start the sums of getMeshLoadSums afresh. */
     void resetMeshLoadSums(OpenMM::Context& context) const;
+    /**
+     * Copy the materials' and pairs' values (restitution, friction, rolling friction; setMaterialParameters,
+     * setPairParameters) to a Context, between steps.  The forces already computed for the Context's
+     * current state are kept for the next half kick, as a run built with the new values and resumed from a
+     * checkpoint of this state would keep them; the new values act from the next evaluation on.  Anything
+     * else (particles, meshes, stiffnesses, models) cannot change in a Context: an error says which.
+     */
+    void updateParametersInContext(OpenMM::Context& context);
 
     bool usesPeriodicBoundaryConditions() const { return false; }
 

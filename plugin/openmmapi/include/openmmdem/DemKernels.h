@@ -19,6 +19,8 @@ public:
     CalcDemForceKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {}
     virtual void initialize(const OpenMM::System& system, const DemForce& force) = 0;
     virtual double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy) = 0;
+    /** Copy the materials' and pairs' values of `force` to the Context (DemForce::updateParametersInContext). */
+    virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force) = 0;
     virtual DemContactStatistics getStatistics() const = 0;
     virtual void getTorques(std::vector<OpenMM::Vec3>& torques) const = 0;
     /** The loads on the meshes of the last evaluation (see DemForce::getMeshLoads). */

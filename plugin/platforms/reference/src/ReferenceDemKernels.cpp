@@ -53,6 +53,10 @@ double ReferenceCalcDemForceKernel::execute(ContextImpl& context, bool includeFo
     return engine.compute(*data.positions, *data.velocities, *forces, context.getParameters());
 }
 
+void ReferenceCalcDemForceKernel::copyParametersToContext(ContextImpl& context, const DemForce& force) {
+    engine.updateParameters(context.getSystem(), force);
+}
+
 // ---------------------------------------------------------------- integrator
 
 void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const DemIntegrator& integrator) {

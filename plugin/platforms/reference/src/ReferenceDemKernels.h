@@ -11,6 +11,7 @@ public:
     ReferenceCalcDemForceKernel(std::string name, const OpenMM::Platform& platform) : CalcDemForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DemForce& force);
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
+    void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force);
     DemContactStatistics getStatistics() const { return engine.getStatistics(); }
     void getTorques(std::vector<OpenMM::Vec3>& torques) const { torques = engine.getTorques(); }
     void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
