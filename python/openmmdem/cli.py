@@ -1,6 +1,7 @@
 """The ``openmmdem`` command: the Mi-Pro study, the paper's validation runs, the analysis.
 
     openmmdem mipro [--preset quick|paper] [--particles N] [--rpm R] [--duration S] ...
+    openmmdem granulator --bowl BOWL --impeller IMPELLER [--units mm] [--axis X,Y,Z] ... (the same)
     openmmdem drop [--out DIR]
     openmmdem timestep-study [--out DIR]
     openmmdem analyze RUN_DIR [...]
@@ -115,6 +116,9 @@ def _parser():
     m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
     m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
 
+    from .study.granulator import add_granulator_parser
+    add_granulator_parser(sub, m)
+
     d = sub.add_parser("drop", help="the drop test of Fig. 4: restitution against damping (Table 1)",
                        description="A 1 mm sphere (641 kg/m^3, k = 1e4 N/m, dt = 3.42e-6 s) dropped from "
                        "0.03 m onto a floor for each e; writes drop.png, drop.csv, drop.json.")
@@ -155,52 +159,63 @@ def _check_platform(name, threads=None):
 # ------------------------------------------------------------------------------ mipro
 
 def _mipro(a):
-    from .study.fill import FillError, fill_block
+    """``openmmdem mipro`` and ``openmmdem granulator`` (its geometry from files)."""
+    from .study import granulator
+    from .study.fill import FillError
     from .study.guards import InstabilityError
     from .study.presets import preset
-    from .study.procedure import REGION, RunOptions, dry_run, run_mipro
+    from .study.procedure import RunOptions, dry_run, run_mipro
     from .study.checkpoint import ResumeError
 
     try:
         params = preset(a.preset, n_particles=a.particles, rpm=a.rpm, duration=a.duration,
                         save_every=a.save_every, seed=a.seed, normal_force=a.normal_force)
-        fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
-                   jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+        if a.command == "granulator":
+            params, geometry = granulator.geometry_from_args(a, params)
+        else:
+            geometry = granulator.mipro_geometry(params)
+            granulator.fill_positions(params, geometry)
     except (ValueError, FillError) as exc:
         raise _BadArguments(str(exc)) from None
+    for w in geometry.warnings:
+        print(f"openmmdem {a.command}: warning: {w}", file=sys.stderr)
     _check_platform(a.platform, a.threads)
     if a.resume and not a.out:
         raise _BadArguments("--resume needs --out DIR (the run directory to continue)")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(a.out or f"runs/mipro-{params.name}-{stamp}")
+    out = Path(a.out or f"runs/{a.command}-{params.name}-{stamp}")
     options = RunOptions(platform=a.platform, threads=a.threads, checkpoint_every=a.checkpoint_every,
                          progress=False if a.quiet else None)
     if a.dry_run:
         if (out / "frames.h5").exists() and not a.overwrite:
             raise _BadArguments(f"{out} already holds a run; a dry run would overwrite its summary.json")
-        dry_run(params, out, options)
+        dry_run(params, out, options, geometry)
         print(f"resolved parameters written to {out / 'summary.json'}")
         return 0
-    print(f"openmmdem mipro: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
+    print(f"openmmdem {a.command}: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
           f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
+    if a.command == "granulator":
+        for line in geometry.describe():
+            print("  " + line)
     if params.trades_away:
         print("this preset trades away: " + "; ".join(params.trades_away))
     try:
-        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite)
+        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite, geometry=geometry)
     except ResumeError as exc:
         raise _BadArguments(str(exc)) from None
     except InstabilityError as exc:
-        print(f"openmmdem mipro: {exc}", file=sys.stderr)
-        print(f"openmmdem mipro: the files in {out} hold every frame saved before it", file=sys.stderr)
+        print(f"openmmdem {a.command}: {exc}", file=sys.stderr)
+        print(f"openmmdem {a.command}: the files in {out} hold every frame saved before it", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"\nopenmmdem mipro: interrupted; continue with: openmmdem mipro --resume --out {out} "
+        print(f"\nopenmmdem {a.command}: interrupted; continue with: openmmdem {a.command} --resume --out {out} "
               "(and the same options)", file=sys.stderr)
         return 130
     print(f"done in {summary['wall_time_s']:.1f} s wall ({summary['particle_steps_per_second']:.3g} "
           f"particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
           f"{100 * summary['mean_overlap_fraction']:.3g}%; {summary['particles_outside_bowl']} particles "
-          "outside the bowl")
+          "outside the bowl" + (f", {summary['particles_left_through_open_top']} left through its open top"
+                                if geometry.cavity.open_top else ""))
     for key in ("trajectory", "topology", "frames", "summary"):
         print(f"  {key:10s} {summary['files'][key]}")
     if not a.no_analysis:
@@ -297,7 +312,7 @@ def main(argv=None):
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)
         return exc.code if isinstance(exc.code, int) else 2
     try:
-        if args.command == "mipro":
+        if args.command in ("mipro", "granulator"):
             return _mipro(args)
         if args.command == "drop":
             return _drop(args)

@@ -24,7 +24,7 @@ from .packing import packing_density
 from .profiles import PAPER_HEIGHTS, ProfileAccumulator
 from .sections import SectionAccumulator
 
-__all__ = ["AnalysisReport", "analyze_run", "main", "STEADY_STATE_T_MIN", "PAPER_SNAPSHOT_TIMES"]
+__all__ = ["AnalysisReport", "RunGeometry", "analyze_run", "run_geometry", "main", "STEADY_STATE_T_MIN", "PAPER_SNAPSHOT_TIMES"]
 
 STEADY_STATE_T_MIN = 5.0                           # s, section 3.7
 PAPER_SNAPSHOT_TIMES = (0.009, 0.034, 0.089, 0.189)  # s after the impeller starts, Fig. 8
@@ -67,12 +67,51 @@ def _json_safe(x):
     return x
 
 
-def _bowl_size(run):
-    b = run.bowl
+@dataclass
+class RunGeometry:
+    """What the analysis takes from the run's meshes (m): the bowl's ``radius`` (its wall's
+    corners) and cavity ``height`` above the floor, the wall's radius ``near_wall_radius``
+    where the camera cell looks, the impeller's ``n_blades`` and ``tip_radius``, and the
+    number of horizontal sections ``n_slabs`` (the run's record, else enough for the cavity;
+    older runs without a record keep the paper's 12)."""
+    radius: float
+    height: float
+    near_wall_radius: float
+    n_blades: int
+    tip_radius: float
+    n_slabs: int
+    source: str
+
+
+def _trimesh(m):
+    import trimesh
+    return trimesh.Trimesh(m.vertices - m.origin, m.triangles, process=False)
+
+
+def run_geometry(run, slab_height=4.5e-3, window=None):
+    """The :class:`RunGeometry` of ``run``: measured on its bowl and impeller meshes with
+    :mod:`openmmdem.geometry.granulator`, a blade count the run was given (``--blades``)
+    taking the place of the one detected; Mi-Pro values when the run has no meshes."""
+    from ..geometry.granulator import measure_cavity, measure_impeller
+
+    record = run.parameters.get("geometry") or {}
+    window = window or NearWallWindow()
+    b, imp = run.bowl, run.impeller
     if b is None:
-        return BOWL_RADIUS, BOWL_HEIGHT
-    v = b.vertices - b.origin
-    return float(np.max(np.hypot(v[:, 0], v[:, 2]))), float(np.max(v[:, 1]))
+        return RunGeometry(BOWL_RADIUS, BOWL_HEIGHT, BOWL_RADIUS, 3, 0.033, 12, "Mi-Pro (no bowl mesh in the run)")
+    cavity = measure_cavity(_trimesh(b))
+    y0, y1 = window.centre_height - 0.5 * window.height, window.centre_height + 0.5 * window.height
+    near = cavity.corner_radius(y0, y1)
+    if imp is not None:
+        shape = measure_impeller(_trimesh(imp), record.get("blades_override"))
+        n_blades, tip = shape.n_blades, shape.tip_radius
+    else:
+        n_blades, tip = 3, 0.033
+    slabs = record.get("section_slabs")
+    if slabs is None:
+        slabs = 12 if not record else max(1, int(math.ceil(cavity.height / slab_height - 1e-9)))
+    return RunGeometry(cavity.radius, cavity.top, near, int(n_blades), float(tip), int(slabs),
+                       "the run's meshes")
 
 
 def _snapshot_frames(run, times, frames):
@@ -86,7 +125,7 @@ def _snapshot_frames(run, times, frames):
 
 
 def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, slab_height=4.5e-3,
-                n_slabs=12, wedge_deg=10.0, fold_deg=120.0, vertical_cell=4.5e-3,
+                n_slabs=None, wedge_deg=None, fold_deg=None, vertical_cell=4.5e-3,
                 heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, profile_min_samples=10,
                 section_min_samples=1, window=None, n_sub=8, snapshot_times=None, chunk_size=100,
                 source="auto", dcd=None, topology=None, figures_too=True):
@@ -94,7 +133,11 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
 
     t_min, t_max: the time window (s); t_min defaults to the paper's 5 s steady state, or to
     the first save point (with a warning) for runs that end before 5 s.  The other keywords
-    are the cells and bands of each analysis (SI).  Returns an :class:`AnalysisReport`.
+    are the cells and bands of each analysis (SI).  The bowl's radius and height, the blade
+    count and the wall the camera cell sits on come from the run's meshes (:func:`run_geometry`):
+    ``n_slabs`` defaults to the run's own count, ``fold_deg`` to one blade pitch (360 / blades)
+    and ``wedge_deg`` to the whole number of wedges in it nearest 10 degrees.  Returns an
+    :class:`AnalysisReport`.
     Raises :class:`AnalysisError` for bad input.
     """
     run = load_run(run_dir, source=source, dcd=dcd, topology=topology)
@@ -112,18 +155,22 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     frames = run.window(t_min, t_max)
     motion = impeller_motion(run)
     ref_angle = float(motion.angle[frames.start])
-    bowl_r, bowl_h = _bowl_size(run)
+    geo = run_geometry(run, slab_height, window)
+    bowl_r, bowl_h = geo.radius, geo.height
+    n_slabs = geo.n_slabs if n_slabs is None else n_slabs
+    fold_deg = 360.0 / geo.n_blades if fold_deg is None else fold_deg
+    wedge_deg = fold_deg / max(1, round(fold_deg / 10.0)) if wedge_deg is None else wedge_deg
     imp = run.impeller
     imp_v = imp.vertices_at(ref_angle) if imp is not None else None
     imp_t = imp.triangles if imp is not None else None
-    blade = blade_centre_angle(imp_v, imp_t) if imp is not None else 0.0
+    blade = blade_centre_angle(imp_v, imp_t, geo.n_blades) if imp is not None else 0.0
 
     hgrid = HorizontalGrid(cell_size, slab_height, n_slabs, bowl_r)
     vgrid = VerticalGrid(wedge_deg, fold_deg, vertical_cell, vertical_cell, bowl_r, bowl_h, blade)
     hacc = SectionAccumulator(hgrid, run.radii, section_min_samples)
     vacc = SectionAccumulator(vgrid, run.radii, section_min_samples)
     pacc = ProfileAccumulator(heights, band, dr, bowl_r, profile_min_samples)
-    window = window or NearWallWindow(bowl_radius=bowl_r)
+    window = window or NearWallWindow(bowl_radius=geo.near_wall_radius)
     nacc = NearWallAccumulator(run.n_particles, window)
     for chunk in run.iter_frames(frames, chunk_size):
         b = to_blade_frame(chunk, motion, ref_angle)
@@ -169,7 +216,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 lambda p: figures.plot_horizontal_sections(hsec, p, impeller, bowl_r),
             "fig10_vertical_sections": lambda p: figures.plot_vertical_sections(vsec, p),
             "fig11_tangential_profile": lambda p: figures.plot_tangential_profile(
-                prof, p, float(np.median(motion.omega[frames.start:frames.stop]))),
+                prof, p, float(np.median(motion.omega[frames.start:frames.stop])), geo.tip_radius),
             "fig12_packing_horizontal":
                 lambda p: figures.plot_packing_horizontal(hpd, hgrid, p, impeller, bowl_r),
             "fig13_packing_vertical": lambda p: figures.plot_packing_vertical(vpd, vgrid, p),
@@ -205,6 +252,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                                 "radii": prof.r_centres, "velocities": prof.v_t[k],
                                 "samples": prof.count[k]} for k, h in enumerate(prof.heights)],
         "grids": {"horizontal": asdict(hgrid), "vertical": asdict(vgrid), "cut_cell_n_sub": n_sub},
+        "geometry": asdict(geo),
         "paper_reference": PAPER_REFERENCE,
         "notes": notes,
         "files": {k: Path(v).name for k, v in files.items()},

@@ -3,6 +3,8 @@
 - :mod:`.presets` -- ``PAPER`` (Table 2 exactly) and ``QUICK`` parameters, SI units
 - :mod:`.fill` -- the block of particles above the blades, with a hole for the shaft
 - :mod:`.procedure` -- settle, jog, main run; ``run_mipro`` does all of it in a run directory
+- :mod:`.granulator` -- a bowl and an impeller from mesh files (``openmmdem granulator``), or the
+  built-in Mi-Pro, tested, placed and measured for the procedure
 - :mod:`.output` -- trajectory.dcd (OpenMM's DCDReporter), topology.cif, frames.h5, summary.json
 - :mod:`.checkpoint` -- periodic checkpoints and resume, bit for bit
 - :mod:`.progress` -- a progress bar in simulated time (on a terminal only)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["FillError", "FillRegion", "fill_block"]
+__all__ = ["FillError", "FillRegion", "fill_block", "fill_capacity"]
 
 
 class FillError(ValueError):
@@ -74,27 +74,7 @@ def fill_block(n, radius, region=FillRegion(), gap=1.05, jitter=0.5, clearance=N
         raise FillError(f"jitter must be between 0 and 1, got {jitter}")
     if footprint not in ("circle", "square"):
         raise FillError(f"footprint must be 'circle' or 'square', got {footprint!r}")
-    clearance = 0.5 * radius if clearance is None else float(clearance)
-    a = 2.0 * radius * gap
-    r_out = region.bowl_radius - radius - clearance          # farthest a centre may be from the axis
-    hole = region.hub_radius + radius + clearance             # half side of the shaft's square hole
-    y0 = region.floor + radius + clearance
-    y_top = region.bowl_height - radius - clearance
-    if r_out <= hole or y_top < y0:
-        raise FillError("the bowl leaves no room above the blades for particles of radius "
-                        f"{radius:g} m")
-    half = r_out / math.sqrt(2.0) if footprint == "square" else r_out
-    dy = a * math.sqrt(2.0 / 3.0)
-    layers = []
-    for k in range(int(math.floor((y_top - y0) / dy)) + 1):
-        xz = _layer(a, half, k % 2)
-        inside = (np.hypot(xz[:, 0], xz[:, 1]) <= r_out) if footprint == "circle" else \
-            np.all(np.abs(xz) <= half, axis=1)
-        inside &= np.max(np.abs(xz), axis=1) > hole          # the rectangular hole for the shaft
-        xz = xz[inside]
-        xz = xz[np.argsort(np.hypot(xz[:, 0], xz[:, 1]), kind="stable")]
-        layers.append(np.column_stack([xz[:, 0], np.full(len(xz), y0 + k * dy), xz[:, 1]]))
-    sites = np.vstack(layers) if layers else np.zeros((0, 3))
+    sites, a, y0, y_top = _sites(radius, region, gap, clearance, footprint, n)
     if len(sites) < n:
         raise FillError(
             f"{n} particles of radius {radius * 1e3:g} mm do not fit the block above the blades "
@@ -113,3 +93,54 @@ def fill_block(n, radius, region=FillRegion(), gap=1.05, jitter=0.5, clearance=N
         if dist[:, 1].min() < 2.0 * radius:
             raise FillError("internal error: the jittered block has overlapping particles")
     return pos
+
+
+def _sites(radius, region, gap, clearance, footprint, n=None):
+    """Lattice sites (S, 3) m of the block, lowest layer first, each layer from the centre out;
+    also the spacing a and the lowest and highest centre heights (m).  With ``n``, only the
+    first ``n`` or more sites are made: the layers stop there, and each layer is cut to the
+    disc that holds ``n`` (the first ``n`` sites are the same; a bowl of metres filled with
+    millimetre spheres would not fit in memory otherwise)."""
+    clearance = 0.5 * radius if clearance is None else float(clearance)
+    a = 2.0 * radius * gap
+    r_out = region.bowl_radius - radius - clearance          # farthest a centre may be from the axis
+    hole = region.hub_radius + radius + clearance             # half side of the shaft's square hole
+    y0 = region.floor + radius + clearance
+    y_top = region.bowl_height - radius - clearance
+    if r_out <= hole or y_top < y0:
+        raise FillError("the bowl leaves no room above the blades for particles of radius "
+                        f"{radius:g} m")
+    half = r_out / math.sqrt(2.0) if footprint == "square" else r_out
+    r_cut = r_out
+    if n is not None:   # a disc of this radius holds more than n sites of the layer's lattice
+        r_cut = min(r_out, a * math.sqrt(2.0 * n / (math.sqrt(3.0) * math.pi)) + hole + 3.0 * a)
+        half = min(half, r_cut)
+    dy = a * math.sqrt(2.0 / 3.0)
+    layers = []
+    held = 0
+    for k in range(int(math.floor((y_top - y0) / dy)) + 1):
+        if n is not None and held >= n:
+            break
+        xz = _layer(a, half, k % 2)
+        inside = (np.hypot(xz[:, 0], xz[:, 1]) <= min(r_out, r_cut)) if footprint == "circle" else \
+            np.all(np.abs(xz) <= half, axis=1)
+        inside &= np.max(np.abs(xz), axis=1) > hole          # the rectangular hole for the shaft
+        xz = xz[inside]
+        xz = xz[np.argsort(np.hypot(xz[:, 0], xz[:, 1]), kind="stable")]
+        layers.append(np.column_stack([xz[:, 0], np.full(len(xz), y0 + k * dy), xz[:, 1]]))
+        held += len(xz)
+    sites = np.vstack(layers) if layers else np.zeros((0, 3))
+    return sites, a, y0, y_top
+
+
+def fill_capacity(radius, region=FillRegion(), gap=1.05, clearance=None, footprint="circle",
+                  limit=10_000_000):
+    """How many spheres of ``radius`` m the block of ``region`` holds (the arguments as in
+    :func:`fill_block`); raises :class:`FillError` above ``limit`` (about that many)."""
+    a = 2.0 * radius * gap
+    estimate = (math.pi * region.bowl_radius ** 2 / (a * a * math.sqrt(3.0) / 2.0)
+                * max(region.bowl_height - region.floor, 0.0) / (a * math.sqrt(2.0 / 3.0)))
+    if estimate > limit:
+        raise FillError(f"the block would hold about {estimate:.3g} particles of radius {radius:g} m, "
+                        f"more than {limit:.3g}: fill less (or check the units)")
+    return len(_sites(radius, region, gap, clearance, footprint)[0])

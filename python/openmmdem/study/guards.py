@@ -94,7 +94,10 @@ class StabilityMonitor:
     max_overlap : largest allowed overlap as a fraction of the smaller diameter (default 0.2;
         Table 2's spring keeps them near 1 %, Cleary and Hoyer saw 15 % at most).
     max_speed : m/s (default: 10 m/s or 5 tip speeds at ``rpm``, whichever is larger).
-    container : (radius, height) m of the bowl: a centre outside it means a particle escaped.
+    container : (radius, height) m of the bowl, or an object whose ``outside(positions)`` gives
+        the indices of escaped particles (and whose boolean array ``gone``, if it has one, marks
+        those that left through an open top: their speed is not checked); a centre outside it
+        means a particle escaped.
     flush : called before raising, so the run's files are complete.
 
     The plugin reports the largest overlap of its last force evaluation; the monitor also keeps
@@ -125,6 +128,9 @@ class StabilityMonitor:
         if bad.size:
             self._fail(sim, "a position or velocity is not finite", particle=int(bad[0]))
         speed = np.linalg.norm(vel, axis=1)
+        gone = getattr(self.container, "gone", None)   # thrown out over an open top: free fall
+        if gone is not None:
+            speed[gone] = 0.0
         fast = int(np.argmax(speed))
         if speed[fast] > self.max_speed:
             self._fail(sim, f"a particle moves faster than the limit of {self.max_speed:.3g} m/s",
@@ -136,7 +142,8 @@ class StabilityMonitor:
             self._fail(sim, f"an overlap exceeds {100 * self.max_overlap:.3g}% of the diameter",
                        particle=_deepest_pair_particle(pos, sim.radii), overlap=overlap)
         if self.container is not None:
-            out = outside_container(pos, *self.container)
+            out = (self.container.outside(pos) if hasattr(self.container, "outside")
+                   else outside_container(pos, *self.container))
             if out.size:
                 self._fail(sim, f"{out.size} particle(s) left the bowl", particle=int(out[0]))
         return overlap

@@ -24,8 +24,9 @@ from ..materials import Material
 from ..motion import Rotation
 from ..scene import Scene
 from .checkpoint import CHECKPOINT_STATE, Checkpointer, ResumeError, load_state
-from .fill import FillRegion, fill_block
-from .guards import InstabilityError, StabilityMonitor, guarded_step, outside_container, pair_overlaps
+from .fill import FillRegion
+from .granulator import CavityWatch
+from .guards import InstabilityError, StabilityMonitor, guarded_step, pair_overlaps
 from .output import (DCD, FRAMES, SUMMARY, TOPOLOGY, DcdWriter, FramesWriter, read_frame,
                      write_json, write_topology)
 from .presets import TABLE2_KEYS, MiproParameters
@@ -35,8 +36,7 @@ __all__ = ["RunOptions", "SettleWarning", "build_scene", "make_simulation", "set
            "main_run", "run_mipro", "dry_run", "BOWL", "IMPELLER"]
 
 BOWL, IMPELLER = 0, 1                      # mesh indices in the scene
-REGION = FillRegion()                      # the geometry's default dimensions (36 x 65 mm, 18 mm blades)
-TIP_RADIUS = 0.033
+REGION = FillRegion()                      # the Mi-Pro's fill block (36 x 65 mm, 18 mm blades)
 
 
 class SettleWarning(UserWarning):
@@ -59,31 +59,40 @@ class RunOptions:
 
 # ------------------------------------------------------------------------------ the scene
 
-def build_scene(params: MiproParameters):
-    """The Mi-Pro scene of ``params``: bowl (mesh 0, static), impeller (mesh 1, at rest), and
-    ``n_particles`` filled above the blades.  Raises :class:`~openmmdem.study.fill.FillError`."""
-    from ..geometry import mipro_bowl, mipro_impeller
+def _geometry(params, geometry):
+    """``geometry``, or the built-in Mi-Pro one for ``params``."""
+    from .granulator import mipro_geometry
 
-    positions = fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
-                           jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+    return mipro_geometry(params) if geometry is None else geometry
+
+
+def build_scene(params: MiproParameters, geometry=None):
+    """The scene of ``params`` in ``geometry`` (a :class:`~openmmdem.study.granulator.GranulatorGeometry`,
+    default the built-in Mi-Pro): bowl (mesh 0, static), impeller (mesh 1, at rest), and
+    ``n_particles`` filled above the blades.  Raises :class:`~openmmdem.study.fill.FillError`."""
+    from .granulator import fill_positions
+
+    geometry = _geometry(params, geometry)
+    positions = fill_positions(params, geometry)
     granule = Material(params.particle_density, params.restitution, params.friction_particle_particle,
                        params.rolling_friction, name="granule")
     wall = Material(params.particle_density, params.restitution, params.friction_particle_geometry,
                     params.rolling_friction, name="wall")
-    scene = Scene(stiffness=params.stiffness, gravity=(0.0, -params.gravity, 0.0),
+    scene = Scene(stiffness=params.stiffness, gravity=tuple(params.gravity * geometry.gravity_direction),
                   normal_force=params.normal_force, wall_velocity=params.wall_velocity)
     scene.add_particles(positions, params.particle_radius, granule)
     # Table 2 gives the particle-geometry friction on its own: set the pair, not a geometric mean.
     scene.set_pair(granule, wall, restitution=params.restitution,
                    friction=params.friction_particle_geometry, rolling_friction=params.rolling_friction)
-    scene.add_mesh(mipro_bowl(params.bowl_triangles), wall, name="bowl")
-    scene.add_mesh(mipro_impeller(params.impeller_triangles), wall, motion=Rotation(0.0), name="impeller")
+    # the mesh test has run on both already (granulator.load_geometry / mipro_geometry)
+    scene.add_mesh(geometry.bowl, wall, name="bowl", check=False)
+    scene.add_mesh(geometry.impeller, wall, motion=Rotation(0.0), name="impeller", check=False)
     return scene
 
 
-def make_simulation(params, options=RunOptions()):
+def make_simulation(params, options=RunOptions(), geometry=None):
     """Scene and Simulation with Table 2's time step on ``options.platform``."""
-    scene = build_scene(params)
+    scene = build_scene(params, geometry)
     return scene.simulation(timestep=params.timestep, platform=options.platform,
                             threads=options.threads, damping=params.damping)
 
@@ -167,13 +176,16 @@ def jog(sim, params, stepper, progress=None):
 class _Stats:
     """Running statistics of the saved frames (kept in checkpoints so a resume continues them)."""
 
-    def __init__(self, d=None):
+    def __init__(self, watch, d=None):
         d = d or {}
+        self.watch = watch
+        watch.gone[np.asarray(d.get("gone_over_top", []), dtype=np.int64)] = True
         self.max_overlap = d.get("max_overlap", 0.0)           # plugin, pairs and walls, fraction of d
         self.max_pair_overlap = d.get("max_pair_overlap", 0.0)
         self.pair_overlap_sum = d.get("pair_overlap_sum", 0.0)  # sum of fractions over contacts
         self.pair_contacts = d.get("pair_contacts", 0)
         self.max_outside = d.get("max_outside", 0)
+        self.max_above_top = d.get("max_above_top", 0)       # open-top bowls: not leaks
 
     def add(self, sim, frame):
         diameter = 2.0 * float(np.min(sim.radii))
@@ -184,11 +196,14 @@ class _Stats:
             self.max_pair_overlap = max(self.max_pair_overlap, float(frac.max()))
             self.pair_overlap_sum += float(frac.sum())
             self.pair_contacts += int(frac.size)
-        out = outside_container(frame.positions, REGION.bowl_radius, REGION.bowl_height).size
+        out = self.watch.outside(frame.positions).size
         self.max_outside = max(self.max_outside, int(out))
+        self.max_above_top = max(self.max_above_top, int(self.watch.above_top(frame.positions).size))
 
     def to_dict(self):
-        return dict(vars(self))
+        d = {k: v for k, v in vars(self).items() if k != "watch"}
+        d["gone_over_top"] = self.watch.state()
+        return d
 
 
 def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame, main_start_step,
@@ -227,8 +242,8 @@ def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame
 
 # ------------------------------------------------------------------------------ run directory
 
-def _parameters(params):
-    return params.to_dict()
+def _parameters(params, geometry):
+    return dict(params.to_dict(), geometry=geometry.record())
 
 
 def _resume_check(old, new):
@@ -250,15 +265,18 @@ def _run_info(options):
             "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__}
 
 
-def dry_run(params, out, options=RunOptions()):
+def dry_run(params, out, options=RunOptions(), geometry=None):
     """Resolve the parameters, check that the block fits, and write ``summary.json`` in ``out``
     without simulating.  Returns the summary dict."""
+    from .granulator import fill_positions
+
     out = Path(out)
-    fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
-               jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
+    geometry = _geometry(params, geometry)
+    fill_positions(params, geometry)
     settle_steps = params.steps(params.settle_max)
     main_steps = params.n_saves * params.save_steps
-    summary = {"status": "dry run", "parameters": _parameters(params), "table2": _table2(params),
+    summary = {"status": "dry run", "parameters": _parameters(params, geometry), "table2": _table2(params),
+               "geometry": geometry.to_dict(),
                "run": _run_info(options),
                "planned_steps": {"settle_at_most": settle_steps, "jog": 2 * params.jog_steps,
                                  "main": main_steps},
@@ -270,13 +288,15 @@ def dry_run(params, out, options=RunOptions()):
 
 
 def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, on_frame=None,
-              log=print):
+              log=print, geometry=None):
     """Run the whole procedure in the run directory ``out`` and return the summary dict.
 
     resume : continue from the last checkpoint in ``out`` (the same parameters; ``duration``
         may be longer); without a checkpoint the run starts over.
     overwrite : allow a fresh run into a directory that already holds one.
     on_frame(index, sim) : called after each saved frame (tests, live plots).
+    geometry : a :class:`~openmmdem.study.granulator.GranulatorGeometry` (default the built-in
+        Mi-Pro bowl and impeller).
     log : where one-line messages go (None: nowhere).
 
     The files are closed (and so complete) whatever happens; ``summary.json`` records the
@@ -284,7 +304,8 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
     """
     log = log or (lambda *a, **k: None)
     out = Path(out)
-    new = _parameters(params)
+    geometry = _geometry(params, geometry)
+    new = _parameters(params, geometry)
     state = load_state(out) if resume else None
     if state is not None:
         _resume_check(state["parameters"], new)
@@ -298,10 +319,11 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
     out.mkdir(parents=True, exist_ok=True)
 
     t_start = time.perf_counter()
-    sim = make_simulation(params, options)
+    sim = make_simulation(params, options, geometry)
     n = params.n_particles
     frames = dcd = None
-    stats = _Stats()
+    watch = CavityWatch(geometry.cavity, n)
+    stats = _Stats(watch)
 
     def flush():
         for w in (frames, dcd):
@@ -309,11 +331,11 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
                 w.close()
 
     monitor = StabilityMonitor(every=options.monitor_every, max_overlap=options.max_overlap,
-                               rpm=max(abs(params.rpm), abs(params.jog_rpm)), tip_radius=TIP_RADIUS,
-                               container=(REGION.bowl_radius, REGION.bowl_height), flush=flush)
+                               rpm=max(abs(params.rpm), abs(params.jog_rpm)),
+                               tip_radius=geometry.impeller_shape.tip_radius, container=watch, flush=flush)
     stepper = _Stepper(sim, monitor, flush)
     summary = {"status": "failed", "parameters": new, "table2": _table2(params), "run": _run_info(options),
-               "resumed_from_frame": None}
+               "geometry": geometry.to_dict(), "resumed_from_frame": None}
     status = "failed"
     try:
         if state is None:
@@ -324,13 +346,13 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
             phases["jog"] = jog(sim, params, stepper, options.progress)
             main_start_step = sim.step_count
             write_topology(out / TOPOLOGY, sim.positions)
-            stats, start = _Stats(), 0
+            stats, start = _Stats(watch), 0
             frames = FramesWriter(out / FRAMES, sim, new)
             dcd = DcdWriter(out / DCD, sim, params.save_steps)
         else:
             Checkpointer.restore(sim, out, state)
             phases, main_start_step = state["phases"], state["main_start_step"]
-            stats, start = _Stats(state["stats"]), state["frames_written"]
+            stats, start = _Stats(watch, state["stats"]), state["frames_written"]
             summary["resumed_from_frame"] = start
             log(f"resuming {out} at frame {start} (t = {(sim.step_count - main_start_step) * sim.timestep:.4g} s)")
             frames = FramesWriter(out / FRAMES, sim, new, append=True, keep=start)
@@ -360,7 +382,7 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
         flush()
         summary["status"] = status
         summary.update(_final(sim, stats, stepper, n,
-                              time.perf_counter() - t_start))
+                              time.perf_counter() - t_start, watch))
         summary["files"] = {k: str(out / v) for k, v in
                             (("frames", FRAMES), ("trajectory", DCD), ("topology", TOPOLOGY),
                              ("checkpoint", CHECKPOINT_STATE), ("summary", SUMMARY))}
@@ -368,7 +390,7 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
     return summary
 
 
-def _final(sim, stats, stepper, n, wall):
+def _final(sim, stats, stepper, n, wall, watch):
     """The end-of-run numbers of summary.json (guarded: the state may be broken)."""
     d = {"wall_time_s": wall, "steps": stepper.steps, "stepping_wall_time_s": stepper.wall,
          "particle_steps_per_second": n * stepper.steps / stepper.wall if stepper.wall > 0 else None,
@@ -377,12 +399,15 @@ def _final(sim, stats, stepper, n, wall):
          "mean_overlap_fraction": (stats.pair_overlap_sum / stats.pair_contacts
                                    if stats.pair_contacts else 0.0),
          "max_particles_outside_bowl": stats.max_outside,
+         "max_particles_left_through_open_top": stats.max_above_top,
          "overlap_note": "fractions of the particle diameter at the saved frames: max_overlap_fraction "
                          "is the plugin's largest overlap (pairs and walls); mean_overlap_fraction and "
                          "max_pair_overlap_fraction are over touching particle pairs"}
     try:
         pos = sim.positions
-        d["particles_outside_bowl"] = int(outside_container(pos, REGION.bowl_radius, REGION.bowl_height).size)
+        d["particles_outside_bowl"] = int(watch.outside(pos).size)
+        # an open-top bowl: particles thrown out over the rim are not leaks through the wall
+        d["particles_left_through_open_top"] = int(watch.above_top(pos).size)
         d["final_kinetic_energy_J"] = sim.kinetic_energy
         d["final_rotational_kinetic_energy_J"] = sim.rotational_kinetic_energy
         d["final_time_s"] = sim.time

@@ -1,0 +1,320 @@
+"""What a bowl mesh and an impeller mesh say about a granulator: the cavity and the blades.
+
+Everything here works on meshes already placed in the package's frame (metres, the impeller's
+axis along +y through x = z = 0, see :func:`place_meshes`), so that the procedure and the
+analysis measure the same things the same way.
+
+The cavity is the space the particles are filled into.  It is found from the bowl alone, on the
+axis: from a point half-way up the bowl's bounding box, the nearest bowl surface below is the
+floor and the nearest above is the lid; with nothing above, the bowl is open at the top and the
+cavity ends at the rim (the bowl's highest point).  This reads the three kinds of CAD bowl alike:
+a closed surface around the particles (a lidded container, as the built-in Mi-Pro bowl), a
+thick-walled solid (the cavity is the pocket of the solid: its inner surface is the wall) and an
+open single surface (no lid).  At a set of heights the wall is the first surface a horizontal
+ray from the axis meets.  Its radius is that of the wall triangles' corners (the built-in bowl's
+36 mm: a polygon's corners lie on the circle it stands for): the largest distance from the axis
+of the corners near each height and of the wall's cross-section there; its closest point is the
+smallest ray distance (the polygon's flats).
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["Cavity", "ImpellerShape", "measure_cavity", "measure_impeller", "rotation_to_y",
+           "place_meshes", "swept_clash"]
+
+_N_HEIGHTS = 24      # heights at which the wall is measured
+_N_RAYS = 48         # horizontal rays per height
+_BLADE_R = 0.6       # faces reaching beyond this fraction of the tip radius belong to blades
+
+
+def rotation_to_y(axis):
+    """3x3 rotation taking the unit vector of ``axis`` to +y (the smallest turn; a half turn
+    about x for -y).  Raises ValueError for a zero-length or non-finite axis."""
+    a = np.asarray(axis, dtype=float).reshape(-1)
+    n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
+    if a.shape != (3,) or not math.isfinite(n) or n == 0.0:
+        raise ValueError(f"the axis must be a non-zero 3-vector, got {np.asarray(axis).tolist()}")
+    a = a / n
+    y = np.array([0.0, 1.0, 0.0])
+    c = float(a @ y)
+    if c > 1.0 - 1e-15:
+        return np.eye(3)
+    if c < -1.0 + 1e-15:
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(a, y)
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def place_meshes(bowl, impeller, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0)):
+    """Turn and shift ``bowl`` and ``impeller`` (trimesh, metres; copies are changed, not the
+    arguments) so that ``axis`` points along +y, the line through ``origin`` along it becomes
+    the y axis, and the cavity floor is y = 0.  Returns (bowl, impeller, rotation (3, 3),
+    shift (3,) m): a point p of the files goes to ``rotation @ p + shift``."""
+    rot = rotation_to_y(axis)
+    o = np.asarray(origin, dtype=float).reshape(3)
+    if not np.all(np.isfinite(o)):
+        raise ValueError(f"the origin must be a finite 3-vector, got {o.tolist()}")
+    shift = -rot @ o
+    placed = []
+    for m in (bowl, impeller):
+        m = m.copy()
+        if not np.allclose(rot, np.eye(3)) or np.any(shift != 0.0):
+            m.vertices = np.asarray(m.vertices) @ rot.T + shift
+        placed.append(m)
+    floor = _axis_hits(placed[0])[0]
+    if floor != 0.0:
+        lift = np.array([0.0, -floor, 0.0])
+        for m in placed:
+            m.vertices = np.asarray(m.vertices) + lift
+        shift = shift + lift
+    return placed[0], placed[1], rot, shift
+
+
+def _ray(mesh):
+    return trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+
+
+def _snap_y(mesh, tri, y):
+    """A horizontal triangle's own y (exact, as written), else the hit's ``y``."""
+    v = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[tri]]
+    return float(v[0, 1]) if np.all(v[:, 1] == v[0, 1]) else float(y)
+
+
+def _axis_hits(mesh):
+    """(floor y, lid y or None) of the cavity on the axis, from the bounding box's mid-height."""
+    lo, hi = np.asarray(mesh.bounds)[:, 1]
+    mid = 0.5 * (lo + hi)
+    ray = _ray(mesh)
+    out = []
+    for d in (-1.0, 1.0):
+        loc, _, tri = ray.intersects_location([[0.0, mid, 0.0]], [[0.0, d, 0.0]], multiple_hits=True)
+        if len(loc) == 0:
+            out.append(None)
+            continue
+        k = int(np.argmin(np.abs(loc[:, 1] - mid)))
+        out.append(_snap_y(mesh, tri[k], loc[k, 1]))
+    if out[0] is None:
+        raise ValueError("the bowl has no floor on the axis: seen from half-way up, nothing lies "
+                         "below on the axis (is --axis the bowl's axis, and --origin on it?)")
+    return out[0], out[1]
+
+
+@dataclass(frozen=True)
+class Cavity:
+    """The space the particles fill, in the package's frame (m): the floor at y = ``floor``,
+    the top at ``top`` (the lid, or the rim when ``open_top``), the wall's radius
+    ``wall_radius`` (its polygon corners) and closest distance ``wall_clearance`` from the
+    axis at each of ``heights``; ``corner_y``, ``corner_r``: height and distance from the axis
+    of every corner of the wall's triangles.  ``kind``: "closed container", "closed solid" or
+    "open surface" (see the module's text)."""
+    floor: float
+    top: float
+    open_top: bool
+    kind: str
+    heights: tuple
+    wall_radius: tuple
+    wall_clearance: tuple
+    corner_y: tuple = ()
+    corner_r: tuple = ()
+
+    @property
+    def radius(self):
+        """Largest distance (m) of the wall's corners from the axis."""
+        return float(max(self.corner_r)) if self.corner_r else float(max(self.wall_radius))
+
+    def corner_radius(self, y0, y1):
+        """Largest distance (m) from the axis of the wall's corners with y0 <= y <= y1 (the
+        profile at the middle when no corner lies there)."""
+        y, r = np.asarray(self.corner_y), np.asarray(self.corner_r)
+        sel = (y >= y0) & (y <= y1)
+        return float(r[sel].max()) if sel.any() else float(self.radius_at(0.5 * (y0 + y1)))
+
+    @property
+    def height(self):
+        """Floor to top (m)."""
+        return float(self.top - self.floor)
+
+    def radius_at(self, y):
+        """Wall radius (m) at heights ``y`` (interpolated; the end values beyond the ends)."""
+        return np.interp(y, self.heights, self.wall_radius)
+
+    def clearance_at(self, y):
+        """Closest distance (m) of the wall from the axis at heights ``y``."""
+        return np.interp(y, self.heights, self.wall_clearance)
+
+    def outside(self, positions):
+        """Indices of centres outside the cavity: beyond the wall, below the floor, or above a
+        lid (above an open top counts as :meth:`above_top`, not here)."""
+        p = np.asarray(positions)
+        r = np.hypot(p[:, 0], p[:, 2])
+        ok = (r <= self.radius_at(p[:, 1])) & (p[:, 1] >= self.floor)
+        if not self.open_top:
+            ok &= p[:, 1] <= self.top
+        else:
+            ok |= p[:, 1] > self.top      # those left through the open top: see above_top
+        return np.flatnonzero(~ok)
+
+    def above_top(self, positions):
+        """Indices of centres above an open top (none for a lidded bowl)."""
+        if not self.open_top:
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(np.asarray(positions)[:, 1] > self.top)
+
+    def to_dict(self):
+        return {"kind": self.kind, "floor_y": self.floor, "top_y": self.top, "open_top": self.open_top,
+                "radius": self.radius, "height": self.height,
+                "min_wall_clearance": float(min(self.wall_clearance)),
+                "units": "m (package frame: axis along +y, floor at y = 0)"}
+
+
+def measure_cavity(bowl):
+    """The :class:`Cavity` of a placed bowl mesh.  Raises ValueError when the axis does not run
+    through a cavity (no floor below, or no wall around it)."""
+    floor, lid = _axis_hits(bowl)
+    open_top = lid is None
+    top = float(np.asarray(bowl.bounds)[1, 1]) if open_top else lid
+    if not top > floor:
+        raise ValueError(f"the bowl's cavity has no height on the axis (floor y = {floor:g} m, "
+                         f"top y = {top:g} m)")
+    k = np.arange(_N_HEIGHTS)
+    heights = floor + (k + 0.5) / _N_HEIGHTS * (top - floor)
+    ray = _ray(bowl)
+    phi = 2.0 * math.pi * (np.arange(_N_RAYS) + 0.5) / _N_RAYS
+    dirs = np.column_stack([np.cos(phi), np.zeros_like(phi), np.sin(phi)])
+    radius, clearance, walls = [], [], []
+    verts, faces = np.asarray(bowl.vertices), np.asarray(bowl.faces)
+    half = 0.5 * (top - floor) / _N_HEIGHTS
+    for y in heights:
+        origins = np.tile([0.0, y, 0.0], (_N_RAYS, 1))
+        tri, idx, loc = ray.intersects_id(origins, dirs, multiple_hits=True, return_locations=True)
+        if len(tri) == 0 or len(set(idx.tolist())) < _N_RAYS:
+            raise ValueError(f"the bowl has no wall all round the axis at y = {y:.4g} m (package "
+                             "frame): is --axis the bowl's axis, and --origin on it?")
+        dist = np.hypot(loc[:, 0], loc[:, 2])
+        first = {}
+        for t, i, d in zip(tri.tolist(), idx.tolist(), dist.tolist()):
+            if i not in first or d < first[i][1]:
+                first[i] = (t, d)
+        wall = np.unique([t for t, _ in first.values()])
+        walls.append(wall)
+        clearance.append(min(d for _, d in first.values()))
+        # The cross-section of those wall triangles at y, and their corners near y.
+        seg = trimesh.intersections.mesh_plane(trimesh.Trimesh(verts, faces[wall], process=False),
+                                               [0.0, 1.0, 0.0], [0.0, y, 0.0])
+        pts = verts[faces[wall]].reshape(-1, 3)
+        pts = np.vstack([seg.reshape(-1, 3), pts[np.abs(pts[:, 1] - y) <= half]])
+        radius.append(float(np.max(np.hypot(pts[:, 0], pts[:, 2]))))
+    corners = verts[np.unique(faces[np.unique(np.concatenate(walls))])]
+    closed = bool(bowl.is_watertight)
+    if not closed:
+        kind = "open surface"
+    else:
+        inside = bool(bowl.contains([[0.0, 0.5 * (floor + top), 0.0]])[0])
+        kind = "closed container" if inside else "closed solid"
+    return Cavity(floor=float(floor), top=float(top), open_top=open_top, kind=kind,
+                  heights=tuple(float(h) for h in heights), wall_radius=tuple(radius),
+                  wall_clearance=tuple(float(c) for c in clearance),
+                  corner_y=tuple(corners[:, 1].tolist()),
+                  corner_r=tuple(np.hypot(corners[:, 0], corners[:, 2]).tolist()))
+
+
+@dataclass(frozen=True)
+class ImpellerShape:
+    """The impeller's dimensions in the package's frame (m): ``tip_radius`` (farthest vertex
+    from the axis), ``blade_top`` and ``blade_bottom`` (the blades' highest and lowest points),
+    ``shaft_radius`` (the widest part above the blades; 0 if nothing is there), ``n_blades``
+    and whether it was detected from the mesh or given (``blades_source``)."""
+    tip_radius: float
+    blade_top: float
+    blade_bottom: float
+    shaft_radius: float
+    n_blades: int
+    blades_source: str
+
+    def to_dict(self):
+        d = {k: getattr(self, k) for k in ("tip_radius", "blade_top", "blade_bottom", "shaft_radius",
+                                           "n_blades", "blades_source")}
+        d["units"] = "m (package frame)"
+        return d
+
+
+def _blade_groups(mesh, tip):
+    """Connected groups (through shared corners) of the triangles reaching past _BLADE_R * tip."""
+    v = np.asarray(mesh.vertices)
+    f = np.asarray(mesh.faces)
+    # corners at the same place count as shared (an STL is a triangle soup)
+    _, corner = np.unique(np.round(v / (1e-9 * max(tip, 1e-300))), axis=0, return_inverse=True)
+    corner = corner.reshape(-1)[f]
+    r = np.hypot(v[:, 0], v[:, 2])[f]
+    sel = np.flatnonzero(np.any(r > _BLADE_R * tip, axis=1))
+    if len(sel) == 0:
+        return sel, np.zeros(0, int), np.zeros(0)
+    rows = np.repeat(np.arange(len(sel)), 3)
+    g = coo_matrix((np.ones(rows.size), (rows, corner[sel].reshape(-1))),
+                   shape=(len(sel), int(corner.max()) + 1)).tocsr()
+    n, labels = connected_components(g @ g.T, directed=False)
+    area = np.bincount(labels, weights=mesh.area_faces[sel], minlength=n)
+    return sel, labels, area
+
+
+def measure_impeller(impeller, n_blades=None):
+    """The :class:`ImpellerShape` of a placed impeller mesh; ``n_blades`` overrides the count
+    detected (the groups of triangles beyond 60 % of the tip radius, each at least a tenth
+    of the largest by area)."""
+    v = np.asarray(impeller.vertices)
+    r = np.hypot(v[:, 0], v[:, 2])
+    tip = float(r.max())
+    if not tip > 0.0:
+        raise ValueError("the impeller has no extent away from its axis")
+    sel, labels, area = _blade_groups(impeller, tip)
+    big = np.flatnonzero(area >= 0.1 * area.max()) if len(area) else np.zeros(0, int)
+    detected = len(big)
+    blade_faces = sel[np.isin(labels, big)]
+    by = v[np.asarray(impeller.faces)[blade_faces].reshape(-1), 1]
+    outer_top = float(by.max())
+    above = r[v[:, 1] > outer_top]
+    shaft = float(above.max()) if above.size else 0.0
+    # the blades' top: their highest point anywhere beyond the shaft (roots included)
+    wide = v[r > shaft * (1.0 + 1e-9), 1] if shaft > 0 else v[:, 1]
+    blade_top = max(outer_top, float(wide.max()))
+    if n_blades is None:
+        if detected < 1:
+            raise ValueError("could not find the impeller's blades: give their number with --blades")
+        n, source = detected, "detected from the impeller mesh"
+    else:
+        n = int(n_blades)
+        if n < 1:
+            raise ValueError(f"the number of blades must be at least 1, got {n_blades}")
+        source = f"given (the mesh shows {detected})"
+    return ImpellerShape(tip_radius=tip, blade_top=blade_top, blade_bottom=float(by.min()),
+                         shaft_radius=shaft, n_blades=n, blades_source=source)
+
+
+def swept_clash(cavity, impeller, tolerance=0.0):
+    """Why the turning impeller would cut the bowl, or None: a vertex whose circle about the
+    axis reaches the wall's closest point at its height, lies below the floor, or above a lid."""
+    v = np.asarray(impeller.vertices)
+    r = np.hypot(v[:, 0], v[:, 2])
+    y = v[:, 1]
+    low = np.flatnonzero(y < cavity.floor - tolerance)
+    if low.size:
+        i = low[np.argmin(y[low])]
+        return f"the impeller reaches {1e3 * (cavity.floor - y[i]):.3g} mm below the bowl's floor"
+    if not cavity.open_top:
+        high = np.flatnonzero(y > cavity.top + tolerance)
+        if high.size:
+            return f"the impeller reaches {1e3 * (y[high].max() - cavity.top):.3g} mm through the lid"
+    inside = (y >= cavity.floor) & (y <= cavity.top)
+    gap = cavity.clearance_at(y) - r
+    bad = np.flatnonzero(inside & (gap < -tolerance))
+    if bad.size:
+        i = bad[np.argmin(gap[bad])]
+        return (f"turning, the impeller (radius {1e3 * r[i]:.4g} mm at height {1e3 * y[i]:.4g} mm) "
+                f"cuts the bowl wall (closest point {1e3 * cavity.clearance_at(y[i]):.4g} mm from the axis)")
+    return None
