@@ -18,6 +18,8 @@ from .cutcell import ExcludedRegion, box_free_volumes, wedge_free_volumes
 from .frames import blade_centre_angle, impeller_motion, to_blade_frame
 from .grids import BOWL_HEIGHT, BOWL_RADIUS, HorizontalGrid, VerticalGrid
 from .io import AnalysisError, load_run
+from .mixing import DEFAULT_CELL_SIZE, DEFAULT_N_MIN, mixing_over_time
+from .observations import bed_height, paper_observations
 from .nearwall import (PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED, NearWallAccumulator,
                        NearWallWindow)
 from .packing import packing_density
@@ -71,7 +73,8 @@ def _json_safe(x):
 class RunGeometry:
     """What the analysis takes from the run's meshes (m): the bowl's ``radius`` (its wall's
     corners) and cavity ``height`` above the floor, the wall's radius ``near_wall_radius``
-    where the camera cell looks, the impeller's ``n_blades`` and ``tip_radius``, and the
+    where the camera cell looks, the impeller's ``n_blades``, ``tip_radius`` and
+    ``blade_top`` (the blades' highest point above the floor), and the
     number of horizontal sections ``n_slabs`` (the run's record, else enough for the cavity;
     older runs without a record keep the paper's 12)."""
     radius: float
@@ -79,6 +82,7 @@ class RunGeometry:
     near_wall_radius: float
     n_blades: int
     tip_radius: float
+    blade_top: float
     n_slabs: int
     source: str
 
@@ -98,19 +102,20 @@ def run_geometry(run, slab_height=4.5e-3, window=None):
     window = window or NearWallWindow()
     b, imp = run.bowl, run.impeller
     if b is None:
-        return RunGeometry(BOWL_RADIUS, BOWL_HEIGHT, BOWL_RADIUS, 3, 0.033, 12, "Mi-Pro (no bowl mesh in the run)")
+        return RunGeometry(BOWL_RADIUS, BOWL_HEIGHT, BOWL_RADIUS, 3, 0.033, 0.018, 12,
+                           "Mi-Pro (no bowl mesh in the run)")
     cavity = measure_cavity(_trimesh(b))
     y0, y1 = window.centre_height - 0.5 * window.height, window.centre_height + 0.5 * window.height
     near = cavity.corner_radius(y0, y1)
     if imp is not None:
         shape = measure_impeller(_trimesh(imp), record.get("blades_override"))
-        n_blades, tip = shape.n_blades, shape.tip_radius
+        n_blades, tip, blade_top = shape.n_blades, shape.tip_radius, shape.blade_top
     else:
-        n_blades, tip = 3, 0.033
+        n_blades, tip, blade_top = 3, 0.033, 0.018
     slabs = record.get("section_slabs")
     if slabs is None:
         slabs = 12 if not record else max(1, int(math.ceil(cavity.height / slab_height - 1e-9)))
-    return RunGeometry(cavity.radius, cavity.top, near, int(n_blades), float(tip), int(slabs),
+    return RunGeometry(cavity.radius, cavity.top, near, int(n_blades), float(tip), float(blade_top), int(slabs),
                        "the run's meshes")
 
 
@@ -128,15 +133,18 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 n_slabs=None, wedge_deg=None, fold_deg=None, vertical_cell=4.5e-3,
                 heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, profile_min_samples=10,
                 section_min_samples=1, window=None, n_sub=8, snapshot_times=None, chunk_size=100,
-                source="auto", dcd=None, topology=None, figures_too=True):
+                source="auto", dcd=None, topology=None, figures_too=True,
+                mixing_cell=DEFAULT_CELL_SIZE, mixing_n_min=DEFAULT_N_MIN, mixing_points=500):
     """Analyse ``run_dir`` and write into ``out`` (default: the run directory).
 
     t_min, t_max: the time window (s); t_min defaults to the paper's 5 s steady state, or to
     the first save point (with a warning) for runs that end before 5 s.  The other keywords
-    are the cells and bands of each analysis (SI).  The bowl's radius and height, the blade
-    count and the wall the camera cell sits on come from the run's meshes (:func:`run_geometry`):
-    ``n_slabs`` defaults to the run's own count, ``fold_deg`` to one blade pitch (360 / blades)
-    and ``wedge_deg`` to the whole number of wedges in it nearest 10 degrees.  Returns an
+    are the cells and bands of each analysis (SI); mixing_cell (m), mixing_n_min and
+    mixing_points are the Lacey index's sampling cells, least particles per cell and most save
+    points (:mod:`.mixing`).  The bowl's radius and height, the blade count and the wall the
+    camera cell sits on come from the run's meshes (:func:`run_geometry`): ``n_slabs``
+    defaults to the run's own count, ``fold_deg`` to one blade pitch (360 / blades) and
+    ``wedge_deg`` to the whole number of wedges in it nearest 10 degrees.  Returns an
     :class:`AnalysisReport`.
     Raises :class:`AnalysisError` for bad input.
     """
@@ -209,6 +217,12 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     save("near_wall", time=near.time, frame_mean=near.frame_mean, mean=near.mean,
          crossing_mean=near.crossing_mean)
 
+    omega_mean = float(np.mean(motion.omega[frames.start:frames.stop]))
+    bed = bed_height(run.read_frames(0, 1).positions[0], run.radii)
+    observations = paper_observations(prof, vsec, vpd, omega=omega_mean, bowl_radius=bowl_r,
+                                      bed_height=bed, blade_top=geo.blade_top)
+    mixing = mixing_over_time(run, cell_size=mixing_cell, n_min=mixing_n_min, max_points=mixing_points)
+
     if figures_too:
         impeller = (imp_v, imp_t) if imp is not None else None
         pics = {
@@ -221,6 +235,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 lambda p: figures.plot_packing_horizontal(hpd, hgrid, p, impeller, bowl_r),
             "fig13_packing_vertical": lambda p: figures.plot_packing_vertical(vpd, vgrid, p),
             "fig07_near_wall": lambda p: figures.plot_near_wall(near, p),
+            "mixing_index": lambda p: figures.plot_mixing(mixing, p),
         }
         for name, draw in pics.items():
             files[name] = draw(out / f"{name}.png")
@@ -253,6 +268,9 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                                 "samples": prof.count[k]} for k, h in enumerate(prof.heights)],
         "grids": {"horizontal": asdict(hgrid), "vertical": asdict(vgrid), "cut_cell_n_sub": n_sub},
         "geometry": asdict(geo),
+        "mixing_index": mixing,
+        "bed_height_at_start": bed,
+        "paper_observations": observations,
         "paper_reference": PAPER_REFERENCE,
         "notes": notes,
         "files": {k: Path(v).name for k, v in files.items()},

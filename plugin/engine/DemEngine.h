@@ -36,6 +36,11 @@ namespace OpenMMDem {
  * thread order.  Results then differ from the serial ones by the order of floating-point sums only, and
  * repeat bit for bit for a given number of threads.
  *
+ * The engine's parts are in the files named after what they own: DemEngine.cpp (set-up, threads, the
+ * evaluation's phases, the rebuild as a whole, the history commit, the profile), DemMeshes.cpp (mesh
+ * topology and motion), DemPairList.cpp (the pair neighbour list), DemPairContacts.cpp (the pair loop),
+ * DemWallContacts.cpp (wall candidates, wall contacts and the wall springs' slots) and DemCheckpoint.cpp.
+ *
  * Setting the environment variable OPENMMDEM_PROFILE to a file name makes the engine time its parts
  * (neighbour lists, pair contacts, wall contacts, whole evaluations; the first evaluation apart) and append
  * one line of JSON with the totals to that file when it is destroyed; examples/benchmark.py reads it.
@@ -77,6 +82,21 @@ public:
     void setMeshAngle(int mesh, double angle);
 
     const std::vector<OpenMM::Vec3>& getTorques() const { return *lastTorques; }
+
+    // ---- loads on the meshes ----
+    /**
+     * The force (kJ/mol/nm) and torque (kJ/mol) the particles exert on each mesh in the last evaluation,
+     * world axes; the torque is about the mesh's rotation origin (the world origin for a static mesh) and
+     * includes the reaction of every rolling-friction couple.  Summed in the wall pass, per thread, and
+     * reduced in thread order.
+     */
+    const std::vector<OpenMM::Vec3>& getMeshForces() const { return meshForce; }
+    const std::vector<OpenMM::Vec3>& getMeshTorques() const { return meshTorque; }
+    /** Sums of the loads over the committed steps since the last reset (commitHistory adds each step's). */
+    const std::vector<OpenMM::Vec3>& getMeshForceSums() const { return meshForceSum; }
+    const std::vector<OpenMM::Vec3>& getMeshTorqueSums() const { return meshTorqueSum; }
+    long long getMeshLoadSteps() const { return meshLoadSteps; }
+    void resetMeshLoadSums();
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
     DemContactStatistics getStatistics() const {
@@ -119,6 +139,7 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
+        std::vector<OpenMM::Vec3> meshForce, meshTorque;  // this thread's part of the loads on each mesh
         int pairContacts, face, edge, vertex;
         long long dropped;
         double maxOverlap;
@@ -132,7 +153,13 @@ private:
         double first = -1.0;  // the first evaluation, excluded from the totals
     };
 
+    // meshes (DemMeshes.cpp)
+    void initializeMeshes(const DemForce& force);
+    // neighbour lists: the rebuild as a whole (DemEngine.cpp), the pair list (DemPairList.cpp), the wall
+    // candidates (DemWallContacts.cpp)
     void buildNeighborLists(const std::vector<OpenMM::Vec3>& positions);
+    void buildPairList(const std::vector<OpenMM::Vec3>& positions, double cutoff);
+    void buildWallCandidates(const std::vector<OpenMM::Vec3>& positions);
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void computePairDamping();
@@ -218,6 +245,9 @@ private:
     std::vector<OpenMM::Vec3> ownTorques;                      // for evaluations that bring no torque array
     const std::vector<OpenMM::Vec3>* lastTorques = &ownTorques;  // the torques of the last evaluation
     DemContactStatistics stats;
+    // loads on the meshes: of the last evaluation, and summed over the committed steps since a reset
+    std::vector<OpenMM::Vec3> meshForce, meshTorque, meshForceSum, meshTorqueSum;
+    long long meshLoadSteps = 0;
     Profile profile;
 };
 
