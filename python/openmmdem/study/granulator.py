@@ -22,6 +22,7 @@ import numpy as np
 from ..geometry.granulator import (Cavity, ImpellerShape, measure_cavity, measure_impeller,
                                    place_meshes, swept_clash)
 from ..geometry.meshcheck import _UNITS, MeshError, MeshWarning, check_mesh, load_mesh
+from ..units import choice, count, vector
 from .fill import FillError, FillRegion, fill_block, fill_capacity
 
 __all__ = ["GeometryError", "GranulatorGeometry", "load_geometry", "mipro_geometry", "fill_positions",
@@ -152,11 +153,15 @@ def _plausible(mesh, units, notes):
                  f"{lo:g} to {hi:g} m; check --units")
 
 
-def _vector(v, what):
-    a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise GeometryError(f"{what} must be three finite numbers X,Y,Z, got {list(np.ravel(v))}")
-    return a
+def _vector(v, what, nonzero=False, hint=""):
+    """The package's input rule (:func:`openmmdem.units.vector`), as a GeometryError."""
+    try:
+        return vector(v, what, nonzero=nonzero)
+    except ValueError as exc:     # InputTypeError is a ValueError too
+        text = str(exc)
+        if nonzero and "zero vector" in text:
+            text = f"{what} has zero length{hint}"
+        raise GeometryError(text) from None
 
 
 def _fill_region(cavity, shape):
@@ -181,11 +186,12 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
 
     Raises :class:`GeometryError` with one line saying what is wrong.
     """
-    if units not in _UNITS:
-        raise GeometryError(f"--units must be one of {', '.join(sorted(_UNITS))}, got {units!r}")
-    axis = _vector(axis, "the axis")
-    if not np.linalg.norm(axis) > 0:
-        raise GeometryError("the axis has zero length: give its direction, e.g. --axis 0,0,1")
+    try:
+        choice(units, "the mesh files' unit (--units)", sorted(_UNITS))
+        blades = None if blades is None else count(blades, "the number of blades (--blades)", minimum=1)
+    except ValueError as exc:
+        raise GeometryError(str(exc)) from None
+    axis = _vector(axis, "the axis", nonzero=True, hint=": give its direction, e.g. --axis 0,0,1")
     origin = _vector(origin, "the origin")
     notes, reports = [], {}
     b, reports["bowl"] = _read(bowl, units, "bowl", notes)
@@ -204,9 +210,7 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
     if gravity is None:
         g = np.array([0.0, -1.0, 0.0])
     else:
-        g = rot @ _vector(gravity, "--gravity")
-        if not np.linalg.norm(g) > 0:
-            raise GeometryError("--gravity has zero length")
+        g = rot @ _vector(gravity, "gravity (--gravity)", nonzero=True)
         g = g / np.linalg.norm(g)
     src = {"files": {"bowl": str(bowl), "impeller": str(impeller)}, "units": units,
            "axis": axis.tolist(), "origin": origin.tolist(), "rotation": rot.tolist(),
