@@ -230,8 +230,13 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
 // ---------------------------------------------------------------- evaluation
 
 double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
-                          const std::map<std::string, double>& parameters, bool clearForces,
-                          std::vector<Vec3>* torquesOut, bool clearTorques) {
+                          const std::map<std::string, double>& parameters, const DemEvaluationInputs& inputs,
+                          bool clearForces, std::vector<Vec3>* torquesOut, bool clearTorques) {
+    spins = inputs.spins;
+    dampingVelocities = inputs.dampingVelocities;
+    dampingSpins = inputs.dampingSpins;
+    historyDt = inputs.historyDt;
+    guardDt = inputs.guardDt;
     std::vector<Vec3>& torques = torquesOut != nullptr ? *torquesOut : ownTorques;
     if (torques.size() != (size_t) numParticles)
         throw OpenMMException("DemForce: the torque array has the wrong size");

@@ -18,6 +18,20 @@
 namespace OpenMMDem {
 
 /**
+ * What one evaluation needs beyond the Context's positions, velocities and parameters, handed to it in
+ * one piece (OpenMM units).  The integrator fills one for each step's own evaluation; the evaluations
+ * the Context asks for (getState, or a step's evaluation through Context::calcForcesAndEnergy) use the
+ * engine's context inputs (DemEngine::setContextInputs, ScopedContextInputs).
+ */
+struct DemEvaluationInputs {
+    const std::vector<OpenMM::Vec3>* spins = nullptr;              // angular velocities, rad/ps; null: none
+    const std::vector<OpenMM::Vec3>* dampingVelocities = nullptr;  // fed to the dashpots; null: the Context's velocities
+    const std::vector<OpenMM::Vec3>* dampingSpins = nullptr;       // fed to the dashpots; null: spins
+    double historyDt = 0.0;  // > 0 only for a step's own evaluation: the springs advance over it (then commitHistory)
+    double guardDt = 0.0;    // the step the rolling-friction guard assumes (0: no guard)
+};
+
+/**
  * The double-precision contact engine behind the Reference and CPU kernels: neighbour lists, contact
  * history, triangle walls and mesh motion.  The force kernel evaluates it; the integrator kernel
  * feeds it the spins and dashpot velocities, advances the meshes and commits the history.
@@ -67,13 +81,11 @@ public:
      */
     double compute(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& velocities,
                    std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters,
-                   bool clearForces = false, std::vector<OpenMM::Vec3>* torquesOut = nullptr, bool clearTorques = true);
-
-    // ---- what the integrator sets around its one force evaluation per step ----
-    void setSpins(const std::vector<OpenMM::Vec3>* spins) { this->spins = spins; }
-    void setDampingInputs(const std::vector<OpenMM::Vec3>* v, const std::vector<OpenMM::Vec3>* w) { dampingVelocities = v; dampingSpins = w; }
-    void setHistoryDt(double dt) { historyDt = dt; }
-    void setGuardDt(double dt) { guardDt = dt; }
+                   const DemEvaluationInputs& inputs, bool clearForces = false,
+                   std::vector<OpenMM::Vec3>* torquesOut = nullptr, bool clearTorques = true);
+    /** The inputs of the evaluations the Context asks for (the DemForce kernel's execute). */
+    void setContextInputs(const DemEvaluationInputs& inputs) { contextInputs = inputs; }
+    const DemEvaluationInputs& getContextInputs() const { return contextInputs; }
     /**
      * Make the contact history of the last evaluation the committed one (once per step, after the one
      * evaluation with historyDt > 0, which already updates the pair springs in place).
@@ -239,7 +251,8 @@ private:
     std::vector<OpenMM::Vec3> newXi;
     std::vector<char> newActive;
 
-    // inputs of the current evaluation
+    DemEvaluationInputs contextInputs;
+    // inputs of the current evaluation, from its DemEvaluationInputs
     const std::vector<OpenMM::Vec3>* spins = nullptr;
     const std::vector<OpenMM::Vec3>* dampingVelocities = nullptr;
     const std::vector<OpenMM::Vec3>* dampingSpins = nullptr;
@@ -252,6 +265,36 @@ private:
     std::vector<OpenMM::Vec3> meshForce, meshTorque, meshForceSum, meshTorqueSum;
     long long meshLoadSteps = 0;
     Profile profile;
+};
+
+/**
+ * Context inputs for the lifetime of this object, then the previous ones again (also when the evaluation
+ * throws): how a step hands its inputs to its evaluation through Context::calcForcesAndEnergy.
+ */
+class ScopedContextInputs {
+public:
+    ScopedContextInputs(DemEngine& engine, const DemEvaluationInputs& inputs) : engine(engine), previous(engine.getContextInputs()) {
+        engine.setContextInputs(inputs);
+    }
+    ~ScopedContextInputs() { engine.setContextInputs(previous); }
+    ScopedContextInputs(const ScopedContextInputs&) = delete;
+    ScopedContextInputs& operator=(const ScopedContextInputs&) = delete;
+private:
+    DemEngine& engine;
+    DemEvaluationInputs previous;
+};
+
+/**
+ * The narrow interface through which a DemIntegrator kernel of the Reference and CPU platforms reaches
+ * the engine of its System's DemForce: those platforms' DemForce kernels implement it, and the
+ * integrator finds it through the System's DemForce (as OpenMM's Drude integrators find their force),
+ * whatever the kernel's class.
+ */
+class DemEngineOwner {
+public:
+    virtual DemEngine& getEngine() = 0;
+protected:
+    ~DemEngineOwner() = default;
 };
 
 } // namespace OpenMMDem

@@ -50,7 +50,7 @@ double ReferenceCalcDemForceKernel::execute(ContextImpl& context, bool includeFo
         scratchForces.assign(data.forces->size(), Vec3());
         forces = &scratchForces;
     }
-    return engine.compute(*data.positions, *data.velocities, *forces, context.getParameters());
+    return engine.compute(*data.positions, *data.velocities, *forces, context.getParameters(), engine.getContextInputs());
 }
 
 void ReferenceCalcDemForceKernel::copyParametersToContext(ContextImpl& context, const DemForce& force) {
@@ -81,21 +81,28 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     forcesValid = false;
     engine = nullptr;
     onlyForceGroup = -1;
+    // The System's DemForce, as OpenMM's Drude integrators find theirs; then its kernel's engine, through
+    // the narrow interface this platform's DemForce kernels implement (DemEngineOwner).
+    const DemForce* demForce = nullptr;
     int found = 0;
-    for (ForceImpl* impl : context.getForceImpls()) {
-        DemForceImpl* dem = dynamic_cast<DemForceImpl*>(impl);
-        if (dem == nullptr)
-            continue;
-        found++;
-        ReferenceCalcDemForceKernel* kernel = dynamic_cast<ReferenceCalcDemForceKernel*>(&dem->getKernel().getImpl());
-        if (kernel == nullptr)
-            throw OpenMMException("DemIntegrator: the DemForce kernel of this platform is not the Reference one");
-        engine = &kernel->getEngine();
-        if (system.getNumForces() == 1)
-            onlyForceGroup = dem->getOwner().getForceGroup();
-    }
+    for (int i = 0; i < system.getNumForces(); i++)
+        if (const DemForce* f = dynamic_cast<const DemForce*>(&system.getForce(i))) {
+            demForce = f;
+            found++;
+        }
     if (found > 1)
         throw OpenMMException("DemIntegrator supports one DemForce per System, found " + std::to_string(found));
+    if (demForce != nullptr) {
+        DemEngineOwner* owner = nullptr;
+        for (ForceImpl* impl : context.getForceImpls())
+            if (&impl->getOwner() == demForce)
+                owner = dynamic_cast<DemEngineOwner*>(&static_cast<DemForceImpl*>(impl)->getKernel().getImpl());
+        if (owner == nullptr)
+            throw OpenMMException("DemIntegrator: the DemForce kernel of this platform does not share the integrator's engine");
+        engine = &owner->getEngine();
+        if (system.getNumForces() == 1)
+            onlyForceGroup = demForce->getForceGroup();
+    }
     if (engine != nullptr) {
         const std::vector<double>& inertia = engine->getInertia();
         for (int i = 0; i < n; i++)
@@ -106,27 +113,41 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
         maxStepTravel2.resize(n);
         for (int i = 0; i < n; i++)
             maxStepTravel2[i] = 0.25 * radii[i] * radii[i];
-        engine->setSpins(&spins);
-        engine->setGuardDt(integrator.getStepSize());
+        engine->setContextInputs(contextInputs(integrator.getStepSize()));
     }
+}
+
+DemEvaluationInputs ReferenceIntegrateDemStepKernel::contextInputs(double dt) const {
+    // An evaluation outside a step: the current spins, the springs as committed.
+    DemEvaluationInputs in;
+    in.spins = &spins;
+    in.guardDt = dt;
+    return in;
 }
 
 bool ReferenceIntegrateDemStepKernel::evaluatesDirectly(const DemIntegrator& integrator) const {
     return engine != nullptr && onlyForceGroup >= 0 && (integrator.getIntegrationForceGroups() & (1 << onlyForceGroup)) != 0;
 }
 
-void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator, bool outputsZero) {
+void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator,
+                                                     const DemEvaluationInputs& inputs, bool outputsZero) {
     if (evaluatesDirectly(integrator)) {
         // The DemForce is the System's only force: evaluate it here, into the integrator's own arrays,
         // without the platform's per-evaluation work for forces that are not there (on the CPU platform
         // a float copy of the positions and the clearing and summing of per-thread force buffers).
         // The forces are the same to the bit: those buffers would only add zeros.
         ReferencePlatform::PlatformData& data = platformData(context);
-        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), !outputsZero,
+        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), inputs, !outputsZero,
                         &cachedTorques, !outputsZero);
     }
     else {
-        context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
+        // Through the Context (other forces too): its evaluation of the DemForce takes these inputs.
+        if (engine != nullptr) {
+            ScopedContextInputs scope(*engine, inputs);
+            context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
+        }
+        else
+            context.calcForcesAndEnergy(true, false, integrator.getIntegrationForceGroups());
         cachedForces = *platformData(context).forces;
         if (engine != nullptr)
             cachedTorques = engine->getTorques();
@@ -143,10 +164,16 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     const Vec3 g = integrator.getGravity();
     const int n = (int) x.size();
     const bool predicted = integrator.getDampingScheme() == DemIntegrator::DampingPredicted;
-    if (engine != nullptr) {
-        engine->setGuardDt(dt);
-        engine->setHistoryDt(0.0);
-        engine->setDampingInputs(nullptr, nullptr);
+    // The inputs of the evaluations outside a step follow the step size; each step's own evaluation gets
+    // its inputs in one piece (below).
+    const DemEvaluationInputs outside = contextInputs(dt);
+    if (engine != nullptr)
+        engine->setContextInputs(outside);
+    DemEvaluationInputs inStep = outside;
+    inStep.historyDt = dt;
+    if (predicted) {
+        inStep.dampingVelocities = &predictedVelocities;
+        inStep.dampingSpins = &predictedSpins;
     }
     // A NaN spreads to every particle it touches within a step: name the first one before it does.  A
     // state set from outside is checked here; the state each step leaves is checked at its end (below).
@@ -206,7 +233,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         forcesValid = (x == cachedPositions && v == cachedVelocities && context.getParameters() == cachedParameters);
     maybeChanged = false;
     if (!forcesValid)
-        evaluateForces(context, integrator);
+        evaluateForces(context, integrator, outside);
 
     // Velocity Verlet: a half kick and a drift, the one force evaluation, the second half kick.  Within
     // one call the second half kick of a step and the first of the next are one pass over the particles
@@ -244,28 +271,17 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     bool outputsZero = false;
     for (int step = 0; step < steps; step++) {
         const bool another = step + 1 < steps;
-        if (engine != nullptr) {
+        if (engine != nullptr)
             engine->advanceMeshAngles(context.getParameters(), dt);
-            engine->setHistoryDt(dt);
-            if (predicted)
-                engine->setDampingInputs(&predictedVelocities, &predictedSpins);
-        }
         try {
-            evaluateForces(context, integrator, outputsZero);
+            evaluateForces(context, integrator, inStep, outputsZero);
         }
         catch (...) {
-            if (engine != nullptr) {
-                engine->setHistoryDt(0.0);
-                engine->setDampingInputs(nullptr, nullptr);
-            }
             forcesValid = false;
             throw;
         }
-        if (engine != nullptr) {
-            engine->setHistoryDt(0.0);
-            engine->setDampingInputs(nullptr, nullptr);
+        if (engine != nullptr)
             engine->commitHistory();
-        }
         // Second half kick; keep the state the cached forces belong to (and, when another step follows in
         // this pass, its spins, so that a failed check can put the step's end state back exactly).
         Vec3* __restrict xKept = cachedPositions.data();

@@ -6,7 +6,7 @@
 
 namespace OpenMMDem {
 
-class ReferenceCalcDemForceKernel : public CalcDemForceKernel {
+class ReferenceCalcDemForceKernel : public CalcDemForceKernel, public DemEngineOwner {
 public:
     ReferenceCalcDemForceKernel(std::string name, const OpenMM::Platform& platform) : CalcDemForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DemForce& force);
@@ -24,7 +24,7 @@ public:
         return engine.getMeshLoadSteps();
     }
     void resetMeshLoadSums() { engine.resetMeshLoadSums(); }
-    DemEngine& getEngine() { return engine; }
+    DemEngine& getEngine() override { return engine; }
 private:
     DemEngine engine;
     std::vector<OpenMM::Vec3> scratchForces;
@@ -51,7 +51,10 @@ private:
     /** Is the DemForce the System's only force, evaluated by the integrator itself? */
     bool evaluatesDirectly(const DemIntegrator& integrator) const;
     /** Fill cachedForces and cachedTorques; outputsZero: they are zero already (the last pass cleared them). */
-    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, bool outputsZero = false);
+    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, const DemEvaluationInputs& inputs,
+                        bool outputsZero = false);
+    /** The inputs of evaluations outside a step (the Context's), for step size dt. */
+    DemEvaluationInputs contextInputs(double dt) const;
     DemEngine* engine = nullptr;
     int onlyForceGroup = -1;   // the DemForce's group when it is the System's only force, else -1
     std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;
