@@ -4,6 +4,7 @@ thread count, with the Reference platform in the same run as the yardstick and a
     python examples/benchmark.py                      # 4,000 and 18,000 particles (and --sizes 72000)
     python examples/benchmark.py --sizes 4000,18000,72000 --steps 400
     python examples/benchmark.py --shuffle            # particles numbered at random, as after a long run
+    python examples/benchmark.py --stirred            # also the bed in its stirred state, 0.15 s after the start
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
 
 The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
@@ -11,7 +12,10 @@ Table 2) on a jittered face-centred-cubic lattice above the blades, outside the 
 settled on the native path with the impeller still for 0.2 s, then stirred at 250 RPM for 0.02 s (from
 rest the first steps shake the bed loose and cost far more than the rest); both states are cached as .npz
 files (``--cache``, default ~/.cache/openmmdem; the 72,000-particle bed takes about 7 minutes to make
-here).  Every case starts from the stirred state, impeller angle included.  Beds above 18,000 particles sit in a bowl and impeller scaled up by
+here).  Every case starts from the stirred state, impeller angle included.  After 0.02 s the bed is still
+close-packed; stirred for 0.1-0.2 s from rest it is fluidised (an 18,000-particle bed then holds about 0.4
+contacts per particle but about 7.5 pair-list entries per particle), which is the state a long run spends
+its time in: ``--stirred`` times that state too (``--stirred-time``, default 0.15 s), in the same run.  Beds above 18,000 particles sit in a bowl and impeller scaled up by
 (N / 18,000)^(1/3), so the bed keeps its shape and the cost per particle can be compared.
 
 Breakdown columns (milliseconds per step, from the engine's timers, OPENMMDEM_PROFILE): "build" is the
@@ -279,6 +283,10 @@ def main(argv=None):
     ap.add_argument("--settle-time", type=float, default=0.2, help="settling time in s (default 0.2)")
     ap.add_argument("--stir-time", type=float, default=0.02,
                     help="time in s at 250 RPM before the timed steps (default 0.02; 0 times the bed at rest)")
+    ap.add_argument("--stirred", action="store_true",
+                    help="also time the bed in its stirred state, after --stirred-time s at 250 RPM from rest")
+    ap.add_argument("--stirred-time", type=float, default=0.15,
+                    help="time in s at 250 RPM before the timed steps of --stirred (default 0.15)")
     ap.add_argument("--cache", default=os.path.join(os.path.expanduser("~"), ".cache", "openmmdem"))
     ap.add_argument("--shuffle", action="store_true",
                     help="number the particles at random (as after a long, well-mixed run) instead of in fill order")
@@ -297,35 +305,46 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.quick:
-        sizes, steps, ref_steps, settle, stir = [1000], 40, 20, 0.01, 0.001
+        sizes, steps, ref_steps, settle, stir, stirred = [1000], 40, 20, 0.01, 0.001, 0.003
     else:
         sizes = [int(s) for s in args.sizes.split(",")]
         steps, ref_steps, settle, stir = args.steps, args.reference_steps, args.settle_time, args.stir_time
+        stirred = args.stirred_time
+    # the states timed: today's (stirred briefly), and with --stirred the fluidised one
+    stirs = [stir] + ([stirred] if args.stirred or args.quick else [])
     threads = sorted({1, cores}) if args.threads is None else [int(t) for t in args.threads.split(",")]
     paths = [p.strip() for p in args.paths.split(",")]
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    def bed_for(n):
-        bed = stirred_bed(n, args.cache, settle, stir, cores, log)
+    def bed_for(n, stir_time=stir):
+        bed = stirred_bed(n, args.cache, settle, stir_time, cores, log)
         return shuffled(bed) if args.shuffle else bed
 
-    rows, yardstick = [], {}
-    for n in sizes:
-        bed = bed_for(n)
-        ref = run_case(bed, "Reference", "native", 1, ref_steps)
-        yardstick[n] = ref["rate"]
-        rows.append(ref)
-        for path in paths:
-            for t in threads:
-                runs = [run_case(bed, "CPU", path, t, steps) for _ in range(max(1, args.repeat))]
-                rows.append(max(runs, key=lambda row: row["rate"]))
-                rates = ", ".join(f"{r['rate']:.3g}" for r in runs)
-                log(f"N={n} {path} threads={t}: {rates} particle-steps/s")
-    print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir:g} s, {RPM:g} RPM, dt {DT:g} s, {cores} cores"
-          + (f"; CPU cases the fastest of {args.repeat} runs" if args.repeat > 1 else ""))
-    print(fmt_table(rows, yardstick))
+    all_rows = []
+    for stir_time in stirs:
+        rows, yardstick = [], {}
+        for n in sizes:
+            bed = bed_for(n, stir_time)
+            ref = run_case(bed, "Reference", "native", 1, ref_steps)
+            yardstick[n] = ref["rate"]
+            rows.append(ref)
+            for path in paths:
+                for t in threads:
+                    runs = [run_case(bed, "CPU", path, t, steps) for _ in range(max(1, args.repeat))]
+                    rows.append(max(runs, key=lambda row: row["rate"]))
+                    rates = ", ".join(f"{r['rate']:.3g}" for r in runs)
+                    log(f"N={n} stirred {stir_time:g} s {path} threads={t}: {rates} particle-steps/s")
+        for r in rows:
+            r["stir_time"] = stir_time
+        all_rows += rows
+        contacts = ", ".join(f"N = {r['N']}: {r['stats']['pair_contacts'] / r['N']:.2f} pair contacts per particle"
+                             for r in rows if r["platform"] == "Reference")
+        print(f"openmm-dem benchmark: settled Mi-Pro bed stirred for {stir_time:g} s ({contacts}), {RPM:g} RPM, "
+              f"dt {DT:g} s, {cores} cores" + (f"; CPU cases the fastest of {args.repeat} runs" if args.repeat > 1 else ""))
+        print(fmt_table(rows, yardstick) + "\n")
+    rows = all_rows
     if args.cnb_alone or args.quick:
         print("\nThe custom path's CustomNonbondedForce alone (OpenMM VerletIntegrator, CPU platform, same beds):")
         for n in sizes:

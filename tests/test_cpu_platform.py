@@ -188,7 +188,9 @@ def test_quick_benchmark_runs(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "particle" in out.stdout or "p-steps/s" in out.stdout
     rows = [line for line in out.stdout.splitlines() if line.startswith("mipro")]
-    assert len(rows) == 5 and any(" CPU " in r and " native " in r for r in rows)
+    # two states (briefly stirred, and stirred longer as --stirred times it), five cases each
+    assert len(rows) == 10 and any(" CPU " in r and " native " in r for r in rows)
+    assert "stirred for 0.001 s" in out.stdout and "stirred for 0.003 s" in out.stdout
     tiles = [line for line in out.stdout.splitlines() if " particles: " in line and " ns " in line]
     assert len(tiles) == 2 and "4000 particles" in tiles[1]
 
