@@ -64,6 +64,16 @@ def test_the_three_kinds_of_bowl(files):
         assert g.section_slabs == math.ceil(40 / 4.5)
 
 
+def test_open_top_is_no_warning_but_a_hole_in_the_floor_is(tmp_path, files):
+    g = load_geometry(files["open"], files["two"], "mm", (0, 0, 1))
+    assert g.warnings == [] and g.mesh_check["bowl"]["open_edges"].startswith("at the rim only")
+    m = gs.bowl("open")
+    floor = np.flatnonzero(np.all(np.isclose(m.vertices[m.faces][:, :, 2], 0.0), axis=1))
+    holed = gs.write(tmp_path / "holed.stl", type(m)(m.vertices, np.delete(m.faces, floor[5], axis=0)))
+    g = load_geometry(holed, files["two"], "mm", (0, 0, 1))
+    assert any("is open" in w for w in g.warnings) and "open_edges" not in g.mesh_check["bowl"]
+
+
 def test_blade_count_detected_and_overridden(files):
     assert load_geometry(files["open"], files["two"], "mm", (0, 0, 1)).impeller_shape.n_blades == 2
     g = load_geometry(files["open"], files["two"], "mm", (0, 0, 1), blades=4)

@@ -182,6 +182,9 @@ def _mipro(a):
             granulator.fill_positions(params, geometry)
     except (ValueError, FillError) as exc:
         raise _BadArguments(str(exc)) from None
+    if a.command == "granulator":     # the mesh test's report and what was measured, first
+        for line in geometry.describe():
+            print(f"openmmdem granulator: {line}")
     for w in geometry.warnings:
         print(f"openmmdem {a.command}: warning: {w}", file=sys.stderr)
     _check_platform(a.platform, a.threads)
@@ -201,9 +204,6 @@ def _mipro(a):
         return 0
     print(f"openmmdem {a.command}: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
           f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
-    if a.command == "granulator":
-        for line in geometry.describe():
-            print("  " + line)
     if params.trades_away:
         print("this preset trades away: " + "; ".join(params.trades_away))
     print(disk)

@@ -90,7 +90,8 @@ class GranulatorGeometry:
         for name, rep in self.mesh_check.items():
             worst = ", ".join(f"#{i} {a:.1f}" for i, a in rep["worst_aspect"][:3])
             lines.append(f"mesh test, {name}: {rep['n_triangles']} triangles, "
-                         f"{'watertight' if rep['closed'] else 'open'}, normals {rep['normals']}, "
+                         f"{'watertight' if rep['closed'] else 'open'}"
+                         f"{' at the rim only' if rep.get('open_edges') else ''}, normals {rep['normals']}, "
                          f"worst aspect ratios {worst}")
         src = self.source
         if "files" in src:
@@ -113,7 +114,8 @@ def _report(rep, normals):
 
 
 def _read(path, units, name, notes):
-    """Load and test one mesh file; returns (mesh in metres, report dict)."""
+    """Load and test one mesh file; returns (mesh in metres, report dict); the mesh test's
+    warnings go into ``notes`` as (mesh name, text)."""
     try:
         with np.errstate(invalid="ignore"):     # non-finite corners: check_mesh names them below
             mesh = load_mesh(path, units)
@@ -127,7 +129,7 @@ def _read(path, units, name, notes):
             rep = check_mesh(mesh, name=name)
         except MeshError as exc:
             raise GeometryError(f"{path}: {exc}") from None
-    notes.extend(str(w.message) for w in caught if issubclass(w.category, MeshWarning))
+    notes.extend((name, str(w.message)) for w in caught if issubclass(w.category, MeshWarning))
     normals = "consistent (open mesh: no inside or outside)"
     if rep.closed:
         if rep.volume < 0:
@@ -135,7 +137,7 @@ def _read(path, units, name, notes):
             mesh.invert()
             rep.volume = -rep.volume
             normals = "pointed inward: fixed (every triangle turned over), now outward"
-            notes.append(f"the {name} mesh's normals pointed inward; they were turned outward")
+            notes.append((name, f"the {name} mesh's normals pointed inward; they were turned outward"))
         else:
             normals = "outward"
     return mesh, _report(rep, normals)
@@ -148,9 +150,9 @@ def _plausible(mesh, units, notes):
         return
     other = "mm" if units != "mm" else "m"
     read_other = size / _UNITS[units] * _UNITS[other]
-    notes.append(f"the bowl is {size:.4g} m across when its file is read in {units}, or "
+    notes.append(("bowl", f"the bowl is {size:.4g} m across when its file is read in {units}, or "
                  f"{read_other:.4g} m when read in {other}: a real granulator bowl is "
-                 f"{lo:g} to {hi:g} m; check --units")
+                 f"{lo:g} to {hi:g} m; check --units"))
 
 
 def _vector(v, what, nonzero=False, hint=""):
@@ -162,6 +164,17 @@ def _vector(v, what, nonzero=False, hint=""):
         if nonzero and "zero vector" in text:
             text = f"{what} has zero length{hint}"
         raise GeometryError(text) from None
+
+
+def _open_at_rim_only(bowl, cavity):
+    """Whether every boundary edge of a placed bowl lies at its rim (the top of the cavity)."""
+    e = np.asarray(bowl.edges_sorted)
+    _, inv, cnt = np.unique(e, axis=0, return_inverse=True, return_counts=True)
+    boundary = e[cnt[inv.reshape(-1)] == 1]
+    if len(boundary) == 0:
+        return False
+    y = np.asarray(bowl.vertices)[boundary.reshape(-1), 1]
+    return bool(np.all(y >= cavity.top - 1e-6 * max(cavity.height, 1e-300)))
 
 
 def _fill_region(cavity, shape):
@@ -203,6 +216,10 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
         shape = measure_impeller(imp, blades)
     except ValueError as exc:
         raise GeometryError(str(exc)) from None
+    if cavity.open_top and _open_at_rim_only(b, cavity):
+        # an open-top bowl is open by design: the mesh test's "open" is no news there
+        notes = [(n, t) for n, t in notes if not (n == "bowl" and " is open:" in t)]
+        reports["bowl"]["open_edges"] = "at the rim only (an open-top bowl)"
     clash = swept_clash(cavity, imp)
     if clash is not None:
         raise GeometryError(f"{clash}: the impeller must turn freely inside the bowl (check "
@@ -219,7 +236,8 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
     slabs = max(1, int(math.ceil(cavity.height / SLAB_HEIGHT - 1e-9)))
     return GranulatorGeometry(bowl=b, impeller=imp, cavity=cavity, impeller_shape=shape,
                               fill_region=_fill_region(cavity, shape), gravity_direction=g,
-                              source=src, mesh_check=reports, warnings=notes, section_slabs=slabs,
+                              source=src, mesh_check=reports, warnings=[t for _, t in notes],
+                              section_slabs=slabs,
                               blades_override=None if blades is None else int(blades))
 
 
