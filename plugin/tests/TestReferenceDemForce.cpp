@@ -37,6 +37,26 @@ static void testNormalSpringAndDashpot() {
     DEM_ASSERT_NEAR(overlap, stats.maxOverlap, 1e-12);
 }
 
+static void testBareForceHasTheSpring() {
+    // Built with nothing but the constructor, a DemForce computes the elastic spring itself.
+    const double k = 1000.0, r = 1.0, overlap = 0.02;
+    System system;
+    system.addParticle(1.0);
+    system.addParticle(1.0);
+    DemForce* force = new DemForce(k);
+    DEM_ASSERT(force->getIncludeNormalSpring());
+    int m = force->addMaterial(0.5, 0.0, 0.0);
+    force->addParticle(r, m);
+    force->addParticle(r, m);
+    system.addForce(force);
+    DemIntegrator integrator(1e-4);
+    Context context(system, integrator, Platform::getPlatformByName("Reference"));
+    context.setPositions({Vec3(0, 0, 0), Vec3(2 * r - overlap, 0, 0)});
+    State state = context.getState(State::Forces);
+    DEM_ASSERT_NEAR(-k * overlap, state.getForces()[0][0], 1e-12);
+    DEM_ASSERT_NEAR(k * overlap, state.getForces()[1][0], 1e-12);
+}
+
 static void testCoulombLimitAndTorque() {
     // Sliding pair: after one step the tangential force is capped at mu * F_n, and the torques on the
     // two equal spheres are equal (same sense) with arm r - delta/2.
@@ -90,6 +110,7 @@ static void testBadInput() {
 int main() {
     return runTests("TestReferenceDemForce", [] {
         testNormalSpringAndDashpot();
+        testBareForceHasTheSpring();
         testCoulombLimitAndTorque();
         testBadInput();
     });

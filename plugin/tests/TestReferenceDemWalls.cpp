@@ -70,6 +70,38 @@ static void testFaceEdgeVertexForces() {
         DEM_ASSERT_NEAR(k * (r - dist) * c[k3] / dist, f[k3], 1e-12);
 }
 
+static void testMeshLoads() {
+    // The mesh feels minus the force on the sphere, applied at the contact point (here the edge point
+    // (3, 0, 0)); the torque is about the mesh's rotation origin.  Only steps count towards the sums.
+    System system;
+    system.addParticle(1.0);
+    DemForce* force = new DemForce(1000.0);
+    int m = force->addMaterial(1.0, 0.0, 0.0);
+    force->addParticle(1.0, m);
+    force->addMesh({Vec3(0, 0, 0), Vec3(10, 0, 0), Vec3(0, 0, 10)}, {0, 2, 1}, m);
+    const Vec3 origin(1, 0, 2);
+    force->setMeshRotation(0, origin, Vec3(0, 1, 0), 0.0);
+    system.addForce(force);
+    DemIntegrator integrator(1e-3);
+    Context context(system, integrator, Platform::getPlatformByName("Reference"));
+    context.setPositions({Vec3(3, 0.6, -0.6)});
+    Vec3 f = context.getState(State::Forces).getForces()[0];
+    std::vector<Vec3> forces, torques;
+    force->getMeshLoads(context, forces, torques);
+    DEM_ASSERT(forces.size() == 1 && torques.size() == 1);
+    Vec3 expected = (Vec3(3, 0, 0) - origin).cross(-f);
+    for (int d = 0; d < 3; d++) {
+        DEM_ASSERT_NEAR(-f[d], forces[0][d], 1e-14);
+        DEM_ASSERT_NEAR(expected[d], torques[0][d], 1e-13);
+    }
+    DEM_ASSERT(force->getMeshLoadSums(context, forces, torques) == 0);
+    integrator.step(3);
+    DEM_ASSERT(force->getMeshLoadSums(context, forces, torques) == 3);
+    DEM_ASSERT(forces[0].dot(forces[0]) > 0.0);
+    force->resetMeshLoadSums(context);
+    DEM_ASSERT(force->getMeshLoadSums(context, forces, torques) == 0);
+}
+
 static void testSeamOfCoplanarTriangles() {
     // Two triangles sharing the diagonal of a square: a sphere anywhere across the seam feels exactly
     // what it feels on one large triangle.
@@ -92,6 +124,7 @@ int main() {
     return runTests("TestReferenceDemWalls", [] {
         testClosestFeature();
         testFaceEdgeVertexForces();
+        testMeshLoads();
         testSeamOfCoplanarTriangles();
     });
 }
