@@ -98,4 +98,11 @@ if(OPENMMDEM_BUILD_TESTS)
     target_link_libraries(TestCpuDemForce PRIVATE OpenMMDem OpenMMDemReference OpenMMDemCPU ${OPENMM_LIBRARY})
     set_target_properties(TestCpuDemForce PROPERTIES BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
     add_test(NAME TestCpuDemForce COMMAND TestCpuDemForce)
+    # The contact laws compiled as C++ and as OpenCL (skipped, exit code 77, where no OpenCL device is found).
+    add_executable(TestContactLawsOpenCL tests/TestContactLawsOpenCL.cpp)
+    target_compile_definitions(TestContactLawsOpenCL PRIVATE
+        CONTACT_LAW_SOURCE="${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h")
+    target_link_libraries(TestContactLawsOpenCL PRIVATE ${CMAKE_DL_LIBS})
+    add_test(NAME TestContactLawsOpenCL COMMAND TestContactLawsOpenCL)
+    set_tests_properties(TestContactLawsOpenCL PROPERTIES SKIP_RETURN_CODE 77)
 endif()

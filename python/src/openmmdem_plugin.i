@@ -72,11 +72,19 @@ struct DemContactStatistics {
     long long neighborListBuilds;
     double maxOverlap;
     long long tangentialHistorySlots;
+    double dissipatedNormalDamping, dissipatedTangentialDamping, dissipatedSliding, dissipatedRolling;
 };
 
 class DemForce : public OpenMM::Force {
 public:
     enum RollingModel { RollingContactCircle = 0, RollingFixedArm = 1 };
+    enum ContactModel { ContactLinear = 0, ContactHertzMindlin = 1 };
+    ContactModel getContactModel() const;
+    void setContactModel(ContactModel model);
+    const std::string& getNormalLaw() const;
+    void setNormalLaw(const std::string& expression);
+    void setMaterialElasticity(int index, double youngsModulus, double poissonRatio);
+    bool getMaterialHasElasticity(int index) const;
     DemForce(double stiffness = 6.02214076e6);
     double getStiffness() const;
     void setStiffness(double k);
@@ -110,6 +118,11 @@ public:
             double e, mu, muR;
             self->getMaterialParameters(index, e, mu, muR);
             return Py_BuildValue("(ddd)", e, mu, muR);
+        }
+        PyObject* getMaterialElasticity(int index) const {
+            double E, nu;
+            self->getMaterialElasticity(index, E, nu);
+            return Py_BuildValue("(dd)", E, nu);
         }
         PyObject* getPairParameters(int material1, int material2) const {
             double e, mu, muR;

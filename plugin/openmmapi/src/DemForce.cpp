@@ -45,6 +45,39 @@ void DemForce::setNeighborListFactor(double kab) {
     neighborListFactor = kab;
 }
 
+void DemForce::setContactModel(ContactModel model) {
+    if (model != ContactLinear && model != ContactHertzMindlin)
+        throw OpenMMException("DemForce: unknown contact model " + std::to_string((int) model));
+    contactModel = model;
+}
+
+void DemForce::setNormalLaw(const std::string& expression) {
+    normalLaw = expression;
+}
+
+void DemForce::setMaterialElasticity(int index, double youngsModulus, double poissonRatio) {
+    checkMaterial(index);
+    if (!(youngsModulus > 0.0) || !std::isfinite(youngsModulus))
+        throw OpenMMException("DemForce: Young's modulus of material " + std::to_string(index) +
+                              " must be positive and finite, got " + str(youngsModulus));
+    if (!(poissonRatio > -1.0 && poissonRatio < 0.5))
+        throw OpenMMException("DemForce: Poisson ratio of material " + std::to_string(index) +
+                              " must be in (-1, 0.5), got " + str(poissonRatio));
+    materials[index].youngsModulus = youngsModulus;
+    materials[index].poissonRatio = poissonRatio;
+}
+
+void DemForce::getMaterialElasticity(int index, double& youngsModulus, double& poissonRatio) const {
+    checkMaterial(index);
+    youngsModulus = materials[index].youngsModulus;
+    poissonRatio = materials[index].poissonRatio;
+}
+
+bool DemForce::getMaterialHasElasticity(int index) const {
+    checkMaterial(index);
+    return materials[index].youngsModulus > 0.0;
+}
+
 void DemForce::checkMaterialValues(double restitution, double friction, double rollingFriction) {
     if (!(restitution > 0.0 && restitution <= 1.0))
         throw OpenMMException("DemForce: restitution must be in (0, 1], got " + str(restitution));
@@ -76,7 +109,9 @@ void DemForce::getMaterialParameters(int index, double& restitution, double& fri
 void DemForce::setMaterialParameters(int index, double restitution, double friction, double rollingFriction) {
     checkMaterial(index);
     checkMaterialValues(restitution, friction, rollingFriction);
-    materials[index] = {restitution, friction, rollingFriction};
+    materials[index].restitution = restitution;
+    materials[index].friction = friction;
+    materials[index].rollingFriction = rollingFriction;
 }
 
 void DemForce::setPairParameters(int material1, int material2, double restitution, double friction, double rollingFriction) {

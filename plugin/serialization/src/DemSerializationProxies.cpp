@@ -31,11 +31,19 @@ void DemForceProxy::serialize(const void* object, SerializationNode& node) const
     node.setIntProperty("rollingModel", (int) force.getRollingModel());
     node.setBoolProperty("includeNormalSpring", force.getIncludeNormalSpring());
     node.setBoolProperty("wallVelocityAtContactPoint", force.getWallVelocityAtContactPoint());
+    node.setIntProperty("contactModel", (int) force.getContactModel());
+    node.setStringProperty("normalLaw", force.getNormalLaw());
     SerializationNode& materials = node.createChildNode("Materials");
     for (int i = 0; i < force.getNumMaterials(); i++) {
         double e, mu, muR;
         force.getMaterialParameters(i, e, mu, muR);
-        materials.createChildNode("Material").setDoubleProperty("e", e).setDoubleProperty("mu", mu).setDoubleProperty("muR", muR);
+        SerializationNode& material = materials.createChildNode("Material");
+        material.setDoubleProperty("e", e).setDoubleProperty("mu", mu).setDoubleProperty("muR", muR);
+        if (force.getMaterialHasElasticity(i)) {
+            double E, nu;
+            force.getMaterialElasticity(i, E, nu);
+            material.setDoubleProperty("E", E).setDoubleProperty("nu", nu);
+        }
     }
     SerializationNode& pairs = node.createChildNode("PairOverrides");
     for (int i = 0; i < force.getNumPairOverrides(); i++) {
@@ -90,8 +98,13 @@ void* DemForceProxy::deserialize(const SerializationNode& node) const {
         force->setRollingModel((DemForce::RollingModel) node.getIntProperty("rollingModel"));
         force->setIncludeNormalSpring(node.getBoolProperty("includeNormalSpring"));
         force->setWallVelocityAtContactPoint(node.getBoolProperty("wallVelocityAtContactPoint"));
-        for (const SerializationNode& m : node.getChildNode("Materials").getChildren())
-            force->addMaterial(m.getDoubleProperty("e"), m.getDoubleProperty("mu"), m.getDoubleProperty("muR"));
+        force->setContactModel((DemForce::ContactModel) node.getIntProperty("contactModel", DemForce::ContactLinear));
+        force->setNormalLaw(node.getStringProperty("normalLaw", ""));
+        for (const SerializationNode& m : node.getChildNode("Materials").getChildren()) {
+            int index = force->addMaterial(m.getDoubleProperty("e"), m.getDoubleProperty("mu"), m.getDoubleProperty("muR"));
+            if (m.hasProperty("E"))
+                force->setMaterialElasticity(index, m.getDoubleProperty("E"), m.getDoubleProperty("nu"));
+        }
         for (const SerializationNode& p : node.getChildNode("PairOverrides").getChildren())
             force->setPairParameters(p.getIntProperty("a"), p.getIntProperty("b"), p.getDoubleProperty("e"),
                                      p.getDoubleProperty("mu"), p.getDoubleProperty("muR"));

@@ -20,6 +20,10 @@ struct DemContactStatistics {
     double maxOverlap = 0.0;
     /** tangential springs the engine keeps (0 in a frictionless scene: no history is modelled) */
     long long tangentialHistorySlots = 0;
+    /** energy (kJ/mol) dissipated since the start by the normal dashpots, the tangential dashpots of sticking
+     * contacts, sliding friction and rolling friction, particle pairs and walls together; counted once per
+     * step, from the step's own force evaluation, and carried through checkpoints */
+    double dissipatedNormalDamping = 0.0, dissipatedTangentialDamping = 0.0, dissipatedSliding = 0.0, dissipatedRolling = 0.0;
 };
 
 /**
@@ -46,6 +50,13 @@ struct DemContactStatistics {
  * on each triangle, with a local-minimum rule so that a sphere on a seam of a mesh gets exactly one
  * contact (see WallContacts.h).
  *
+ * With ContactHertzMindlin (setContactModel) the normal spring is Hertz's, F = 4/3 E* sqrt(R*) delta^(3/2),
+ * with the dashpot -2 sqrt(5/6) beta sqrt(S_n m*) ddelta/dt, S_n = 2 E* sqrt(R* delta), beta = -zeta, and the
+ * tangential spring Mindlin's, k_t = 8 G* sqrt(R* delta), with the dashpot -2 sqrt(5/6) beta sqrt(k_t m*) v_t
+ * (as EDEM and LIGGGHTS "hertz tangential history"); E* and G* come from each material's Young's modulus and
+ * Poisson ratio (setMaterialElasticity), R* = r_i r_j/(r_i+r_j) (r_i for a wall).  The stiffness arguments
+ * are then unused.  setNormalLaw replaces the normal force (elastic and damping) by an expression.
+ *
  * Contact history (tangential springs) advances only from DemIntegrator, once per step; DemForce
  * requires DemIntegrator in the same Context.
  */
@@ -56,6 +67,12 @@ public:
         RollingContactCircle = 0,
         /** arm = rolling_friction * effective radius (a rolling-friction coefficient, as in many codes). */
         RollingFixedArm = 1
+    };
+    enum ContactModel {
+        /** linear spring-dashpot (the paper's): stiffness k, Eq. 12 dashpot, linear spring-slider */
+        ContactLinear = 0,
+        /** Hertz-Mindlin from each material's Young's modulus and Poisson ratio */
+        ContactHertzMindlin = 1
     };
     /**
      * @param stiffness  normal spring constant k in kJ/mol/nm^2 (1 N/m = 602.214 kJ/mol/nm^2)
@@ -69,6 +86,18 @@ public:
     /** eta_t / eta_n: tangential dashpot as a fraction of the normal one (default 0). */
     double getTangentialDampingRatio() const { return tangentialDampingRatio; }
     void setTangentialDampingRatio(double ratio);
+    ContactModel getContactModel() const { return contactModel; }
+    void setContactModel(ContactModel model);
+    /**
+     * The whole normal force (elastic and damping), in kJ/mol/nm, as a Lepton expression of delta (overlap,
+     * nm), ddelta (d delta/dt, nm/ps, positive approaching), R (effective radius, nm), E and G (effective
+     * moduli E*, G*, kJ/mol/nm^3), m (effective mass, Da), e (restitution) and beta (ln e / sqrt(ln^2 e +
+     * pi^2)); positive pushes the bodies apart.  An empty string (the default) uses the contact model's own
+     * normal law.  The contact model still gives the tangential and rolling laws, and the Coulomb and
+     * rolling limits use this law's compressive value.  Not with getIncludeNormalSpring() false.
+     */
+    const std::string& getNormalLaw() const { return normalLaw; }
+    void setNormalLaw(const std::string& expression);
     RollingModel getRollingModel() const { return rollingModel; }
     void setRollingModel(RollingModel model) { rollingModel = model; }
     /** If true this force also computes the elastic normal spring between particles (the "native" path). */
@@ -88,6 +117,11 @@ public:
     int getNumMaterials() const { return (int) materials.size(); }
     void getMaterialParameters(int index, double& restitution, double& friction, double& rollingFriction) const;
     void setMaterialParameters(int index, double restitution, double friction, double rollingFriction);
+    /** Young's modulus E (kJ/mol/nm^3; 1 Pa = 6.02214e-7 kJ/mol/nm^3) and Poisson ratio nu of a material,
+     * for ContactHertzMindlin: E > 0, -1 < nu < 0.5.  Unset (0, 0) until given. */
+    void setMaterialElasticity(int index, double youngsModulus, double poissonRatio);
+    void getMaterialElasticity(int index, double& youngsModulus, double& poissonRatio) const;
+    bool getMaterialHasElasticity(int index) const;
     /** Override the contact parameters of one pair of materials (symmetric). Without an override a pair
      * uses the geometric mean of the two materials' values. */
     void setPairParameters(int material1, int material2, double restitution, double friction, double rollingFriction);
@@ -132,7 +166,7 @@ public:
 
     bool usesPeriodicBoundaryConditions() const { return false; }
 
-    struct MaterialInfo { double restitution, friction, rollingFriction; };
+    struct MaterialInfo { double restitution, friction, rollingFriction, youngsModulus = 0.0, poissonRatio = 0.0; };
     struct PairOverride { int material1, material2; MaterialInfo params; };
     struct ParticleInfo { double radius; int material; };
     struct MeshInfo {
@@ -151,6 +185,8 @@ private:
     static void checkMaterialValues(double restitution, double friction, double rollingFriction);
     double stiffness, tangentialStiffness, tangentialDampingRatio, neighborListFactor;
     RollingModel rollingModel;
+    ContactModel contactModel = ContactLinear;
+    std::string normalLaw;
     bool includeNormalSpring, wallVelocityAtContactPoint;
     std::vector<MaterialInfo> materials;
     std::vector<PairOverride> pairOverrides;
