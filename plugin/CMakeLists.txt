@@ -37,7 +37,7 @@ set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../
 # owns, see engine/DemEngine.h).  platforms/common is left for the shared GPU code, as in OpenMM.
 set(DEM_ENGINE_SOURCES
     engine/DemEngine.cpp engine/DemMeshes.cpp engine/DemPairList.cpp engine/DemPairContacts.cpp
-    engine/DemWallContacts.cpp engine/DemCheckpoint.cpp)
+    engine/DemWallContacts.cpp engine/DemCheckpoint.cpp engine/DemContactModel.cpp engine/NormalLawProgram.cpp)
 
 # Reference platform kernels, with the engine; they would also serve the CPU platform, which shares its
 # PlatformData, but the CPU library below replaces them there.

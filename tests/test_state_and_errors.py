@@ -243,11 +243,11 @@ def test_other_forces_and_force_groups_are_honoured(platform):
 
 def test_a_checkpoint_of_another_format_is_refused_by_name():
     """The engine's part of a checkpoint starts with its format tag; a file written by another version
-    (here the tag changed from DEM3 to DEM2) is refused with both formats named, not misread."""
+    (here the tag changed from DEM4 to DEM3) is refused with both formats named, not misread."""
     sim = frictional_bed().simulation(C=0.1)
     sim.step(5)
     data = sim.context.createCheckpoint()
-    tag = b"3MED"   # "DEM3", stored least significant byte first
+    tag = b"4MED"   # "DEM4", stored least significant byte first
     assert data.count(tag) == 1
-    with pytest.raises(openmm.OpenMMException, match="format 'DEM2', this build reads 'DEM3'"):
-        sim.context.loadCheckpoint(data.replace(tag, b"2MED"))
+    with pytest.raises(openmm.OpenMMException, match="format 'DEM3', this build reads 'DEM4'"):
+        sim.context.loadCheckpoint(data.replace(tag, b"3MED"))

@@ -4,6 +4,7 @@
 #include "openmm/OpenMMException.h"
 #include <cctype>
 #include <cstdint>
+#include <initializer_list>
 #include <istream>
 #include <ostream>
 #include <string>
@@ -35,7 +36,7 @@ template <class T> void readVector(std::istream& in, std::vector<T>& v) {
 template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
-const std::uint32_t CheckpointMagic = 0x44454d33;  // "DEM3"
+const std::uint32_t CheckpointMagic = 0x44454d34;  // "DEM4": DEM3 + the dissipated energies
 
 /** The four characters of a checkpoint format tag, most significant first ("DEM3"). */
 std::string formatName(std::uint32_t magic) {
@@ -82,6 +83,8 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     forEachCheckpointVector(*this, [&](const auto& v) { writeVector(out, v); });
     writeValue(out, stats.duplicateWallContactsRemoved);
     writeValue(out, stats.neighborListBuilds);
+    for (double d : {stats.dissipatedNormalDamping, stats.dissipatedTangentialDamping, stats.dissipatedSliding, stats.dissipatedRolling})
+        writeValue(out, d);
 }
 
 void DemEngine::readCheckpoint(std::istream& in) {
@@ -112,15 +115,15 @@ void DemEngine::readCheckpoint(std::istream& in) {
     forEachCheckpointVector(*this, [&](auto& v) { readVector(in, v); });
     readValue(in, stats.duplicateWallContactsRemoved);
     readValue(in, stats.neighborListBuilds);
+    for (double* d : {&stats.dissipatedNormalDamping, &stats.dissipatedTangentialDamping, &stats.dissipatedSliding, &stats.dissipatedRolling})
+        readValue(in, *d);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
     if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles ||
          positionsAtBuild.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
-    if (listsBuilt) {
+    if (listsBuilt)
         setPairRows();
-        computePairDamping();
-    }
     if (wallStart.size() != (size_t) numParticles + 1 && !wallStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (wall candidates)");
     int slots = 0;

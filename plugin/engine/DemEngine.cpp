@@ -79,6 +79,9 @@ void DemEngine::resetScratch(ThreadScratch& s) const {
     s.pairContacts = s.face = s.edge = s.vertex = 0;
     s.dropped = 0;
     s.maxOverlap = 0.0;
+    for (double& d : s.dissipation)
+        d = 0.0;
+    s.lawFault = false;
 }
 
 void DemEngine::initialize(const System& system, const DemForce& force) {
@@ -97,25 +100,10 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         inverseInertia[i] = 1.0 / inertia[i];
         maxRadius = std::max(maxRadius, radius[i]);
     }
-    pairMaterials.resize(numMaterials * numMaterials);
-    for (int a = 0; a < numMaterials; a++)
-        for (int b = 0; b < numMaterials; b++) {
-            double e, mu, muR;
-            force.getPairParameters(a, b, e, mu, muR);
-            pairMaterials[a * numMaterials + b] = {dampingRatio(e), mu, muR};
-        }
-    stiffness = force.getStiffness();
-    tangentialStiffness = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * stiffness;
-    tangentialDampingRatio = force.getTangentialDampingRatio();
     neighborListFactor = force.getNeighborListFactor();
-    rollingModel = force.getRollingModel();
-    includeNormalSpring = force.getIncludeNormalSpring();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
-    anyFriction = false;
-    for (const PairMaterial& p : pairMaterials)
-        anyFriction |= (p.friction > 0.0);
-
     initializeMeshes(force);
+    initializeContactModel(system, force);
     ownTorques.assign(numParticles, Vec3());
     lastTorques = &ownTorques;
     wallCount.assign(numParticles, 0);
@@ -269,7 +257,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     double pairEnergy = 0.0, wallEnergy = 0.0;
     stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
     stats.maxOverlap = 0.0;
+    double dissipation[4] = {0.0, 0.0, 0.0, 0.0};
+    bool lawFault = false;
     for (const ThreadScratch& s : perThread) {
+        for (int k = 0; k < 4; k++)
+            dissipation[k] += s.dissipation[k];
+        lawFault |= s.lawFault;
         pairEnergy += s.energy;
         wallEnergy += s.wallEnergy;
         stats.pairContacts += s.pairContacts;
@@ -279,6 +272,16 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         stats.maxOverlap = std::max(stats.maxOverlap, s.maxOverlap);
         if (historyDt > 0.0)
             stats.duplicateWallContactsRemoved += s.dropped;
+    }
+    if (lawFault)
+        reportLawFault();
+    // Dissipation is counted from the step's own evaluation only (historyDt > 0, committed right after),
+    // never from evaluations that only look at the state: each step's powers times its length.
+    if (historyDt > 0.0) {
+        stats.dissipatedNormalDamping += dissipation[0] * historyDt;
+        stats.dissipatedTangentialDamping += dissipation[1] * historyDt;
+        stats.dissipatedSliding += dissipation[2] * historyDt;
+        stats.dissipatedRolling += dissipation[3] * historyDt;
     }
     if (timing) {
         double t4 = now();

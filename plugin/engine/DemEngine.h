@@ -2,6 +2,7 @@
 #define OPENMMDEM_DEMENGINE_H_
 
 #include "CellGrid.h"
+#include "NormalLawProgram.h"
 #include "openmmdem/DemForce.h"
 #include "openmmdem/internal/ContactLaws.h"
 #include "openmmdem/internal/TriangleGeometry.h"
@@ -96,7 +97,6 @@ private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
     static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
-    struct PairMaterial { double zeta, friction, rollingFriction; };
     struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
     struct Mesh {
         std::vector<OpenMM::Vec3> reference;
@@ -124,6 +124,9 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
+        double dissipation[4];   // powers: normal damping, tangential damping, sliding, rolling
+        bool lawFault;           // a normal law gave NaN; its inputs:
+        double lawFaultVariables[ContactLaws::NormalLawProgram::NumVariables];
         int pairContacts, face, edge, vertex;
         long long dropped;
         double maxOverlap;
@@ -146,7 +149,6 @@ private:
     void buildWallCandidates(const std::vector<OpenMM::Vec3>& positions);
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
-    void computePairDamping();
     void setPairRows();
     /** Gather rows [begin, end) of rowPositions; return their largest squared displacement since the build. */
     double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end);
@@ -166,7 +168,10 @@ private:
                       const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces,
                       std::vector<OpenMM::Vec3>& torques, ThreadScratch& out);
     void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
-    const PairMaterial& pairMaterial(int a, int b) const { return pairMaterials[a * numMaterials + b]; }
+    /** The laws and parameters of every pair of materials and of every (mesh, particle material) (DemContactModel.cpp). */
+    void initializeContactModel(const OpenMM::System& system, const DemForce& force);
+    static void noteLawFault(const ContactLaws::DemContactParameters& p, const ContactLaws::DemContactInput& in, ThreadScratch& out);
+    void reportLawFault() const;
     void resetScratch(ThreadScratch& s) const;
     template <class Engine, class F> static void forEachCheckpointVector(Engine& engine, F&& f);
     void setPartitions();
@@ -181,10 +186,11 @@ private:
     int numParticles = 0, numMaterials = 0;
     std::vector<double> radius, mass, inertia, inverseInertia;
     std::vector<int> material;
-    std::vector<PairMaterial> pairMaterials;
-    double stiffness, tangentialStiffness, tangentialDampingRatio, neighborListFactor, maxRadius = 0.0;
-    DemForce::RollingModel rollingModel;
-    bool includeNormalSpring, wallVelocityAtContactPoint, anyFriction = false;
+    // contact laws, chosen once: numMaterials^2 pairs, then numMaterials per mesh
+    std::vector<ContactLaws::DemContactParameters> pairLaws, wallLaws;
+    std::unique_ptr<ContactLaws::NormalLawProgram> normalLaw;  // the user's, if any
+    double neighborListFactor, maxRadius = 0.0;
+    bool wallVelocityAtContactPoint, anyFriction = false;
     std::vector<Mesh> meshes;
     std::vector<OpenMM::Vec3> meshOmega;  // of the current evaluation
     std::vector<int> turningMeshes;       // meshes whose elements the current evaluation turns in parallel
@@ -196,9 +202,8 @@ private:
     std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
     std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
-    std::vector<double> rowRadius, rowInverseInertia;  // constants of the particles, in row order
+    std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order
     std::vector<int> rowMaterial;
-    std::vector<double> pairEta;                       // dashpot coefficient of each list entry
     int maxEntriesPerParticle = 0;
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
     std::vector<OpenMM::Vec3> pairXi;

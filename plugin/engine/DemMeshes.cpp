@@ -19,7 +19,7 @@ void DemEngine::initializeMeshes(const DemForce& force) {
         Mesh mesh;
         force.getMeshParameters(m, mesh.reference, mesh.triangles, mesh.material, mesh.stiffness);
         if (mesh.stiffness <= 0.0)
-            mesh.stiffness = stiffness;
+            mesh.stiffness = force.getStiffness();
         mesh.rotating = force.getMeshIsRotating(m);
         double rpm;
         force.getMeshRotation(m, mesh.origin, mesh.axis, rpm);

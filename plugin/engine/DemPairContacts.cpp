@@ -1,5 +1,6 @@
 // Pair contacts: the two-pass walk over the pair list (touching entries found without branches and
 // batched, their evaluation prefetched) and the contact law applied to each.
+#include "ContactEvaluation.h"
 #include "DemEngine.h"
 #include <algorithm>
 #include <cmath>
@@ -12,20 +13,17 @@ using namespace OpenMMDem::TriangleGeometry;
 void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
                              const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, char* touched, ThreadScratch& out) {
-    ContactParameters p;
-    p.stiffness = stiffness;
-    p.tangentialStiffness = tangentialStiffness;
-    p.tangentialDampingRatio = tangentialDampingRatio;
-    p.includeNormalSpring = includeNormalSpring;
     // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
     // reload every member pointer after each store.
     // Positions and radii in row order: the same numbers as xv and radius, laid out along the list.
     const Vec3* __restrict xs = rowPositions.data();
     const double* __restrict radS = rowRadius.data();
+    const double* __restrict massS = rowMass.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict rowParticle = pairRowParticle.data();
     const int* __restrict index = pairIndex.data();
-    const double* __restrict eta = pairEta.data();
+    const DemContactParameters* __restrict laws = pairLaws.data();
+    const int materials = numMaterials;
     const bool history = anyFriction;
     // The integrator's in-step evaluation (historyDt > 0) is committed right after it, so it updates the
     // springs in place; any other evaluation (getState, historyDt = 0) reads them and writes nothing.
@@ -36,7 +34,7 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     // Pass 1 finds the touching entries of consecutive rows without branches (most list entries are not in
     // contact, the skin, and a branch on each would be mispredicted a good part of the time) and collects
     // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
-    // will read: the springs and dashpot coefficients, scattered over arrays with one slot per list entry, and
+    // will read: the springs, scattered over an array with one slot per list entry, and
     // the partners' velocities, forces and torques, in particle order.  Pass 2 evaluates the previous batch
     // only after the next one is collected, so that all of it is on its way from memory meanwhile.  A batch
     // counts contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed
@@ -83,7 +81,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 prefetchParticle(rowParticle[row]);
             for (int k = first; k < count; k++) {
                 const int e = batch[2 * k + 1];
-                __builtin_prefetch(&eta[e], 0, 1);
                 if (history)
                     __builtin_prefetch(&xiStore[e], 1, 1);
                 prefetchParticle(rowParticle[index[e]]);
@@ -92,6 +89,7 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         return count;
     };
     double energy = 0.0, maxOverlap = out.maxOverlap;
+    double normalDamping = 0.0, tangentialDamping = 0.0, sliding = 0.0, rolling = 0.0;
     int contacts = 0;
     int current = 0, currentCount = collectBatch(batches[0]);
     while (currentCount > 0) {
@@ -104,12 +102,17 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
             const double d = std::sqrt(d2), inverseD = 1.0 / d;
-            ContactState s;
+            DemContactInput s;
             s.normal = dx * inverseD;
             s.overlap = sumR - d;
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
-            s.eta = eta[e];
+            const double mi = massS[row], mj = massS[jRow];
+            s.effectiveMass = mi * mj / (mi + mj);
+            s.effectiveRadius = ri * rj / sumR;
+            s.circleDistance = d;
+            s.radiusI = ri;
+            s.radiusJ = rj;
             s.rollingInverseInertia = rowInverseInertia[row] + rowInverseInertia[jRow];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
@@ -124,16 +127,11 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 s.dampingVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
                 s.relativeSpin = wi - wj;
             }
-            const PairMaterial& pm = pairMaterial(rowMaterial[row], rowMaterial[jRow]);
-            p.friction = pm.friction;
-            if (pm.rollingFriction > 0.0)
-                p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
-                                                         ? contactCircleRadius(d, ri, rj)
-                                                         : ri * rj / sumR);
-            else
-                p.rollingArm = 0.0;
+            const DemContactParameters& p = laws[rowMaterial[row] * materials + rowMaterial[jRow]];
             Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
-            ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
+            DemContactOutput r = evaluateContact(p, s, xi, historyDt, guardDt);
+            if (r.normalForce != r.normalForce)
+                noteLawFault(p, s, out);
             if (advance) {
                 xiStore[e] = xi;
                 active[e] = 1;
@@ -145,6 +143,10 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             if (touched != nullptr)
                 touched[i] = touched[j] = 1;
             energy += r.energy;
+            normalDamping += r.normalDampingPower;
+            tangentialDamping += r.tangentialDampingPower;
+            sliding += r.slidingPower;
+            rolling += r.rollingPower;
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
         contacts += currentCount;
@@ -152,6 +154,10 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         currentCount = nextCount;
     }
     out.energy += energy;
+    out.dissipation[0] += normalDamping;
+    out.dissipation[1] += tangentialDamping;
+    out.dissipation[2] += sliding;
+    out.dissipation[3] += rolling;
     out.pairContacts += contacts;
     out.maxOverlap = maxOverlap;
 }

@@ -146,7 +146,6 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
     pairIndex.swap(newIndex);
     pairRowParticle.swap(newRowParticle);
     setPairRows();
-    computePairDamping();
 }
 
 void DemEngine::setPairRows() {
@@ -156,29 +155,15 @@ void DemEngine::setPairRows() {
     rowPositions.resize(pairRowParticle.size());
     rowRadius.resize(pairRowParticle.size());
     rowInverseInertia.resize(pairRowParticle.size());
+    rowMass.resize(pairRowParticle.size());
     rowMaterial.resize(pairRowParticle.size());
     for (int row = 0; row < (int) pairRowParticle.size(); row++) {
         rowRadius[row] = radius[pairRowParticle[row]];
         rowInverseInertia[row] = inverseInertia[pairRowParticle[row]];
+        rowMass[row] = mass[pairRowParticle[row]];
         rowMaterial[row] = material[pairRowParticle[row]];
     }
     maxEntriesPerParticle = 0;
     for (int row = 0; row + 1 < (int) pairStart.size(); row++)
         maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
-}
-
-void DemEngine::computePairDamping() {
-    // One square root per list entry and rebuild instead of one per contact and step.
-    pairEta.resize(pairIndex.size());
-    const int T = numThreadsOf(pool);
-    runOnThreads(pool, [&](int t) {
-        int begin, end;
-        blockOf(numParticles, t, T, begin, end);
-        for (int row = begin; row < end; row++)
-            for (int e = pairStart[row]; e < pairStart[row + 1]; e++) {
-                int i = pairRowParticle[row], j = pairRowParticle[pairIndex[e]];
-                double effectiveMass = mass[i] * mass[j] / (mass[i] + mass[j]);
-                pairEta[e] = 2.0 * pairMaterial(material[i], material[j]).zeta * std::sqrt(effectiveMass * stiffness);
-            }
-    });
 }

@@ -1,6 +1,7 @@
 // Wall contacts: the candidate triangles of each particle (found through the pair list's cell grid),
 // the finite-wall contact search with its seam rules, the contact law applied to each contact, and the
 // wall springs' slots (one block per particle near a wall), moved at each rebuild.
+#include "ContactEvaluation.h"
 #include "DemEngine.h"
 #include "PerParticleLists.h"
 #include <algorithm>
@@ -167,9 +168,6 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
                              const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, std::vector<Vec3>& torques,
                              ThreadScratch& out) {
-    ContactParameters p;
-    p.tangentialDampingRatio = tangentialDampingRatio;
-    p.includeNormalSpring = true;
     const bool history = anyFriction;
     std::vector<WallCandidate>& scratch = out.wall;
     for (int i = begin; i < end; i++) {
@@ -184,12 +182,16 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             const Mesh& mesh = meshes[w.mesh];
             const Element& e = mesh.elements[w.triangle];
             double dist = std::sqrt(w.distance2);
-            ContactState s;
+            DemContactInput s;
             s.normal = dist > 0.0 ? (x[i] - w.point) / dist : e.normal;
             s.overlap = radius[i] - dist;
             s.armI = dist;
             s.armJ = 0.0;
-            s.eta = 2.0 * pairMaterial(material[i], mesh.material).zeta * std::sqrt(mass[i] * mesh.stiffness);
+            s.effectiveMass = mass[i];
+            s.effectiveRadius = radius[i];
+            s.circleDistance = dist;
+            s.radiusI = radius[i];
+            s.radiusJ = -1.0;  // a plane
             s.rollingInverseInertia = inverseInertia[i];
             const Vec3& n = s.normal;
             Vec3 wallVelocity;
@@ -206,16 +208,7 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                 s.dampingVelocity += (*wDamp)[i].cross(n * (-s.armI));
                 s.relativeSpin = (*wDamp)[i] - meshOmega[w.mesh];
             }
-            const PairMaterial& pm = pairMaterial(material[i], mesh.material);
-            p.stiffness = mesh.stiffness;
-            p.tangentialStiffness = tangentialStiffness * (mesh.stiffness / stiffness);
-            p.friction = pm.friction;
-            if (pm.rollingFriction > 0.0)
-                p.rollingArm = pm.rollingFriction * (rollingModel == DemForce::RollingContactCircle
-                                                         ? std::sqrt(std::max(radius[i] * radius[i] - dist * dist, 0.0))
-                                                         : radius[i]);
-            else
-                p.rollingArm = 0.0;
+            const DemContactParameters& p = wallLaws[w.mesh * numMaterials + material[i]];
             // History: the same element, else the committed contact of this mesh whose normal is closest
             // (a sphere rolling onto the next element of a surface keeps its spring).  A frictionless
             // scene keeps none.
@@ -236,12 +229,18 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                     xi = oldHistory[match].xi;
                 }
             }
-            ContactResult r = evaluateContact(p, s, xi, historyDt, guardDt);
+            DemContactOutput r = evaluateContact(p, s, xi, historyDt, guardDt);
+            if (r.normalForce != r.normalForce)
+                noteLawFault(p, s, out);
             if (history && wallCountTrial[i] < MaxWallContacts)
                 newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, n, xi};
             forces[i] += r.forceOnI;
             torques[i] += r.torqueOnI;
-            out.wallEnergy += 0.5 * mesh.stiffness * s.overlap * s.overlap;
+            out.wallEnergy += r.energy;
+            out.dissipation[0] += r.normalDampingPower;
+            out.dissipation[1] += r.tangentialDampingPower;
+            out.dissipation[2] += r.slidingPower;
+            out.dissipation[3] += r.rollingPower;
             if (w.feature == Face)
                 out.face++;
             else if (isEdge(w.feature))

@@ -66,6 +66,7 @@ typedef struct {
     DEM_REAL tangentialDampingRatio;  /* linear tangential: eta_t / eta_n */
     DEM_REAL youngsModulus;           /* Hertz: E* = 1/((1-nu1^2)/E1 + (1-nu2^2)/E2) */
     DEM_REAL shearModulus;            /* Mindlin: G* = 1/(2(2-nu1)(1+nu1)/E1 + 2(2-nu2)(1+nu2)/E2) */
+    DEM_REAL restitution;             /* e */
     DEM_REAL zeta;                    /* -beta = -ln e / sqrt(ln^2 e + pi^2), 0 for e = 1 */
     DEM_REAL friction;                /* mu, 0 = no tangential force */
     DEM_REAL rollingFriction;         /* mu_r, 0 = no rolling friction */

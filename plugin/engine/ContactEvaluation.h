@@ -1,0 +1,38 @@
+#ifndef OPENMMDEM_CONTACTEVALUATION_H_
+#define OPENMMDEM_CONTACTEVALUATION_H_
+
+// One contact evaluated by the scene's laws: the pair and wall loops call this and nothing else of the
+// contact model, so that adding a law never touches them.
+#include "NormalLawProgram.h"
+#include "openmmdem/internal/ContactLaws.h"
+
+namespace OpenMMDem {
+namespace ContactLaws {
+
+/** The inputs of a user's normal law at this contact, in NormalLawProgram's order. */
+inline void normalLawVariables(const DemContactParameters& p, const DemContactInput& in, double* v) {
+    v[NormalLawProgram::Delta] = in.overlap;
+    v[NormalLawProgram::DeltaDot] = -in.dampingVelocity.dot(in.normal);  // positive approaching
+    v[NormalLawProgram::Radius] = in.effectiveRadius;
+    v[NormalLawProgram::YoungsModulus] = p.youngsModulus;
+    v[NormalLawProgram::ShearModulus] = p.shearModulus;
+    v[NormalLawProgram::Mass] = in.effectiveMass;
+    v[NormalLawProgram::Restitution] = p.restitution;
+    v[NormalLawProgram::Beta] = -p.zeta;
+}
+
+inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
+                                        double historyDt, double guardDt) {
+    if (p.normalLaw == DEM_NORMAL_CUSTOM) {
+        double v[NormalLawProgram::NumVariables];
+        normalLawVariables(p, in, v);
+        // the whole normal force is the user's; a NaN comes back in normalForce for the caller to report
+        return demEvaluateContactWith(&p, &in, p.customLaw->evaluate(v), 0.0, 0.0, &xi, historyDt, guardDt);
+    }
+    return demEvaluateContact(&p, &in, &xi, historyDt, guardDt);
+}
+
+} // namespace ContactLaws
+} // namespace OpenMMDem
+
+#endif
