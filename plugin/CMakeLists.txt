@@ -27,7 +27,7 @@ include_directories("${OPENMM_DIR}/include" "${OPENMM_DIR}/include/openmm/refere
 
 # Public API and serialization proxies.
 add_library(OpenMMDem SHARED
-    openmmapi/src/DemForce.cpp openmmapi/src/DemForceImpl.cpp openmmapi/src/DemIntegrator.cpp
+    openmmapi/src/DemForce.cpp openmmapi/src/DemForceImpl.cpp openmmapi/src/DemIntegrator.cpp openmmapi/src/NormalLawProgram.cpp
     serialization/src/DemSerializationProxies.cpp)
 target_link_libraries(OpenMMDem PRIVATE ${OPENMM_LIBRARY})
 set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../OpenMM.libs/lib"
@@ -37,7 +37,7 @@ set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../
 # owns, see engine/DemEngine.h).  platforms/common is left for the shared GPU code, as in OpenMM.
 set(DEM_ENGINE_SOURCES
     engine/DemEngine.cpp engine/DemMeshes.cpp engine/DemPairList.cpp engine/DemPairContacts.cpp
-    engine/DemWallContacts.cpp engine/DemCheckpoint.cpp engine/DemContactModel.cpp engine/NormalLawProgram.cpp)
+    engine/DemWallContacts.cpp engine/DemCheckpoint.cpp engine/DemContactModel.cpp)
 
 # Reference platform kernels, with the engine; they would also serve the CPU platform, which shares its
 # PlatformData, but the CPU library below replaces them there.

@@ -3,7 +3,7 @@
 
 // One contact evaluated by the scene's laws: the pair and wall loops call this and nothing else of the
 // contact model, so that adding a law never touches them.
-#include "NormalLawProgram.h"
+#include "openmmdem/internal/NormalLawProgram.h"
 #include "openmmdem/internal/ContactLaws.h"
 
 namespace OpenMMDem {

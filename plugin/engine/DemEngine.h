@@ -2,7 +2,7 @@
 #define OPENMMDEM_DEMENGINE_H_
 
 #include "CellGrid.h"
-#include "NormalLawProgram.h"
+#include "openmmdem/internal/NormalLawProgram.h"
 #include "openmmdem/DemForce.h"
 #include "openmmdem/internal/ContactLaws.h"
 #include "openmmdem/internal/TriangleGeometry.h"

@@ -9,7 +9,9 @@ import math
 import numpy as np
 
 __all__ = ["sphere_mass", "tip_speed", "spring_constant", "damping_coefficient", "damping_ratio",
-           "restitution", "critical_timestep", "timestep", "effective_mass"]
+           "restitution", "critical_timestep", "timestep", "effective_mass", "effective_radius", "beta",
+           "effective_youngs_modulus", "effective_shear_modulus", "rayleigh_timestep", "hertz_contact_time",
+           "hertz_max_overlap", "hertz_max_force", "hertz_critical_timestep"]
 
 
 def _positive(name, value):
@@ -113,4 +115,88 @@ def timestep(mass, stiffness, C=0.1):
     """
     C = _positive("C", C)
     dt = C * np.sqrt(_positive("mass", mass) / _positive("stiffness", stiffness))
+    return dt if np.ndim(dt) else float(dt)
+
+
+# ---------------------------------------------------------------------------------- Hertz-Mindlin
+
+def effective_radius(r1, r2=None):
+    """R* = r1 r2/(r1 + r2) (m); ``r2=None`` means a wall (R* = r1)."""
+    if r2 is None:
+        return _positive("radius", r1)
+    r = _positive("radius", r1) * _positive("radius", r2) / (np.asarray(r1) + np.asarray(r2))
+    return r if np.ndim(r) else float(r)
+
+
+def beta(restitution):
+    """beta = ln e / sqrt(ln^2 e + pi^2) (negative for e < 1; the Hertz-Mindlin dashpot's factor)."""
+    return -damping_ratio(restitution)
+
+
+def _moduli(youngs_modulus, poisson_ratio):
+    E = _positive("youngs_modulus", youngs_modulus)
+    nu = np.asarray(poisson_ratio, dtype=float)
+    if not np.all((nu > -1.0) & (nu < 0.5)):
+        raise ValueError(f"poisson_ratio must be in (-1, 0.5), got {nu.tolist()}")
+    return E, nu
+
+
+def effective_youngs_modulus(E1, nu1, E2, nu2):
+    """E* = 1/((1 - nu1^2)/E1 + (1 - nu2^2)/E2) in Pa (EDEM, LIGGGHTS); a wall enters with its own E, nu."""
+    E1, nu1 = _moduli(E1, nu1)
+    E2, nu2 = _moduli(E2, nu2)
+    e = 1.0 / ((1.0 - nu1**2) / E1 + (1.0 - nu2**2) / E2)
+    return e if np.ndim(e) else float(e)
+
+
+def effective_shear_modulus(E1, nu1, E2, nu2):
+    """G* = 1/(2 (2 - nu1)(1 + nu1)/E1 + 2 (2 - nu2)(1 + nu2)/E2) in Pa (EDEM, LIGGGHTS)."""
+    E1, nu1 = _moduli(E1, nu1)
+    E2, nu2 = _moduli(E2, nu2)
+    g = 1.0 / (2.0 * (2.0 - nu1) * (1.0 + nu1) / E1 + 2.0 * (2.0 - nu2) * (1.0 + nu2) / E2)
+    return g if np.ndim(g) else float(g)
+
+
+def rayleigh_timestep(radius, density, youngs_modulus, poisson_ratio):
+    """The Rayleigh time step dt_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766) in s, G = E/(2(1 + nu)): the
+    time a Rayleigh surface wave takes to cross a particle.  EDEM advises 20-40 % of it; a Hertz-Mindlin
+    scene uses 0.2 of it by default."""
+    r = _positive("radius", radius)
+    rho = _positive("density", density)
+    E, nu = _moduli(youngs_modulus, poisson_ratio)
+    G = E / (2.0 * (1.0 + nu))
+    dt = math.pi * r * np.sqrt(rho / G) / (0.1631 * nu + 0.8766)
+    return dt if np.ndim(dt) else float(dt)
+
+
+def hertz_contact_time(mass, radius, youngs_modulus, speed):
+    """Duration (s) of an elastic Hertz impact at normal speed ``speed`` (m/s): 2.868 (m*^2/(R* E*^2 v))^(1/5)
+    with the effective mass, radius and modulus (Chung & Ooi 2011, after Timoshenko)."""
+    m, R, E, v = (_positive(n, x) for n, x in (("mass", mass), ("radius", radius), ("youngs_modulus", youngs_modulus),
+                                                 ("speed", speed)))
+    t = 2.868 * (m**2 / (R * E**2 * v)) ** 0.2
+    return t if np.ndim(t) else float(t)
+
+
+def hertz_max_overlap(mass, radius, youngs_modulus, speed):
+    """Largest overlap (m) of an elastic Hertz impact: (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)."""
+    m, R, E, v = (_positive(n, x) for n, x in (("mass", mass), ("radius", radius), ("youngs_modulus", youngs_modulus),
+                                                 ("speed", speed)))
+    d = (15.0 * m * v**2 / (16.0 * E * np.sqrt(R))) ** 0.4
+    return d if np.ndim(d) else float(d)
+
+
+def hertz_max_force(mass, radius, youngs_modulus, speed):
+    """Largest normal force (N) of an elastic Hertz impact: 4/3 E* sqrt(R*) delta_max^(3/2)."""
+    d = hertz_max_overlap(mass, radius, youngs_modulus, speed)
+    f = 4.0 / 3.0 * youngs_modulus * np.sqrt(radius) * np.power(d, 1.5)
+    return f if np.ndim(f) else float(f)
+
+
+def hertz_critical_timestep(mass, radius, youngs_modulus, speed):
+    """Eq. 13 for a Hertz contact: 2 sqrt(m*/S) with S = 2 E* sqrt(R* delta_max) the contact's stiffness at the
+    largest overlap of an impact at ``speed`` (m/s), the stiffest the contact gets."""
+    d = hertz_max_overlap(mass, radius, youngs_modulus, speed)
+    s = 2.0 * youngs_modulus * np.sqrt(radius * d)
+    dt = 2.0 * np.sqrt(mass / s)
     return dt if np.ndim(dt) else float(dt)

@@ -1,6 +1,8 @@
 """Materials of granules and walls."""
 import math
 
+from .units import quantity
+
 
 __all__ = ["Material"]
 
@@ -23,9 +25,14 @@ class Material:
         coefficient is 1); with ``"fixed_arm"`` it is ``rolling_friction * |F_n| * R_eff``, the usual
         dimensionless rolling-friction coefficient.
     name : str, optional
+    youngs_modulus : float or openmm.unit.Quantity, optional
+        Young's modulus E in Pa (> 0), for ``Scene(contact_model="hertz_mindlin")``; keyword only.
+    poisson_ratio : float, optional
+        Poisson ratio nu in (-1, 0.5), for the Hertz-Mindlin model; keyword only.
     """
 
-    def __init__(self, density=1000.0, restitution=0.9, friction=0.3, rolling_friction=0.0, name=None):
+    def __init__(self, density=1000.0, restitution=0.9, friction=0.3, rolling_friction=0.0, name=None, *,
+                 youngs_modulus=None, poisson_ratio=None):
         density = float(density)
         if not math.isfinite(density) or density <= 0:
             raise ValueError(f"density must be positive and finite (kg/m^3), got {density}")
@@ -43,8 +50,22 @@ class Material:
         self.friction = friction
         self.rolling_friction = rolling_friction
         self.name = name
+        label = f" of material {name!r}" if name else ""
+        self.youngs_modulus = None if youngs_modulus is None else quantity(
+            youngs_modulus, f"youngs_modulus{label}", "pressure", positive=True)
+        self.poisson_ratio = None if poisson_ratio is None else quantity(
+            poisson_ratio, f"poisson_ratio{label}", minimum=-1.0, exclusive_min=True, maximum=0.5, exclusive_max=True)
+
+    @property
+    def shear_modulus(self):
+        """G = E / (2 (1 + nu)) in Pa, or None without E and nu."""
+        if self.youngs_modulus is None or self.poisson_ratio is None:
+            return None
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
 
     def __repr__(self):
         label = f"{self.name!r}, " if self.name else ""
         return (f"Material({label}density={self.density}, restitution={self.restitution}, "
-                f"friction={self.friction}, rolling_friction={self.rolling_friction})")
+                f"friction={self.friction}, rolling_friction={self.rolling_friction}"
+                + (f", youngs_modulus={self.youngs_modulus}" if self.youngs_modulus is not None else "")
+                + (f", poisson_ratio={self.poisson_ratio}" if self.poisson_ratio is not None else "") + ")")

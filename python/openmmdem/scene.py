@@ -8,17 +8,41 @@ from . import contact
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
-from .units import si, to_openmm
+from .units import quantity, si, to_openmm
 
 __all__ = ["Scene"]
 
 _ROLLING_MODELS = {"contact_circle": DemForce.RollingContactCircle, "fixed_arm": DemForce.RollingFixedArm}
 _NORMAL_FORCE = ("custom", "native")
 _WALL_VELOCITY = ("reference_point", "contact_point")
+_CONTACT_MODELS = {"linear": DemForce.ContactLinear, "hertz_mindlin": DemForce.ContactHertzMindlin}
+DEFAULT_STIFFNESS = 1e4   # N/m, Table 2's k
 
 # Energy of the elastic normal spring between particles; k is a global parameter so a script can
 # change it, and the law itself is one expression a user can replace (e.g. a Hertzian one).
 SPRING_ENERGY = "0.5*dem_k*delta^2*step(delta); delta = radius1 + radius2 - r"
+# The same for the Hertz-Mindlin model: 8/15 E* sqrt(R*) delta^(5/2), with c = (1 - nu^2)/E per particle.
+HERTZ_SPRING_ENERGY = ("(8/15)/(c1 + c2)*sqrt(radius1*radius2/(radius1 + radius2))*delta^2.5*step(delta); "
+                       "delta = radius1 + radius2 - r")
+
+
+# The variables of a normal law and their SI kinds (the user writes SI; the engine evaluates OpenMM units).
+_LAW_VARIABLES = {"delta": "length", "ddelta": "velocity", "R": "length", "E": "pressure", "G": "pressure",
+                  "m": "mass", "e": None, "beta": None}
+
+
+def _normal_law_in_openmm_units(expression):
+    """The user's SI normal law as the engine evaluates it: each variable given in SI from the engine's
+    OpenMM-unit value, and the force returned in kJ/mol/nm."""
+    import re
+
+    pattern = re.compile(r"(?<![\w.])(" + "|".join(sorted(_LAW_VARIABLES, key=len, reverse=True)) + r")(?!\w)")
+    body = pattern.sub(lambda match: "dem_si_" + match.group(1), expression)
+    definitions = []
+    for name, kind in _LAW_VARIABLES.items():
+        scale = 1.0 if kind is None else 1.0 / to_openmm(1.0, kind)
+        definitions.append(f"dem_si_{name} = {name}*{scale!r}")
+    return f"{to_openmm(1.0, 'force')!r}*({body}); " + "; ".join(definitions)
 
 
 def _array3(name, values, n):
@@ -39,9 +63,10 @@ class Scene:
 
     Parameters
     ----------
-    stiffness : float
-        Normal spring constant k in N/m (Table 2: 1e4), for particle pairs and (unless a mesh sets its
-        own) walls.
+    stiffness : float, optional
+        Normal spring constant k in N/m of the linear model (default 1e4, Table 2's), for particle pairs
+        and (unless a mesh sets its own) walls.  Not with ``contact_model="hertz_mindlin"``, whose
+        stiffness comes from the materials' E and nu.
     gravity : 3-vector
         Body acceleration in m/s^2 (y is vertical: (0, -9.81, 0)).
     tangential_stiffness : float, optional
@@ -64,14 +89,42 @@ class Scene:
         The paper's k_ab: neighbour lists hold pairs closer than k_ab * 2 r_max (default 1.5).
     wall_velocity : {"reference_point", "contact_point"}
         Where a moving element's velocity is taken (the paper: its reference point).
+    contact_model : {"linear", "hertz_mindlin"}
+        "linear" (default, the paper's): spring k, the Eq. 12 dashpot, a linear spring-slider.
+        "hertz_mindlin" (EDEM's and LIGGGHTS' default): F_n = 4/3 E* sqrt(R*) delta^(3/2) with the dashpot
+        -2 sqrt(5/6) beta sqrt(S_n m*) d(delta)/dt, S_n = 2 E* sqrt(R* delta), and Mindlin's tangential
+        spring k_t = 8 G* sqrt(R* delta) with the dashpot -2 sqrt(5/6) beta sqrt(k_t m*) v_t, from each
+        material's ``youngs_modulus`` and ``poisson_ratio`` (every material needs both).  Its default time
+        step is 0.2 of the Rayleigh step (:func:`openmmdem.contact.rayleigh_timestep`).
+    normal_law : str, optional
+        The whole normal force in N (elastic and damping), positive repulsive, as an expression of
+        ``delta`` (overlap, m), ``ddelta`` (d delta/dt, m/s, positive approaching), ``R`` (effective
+        radius, m), ``E`` and ``G`` (E*, G*, Pa), ``m`` (effective mass, kg), ``e`` (restitution) and
+        ``beta`` (ln e / sqrt(ln^2 e + pi^2)), in OpenMM's expression syntax, e.g. Hertz's elastic force
+        ``"4/3*E*sqrt(R)*delta^1.5"``.  The ``contact_model`` still gives the tangential and rolling laws,
+        and the Coulomb and rolling limits use this law's compressive value.  Evaluated inside the
+        engine's contact passes (not with ``normal_force="custom"``).
     """
 
-    def __init__(self, stiffness=1e4, gravity=(0.0, -9.81, 0.0), tangential_stiffness=None,
+    def __init__(self, stiffness=None, gravity=(0.0, -9.81, 0.0), tangential_stiffness=None,
                  tangential_damping_ratio=0.0, rolling_model="contact_circle", normal_force="native",
-                 neighbor_list_factor=1.5, wall_velocity="reference_point"):
-        stiffness = float(si(stiffness, "stiffness"))
-        if not math.isfinite(stiffness) or stiffness <= 0:
-            raise ValueError(f"stiffness must be positive and finite (N/m), got {stiffness}")
+                 neighbor_list_factor=1.5, wall_velocity="reference_point", contact_model="linear",
+                 normal_law=None):
+        if contact_model not in _CONTACT_MODELS:
+            raise ValueError(f"contact_model must be one of {tuple(_CONTACT_MODELS)}, got {contact_model!r}")
+        self.contact_model = contact_model
+        hertz = contact_model == "hertz_mindlin"
+        for label, value in (("stiffness", stiffness), ("tangential_stiffness", tangential_stiffness)):
+            if hertz and value is not None:
+                raise ValueError(f"{label}={value!r} was given, but with contact_model='hertz_mindlin' the contact "
+                                 f"stiffness comes from the materials' youngs_modulus and poisson_ratio")
+        if hertz and tangential_damping_ratio:
+            raise ValueError(f"tangential_damping_ratio={tangential_damping_ratio!r} was given, but with "
+                             f"contact_model='hertz_mindlin' the tangential dashpot comes from the restitution")
+        if stiffness is None:
+            stiffness = None if hertz else DEFAULT_STIFFNESS
+        else:
+            stiffness = quantity(stiffness, "stiffness", "stiffness", positive=True)
         self.stiffness = stiffness
         gravity = np.asarray(si(gravity, "acceleration"), dtype=float)
         if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
@@ -97,6 +150,17 @@ class Scene:
         if wall_velocity not in _WALL_VELOCITY:
             raise ValueError(f"wall_velocity must be one of {_WALL_VELOCITY}, got {wall_velocity!r}")
         self.wall_velocity = wall_velocity
+        if normal_law is not None:
+            if not isinstance(normal_law, str) or not normal_law.strip():
+                raise ValueError(f"normal_law must be a non-empty expression string, got {normal_law!r}")
+            if normal_force == "custom":
+                raise ValueError(f"normal_law={normal_law!r} is the whole normal force, computed by the engine; it "
+                                 f"cannot be combined with normal_force='custom' (a CustomNonbondedForce spring)")
+            try:
+                DemForce().setNormalLaw(_normal_law_in_openmm_units(normal_law))
+            except openmm.OpenMMException as e:
+                raise ValueError(f"normal_law {normal_law!r}: {str(e).split(': ', 1)[-1]}") from None
+        self.normal_law = normal_law
         self.materials = []
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
@@ -110,6 +174,10 @@ class Scene:
         for i, m in enumerate(self.materials):
             if m is material:
                 return i
+        if self.contact_model == "hertz_mindlin" and (material.youngs_modulus is None or material.poisson_ratio is None):
+            label = repr(material.name) if material.name else repr(material)
+            raise ValueError(f"material {label} has no youngs_modulus and poisson_ratio, which "
+                             f"contact_model='hertz_mindlin' needs: Material(..., youngs_modulus=E, poisson_ratio=nu)")
         self.materials.append(material)
         return len(self.materials) - 1
 
@@ -163,9 +231,10 @@ class Scene:
         if motion is not None and not isinstance(motion, Rotation):
             raise TypeError(f"motion must be None or an openmmdem.Rotation, got {type(motion).__name__}")
         if stiffness is not None:
-            stiffness = float(si(stiffness, "stiffness"))
-            if not math.isfinite(stiffness) or stiffness <= 0:
-                raise ValueError(f"mesh stiffness must be positive (N/m), got {stiffness}")
+            if self.contact_model == "hertz_mindlin":
+                raise ValueError(f"stiffness={stiffness!r} was given for {label}, but with contact_model='hertz_mindlin' "
+                                 f"a wall's stiffness comes from its material's youngs_modulus and poisson_ratio")
+            stiffness = quantity(stiffness, "mesh stiffness", "stiffness", positive=True)
         self._material_index(material)
         self.meshes.append({"mesh": mesh, "material": material, "motion": motion, "stiffness": stiffness,
                             "name": label})
@@ -205,23 +274,79 @@ class Scene:
         dens = np.array([m.density for m in self.materials])
         return contact.sphere_mass(self.radii, dens[self.material_indices]) if self.num_particles else np.zeros(0)
 
-    def critical_timestep(self):
+    def expected_impact_speed(self):
+        """The largest normal speed (m/s) a contact is expected to see, for the Hertz stability guard: the
+        fastest of the fastest mesh node (Eq. 7's tip speed), the fastest initial particle, and a free fall
+        through the scene's height."""
+        speeds = [0.0]
+        for entry in self.meshes:
+            motion = entry["motion"]
+            if motion is not None:
+                v = np.asarray(entry["mesh"].vertices, float) - motion.origin
+                radial = v - np.outer(v @ motion.axis, motion.axis)
+                speeds.append(contact.tip_speed(abs(motion.rpm), float(np.max(np.linalg.norm(radial, axis=1)))))
+        if self.num_particles:
+            speeds.append(float(np.max(np.linalg.norm(self.velocities, axis=1))))
+            points = [self.positions] + [np.asarray(e["mesh"].vertices, float) for e in self.meshes]
+            g = float(np.linalg.norm(self.gravity))
+            if g > 0:
+                heights = np.concatenate(points) @ (self.gravity / g)
+                speeds.append(math.sqrt(2.0 * g * float(np.ptp(heights))))
+        return max(speeds)
+
+    def _hertz_extremes(self):
+        """(smallest m*, smallest R*, largest E*) of particle pairs, and the same against walls."""
+        r, m = self.radii, self.masses
+        particle_materials = sorted(set(self.material_indices.tolist()))
+        wall_materials = sorted({self._material_index(e["material"]) for e in self.meshes})
+
+        def largest_modulus(others):
+            return max(contact.effective_youngs_modulus(self.materials[a].youngs_modulus, self.materials[a].poisson_ratio,
+                                                        self.materials[b].youngs_modulus, self.materials[b].poisson_ratio)
+                       for a in particle_materials for b in others)
+        pair = (float(np.min(m)) / 2.0, float(np.min(r)) / 2.0, largest_modulus(particle_materials))
+        wall = (float(np.min(m)), float(np.min(r)), largest_modulus(wall_materials)) if wall_materials else None
+        return pair, wall
+
+    def critical_timestep(self, impact_speed=None):
         """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k), m* the smallest effective mass
-        (half the lightest particle between particles, the lightest particle against a wall)."""
+        (half the lightest particle between particles, the lightest particle against a wall).
+
+        With the Hertz-Mindlin model the stiffness grows with the overlap: k is then the contact's stiffness
+        at the largest overlap of an impact at ``impact_speed`` (m/s; default
+        :meth:`expected_impact_speed`), with the smallest m* and R* and the largest E*."""
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.num_particles == 1 and not self.meshes:
             return math.inf   # nothing to touch
+        if self.contact_model == "hertz_mindlin":
+            v = self.expected_impact_speed() if impact_speed is None else quantity(
+                impact_speed, "impact_speed", "velocity", positive=True)
+            if v <= 0.0:
+                return math.inf  # nothing moves
+            pair, wall = self._hertz_extremes()
+            limits = [contact.hertz_critical_timestep(*pair, v)] if self.num_particles > 1 else []
+            if wall is not None:
+                limits.append(contact.hertz_critical_timestep(*wall, v))
+            return min(limits)
         m = float(np.min(self.masses))
         limits = [contact.critical_timestep(m / 2.0, self.stiffness)] if self.num_particles > 1 else []
         for entry in self.meshes:
             limits.append(contact.critical_timestep(m, entry["stiffness"] or self.stiffness))
         return min(limits)
 
-    def default_timestep(self, C=0.1):
-        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text)."""
+    def default_timestep(self, C=0.1, rayleigh_fraction=0.2):
+        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text).
+
+        With the Hertz-Mindlin model: ``rayleigh_fraction`` (0.2) of the smallest particle Rayleigh step."""
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
+        if self.contact_model == "hertz_mindlin":
+            fraction = quantity(rayleigh_fraction, "rayleigh_fraction", positive=True)
+            steps = [contact.rayleigh_timestep(float(np.min(self.radii[self.material_indices == a])), mat.density,
+                                               mat.youngs_modulus, mat.poisson_ratio)
+                     for a, mat in enumerate(self.materials) if np.any(self.material_indices == a)]
+            return fraction * min(steps)
         k = max([self.stiffness] + [e["stiffness"] or self.stiffness for e in self.meshes])
         return contact.timestep(float(np.min(self.masses)), k, C)
 
@@ -237,7 +362,7 @@ class Scene:
             raise ValueError("the scene has no particles: add some with add_particles() first")
         radii_nm = to_openmm(self.radii, "length")
         masses_da = to_openmm(self.masses, "mass")
-        k = to_openmm(self.stiffness, "stiffness")
+        k = to_openmm(self.stiffness if self.stiffness is not None else DEFAULT_STIFFNESS, "stiffness")
         system = openmm.System()
         for m in masses_da:
             system.addParticle(float(m))
@@ -249,8 +374,13 @@ class Scene:
         dem.setNeighborListFactor(self.neighbor_list_factor)
         dem.setWallVelocityAtContactPoint(self.wall_velocity == "contact_point")
         dem.setIncludeNormalSpring(self.normal_force == "native")
+        dem.setContactModel(_CONTACT_MODELS[self.contact_model])
+        if self.normal_law is not None:
+            dem.setNormalLaw(_normal_law_in_openmm_units(self.normal_law))
         for mat in self.materials:
-            dem.addMaterial(mat.restitution, mat.friction, mat.rolling_friction)
+            index = dem.addMaterial(mat.restitution, mat.friction, mat.rolling_friction)
+            if mat.youngs_modulus is not None and mat.poisson_ratio is not None:
+                dem.setMaterialElasticity(index, to_openmm(mat.youngs_modulus, "pressure"), mat.poisson_ratio)
         for (a, b), (e, mu, mur) in self._pairs.items():
             dem.setPairParameters(a, b, e, mu, mur)
         for r, mat in zip(radii_nm, self.material_indices):
@@ -268,19 +398,27 @@ class Scene:
         system.addForce(dem)
         spring = None
         if self.normal_force == "custom":
-            spring = openmm.CustomNonbondedForce(SPRING_ENERGY)
+            hertz = self.contact_model == "hertz_mindlin"
+            spring = openmm.CustomNonbondedForce(HERTZ_SPRING_ENERGY if hertz else SPRING_ENERGY)
             spring.setName("DemNormalSpring")
-            spring.addGlobalParameter("dem_k", k)
             spring.addPerParticleParameter("radius")
-            for r in radii_nm:
-                spring.addParticle([float(r)])
+            if hertz:
+                # the engine's Hertz law, for the limits, is the derivative of this energy
+                spring.addPerParticleParameter("c")
+                c = [(1.0 - m.poisson_ratio**2) / to_openmm(m.youngs_modulus, "pressure") for m in self.materials]
+                for r, mat in zip(radii_nm, self.material_indices):
+                    spring.addParticle([float(r), c[mat]])
+            else:
+                spring.addGlobalParameter("dem_k", k)
+                for r in radii_nm:
+                    spring.addParticle([float(r)])
             spring.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffNonPeriodic)
             spring.setCutoffDistance(2.0 * float(np.max(radii_nm)))
             system.addForce(spring)
         return system, dem, spring
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
-                   properties=None):
+                   properties=None, impact_speed=None):
         """Build the System and a Context; returns a :class:`Simulation`.
 
         timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
@@ -288,8 +426,10 @@ class Scene:
         platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
         threads : CPU threads (CPU platform).
         damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
+        impact_speed : m/s, the largest impact speed the Hertz-Mindlin stability guard assumes (default:
+            :meth:`expected_impact_speed`).
         """
         from .simulation import Simulation
 
         return Simulation(self, timestep=timestep, platform=platform, threads=threads, C=C, damping=damping,
-                          properties=properties)
+                          properties=properties, impact_speed=impact_speed)

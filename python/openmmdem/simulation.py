@@ -54,6 +54,15 @@ def _warn_about_initial_overlaps(scene, tolerance=0.01):
             RuntimeWarning, stacklevel=3)
 
 
+def _dissipated(stats):
+    """Energy (J) dissipated since the start, by term, from the engine's statistics."""
+    parts = {"normal_damping": stats.dissipatedNormalDamping, "tangential_damping": stats.dissipatedTangentialDamping,
+             "sliding": stats.dissipatedSliding, "rolling": stats.dissipatedRolling}
+    out = {name: from_openmm(value, "energy") for name, value in parts.items()}
+    out["total"] = sum(out.values())
+    return out
+
+
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
@@ -62,16 +71,22 @@ class Simulation:
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
-                 properties=None):
+                 properties=None, impact_speed=None):
         self.scene = scene
         if damping not in _DAMPING:
             raise ValueError(f"damping must be one of {sorted(_DAMPING)}, got {damping!r}")
-        critical = scene.critical_timestep()
+        critical = scene.critical_timestep(impact_speed)
         if timestep is None:
             timestep = scene.default_timestep(C)
         timestep = float(si(timestep, "time"))
         if not math.isfinite(timestep) or timestep <= 0:
             raise ValueError(f"timestep must be positive and finite (s), got {timestep}")
+        if timestep > critical and scene.contact_model == "hertz_mindlin":
+            raise ValueError(
+                f"timestep {timestep:.4g} s exceeds the critical step {critical:.4g} s of the stiffest Hertz contact "
+                f"(2 sqrt(m*/S) with S its stiffness at the largest overlap of an impact at "
+                f"{impact_speed or scene.expected_impact_speed():.3g} m/s): the integration would be unstable; "
+                f"the default, 0.2 of the Rayleigh step, is {scene.default_timestep():.4g} s")
         if timestep > critical:
             raise ValueError(
                 f"timestep {timestep:.4g} s exceeds the critical step 2*sqrt(m*/k) = {critical:.4g} s of the "
@@ -190,6 +205,7 @@ class Simulation:
                 "duplicate_wall_contacts_removed": s.duplicateWallContactsRemoved,
                 "neighbor_list_builds": s.neighborListBuilds,
                 "max_overlap": from_openmm(s.maxOverlap, "length"),
+                "dissipated_energy": _dissipated(s),
                 "tangential_history_slots": s.tangentialHistorySlots}
 
     # ------------------------------------------------------------------ meshes

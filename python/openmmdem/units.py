@@ -30,6 +30,8 @@ FACTORS = {
     "torque": DA_PER_KG * NM_PER_M**2 / PS_PER_S**2,
     "damping": DA_PER_KG / PS_PER_S,
     "inertia": DA_PER_KG * NM_PER_M**2,
+    "density": DA_PER_KG / NM_PER_M**3,
+    "pressure": DA_PER_KG / (NM_PER_M * PS_PER_S**2),
 }
 
 # the SI unit of each quantity, to strip openmm.unit quantities
@@ -38,6 +40,7 @@ _SI_UNITS = {
     "acceleration": ("meter", "second", -2), "angular_velocity": ("radian", "second", -1),
     "force": "newton", "stiffness": ("newton", "meter", -1), "energy": "joule",
     "torque": ("newton", "meter", 1), "damping": ("newton", "second", 1, "meter", -1),
+    "density": ("kilogram", "meter", -3), "pressure": "pascal",
 }
 
 
@@ -72,3 +75,35 @@ def from_openmm(value, kind):
     if np.isscalar(value):
         return float(value) / FACTORS[kind]
     return np.asarray(value, dtype=float) / FACTORS[kind]
+
+
+class InputTypeError(TypeError, ValueError):
+    """An input of the wrong type or dimension (both a TypeError and a ValueError)."""
+
+
+def quantity(value, name, kind="dimensionless", *, positive=False, minimum=None, maximum=None,
+             exclusive_min=False, exclusive_max=False, finite=True):
+    """The SI float of a physical scalar input: int/float, numpy scalars, or an openmm.unit Quantity of
+    the right dimension; bool, strings and other dimensions are refused, bounds checked, the input named."""
+    import math
+    import numbers
+
+    if _unit is not None and _unit.is_quantity(value):
+        try:
+            value = value.value_in_unit(_si_unit(kind)) if kind != "dimensionless" else value.value_in_unit(_unit.dimensionless)
+        except TypeError:
+            raise InputTypeError(f"{name} must be a quantity of {kind}, got {value}") from None
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.integer, np.floating)):
+        raise InputTypeError(f"{name} must be a number or an openmm.unit quantity, got {value!r} ({type(value).__name__})")
+    x = float(value)
+    if math.isnan(x) or (finite and not math.isfinite(x)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if positive:
+        minimum, exclusive_min = 0.0, True
+    if minimum is not None and (x < minimum or (exclusive_min and x == minimum)):
+        raise ValueError(f"{name} must be {'greater than' if exclusive_min else 'at least'} {minimum:g}, got {value!r}")
+    if maximum is not None and (x > maximum or (exclusive_max and x == maximum)):
+        raise ValueError(f"{name} must be {'less than' if exclusive_max else 'at most'} {maximum:g}, got {value!r}")
+    return x

@@ -1,6 +1,7 @@
 #include "openmmdem/DemForce.h"
 #include "openmmdem/DemKernels.h"
 #include "openmmdem/internal/DemForceImpl.h"
+#include "openmmdem/internal/NormalLawProgram.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/AssertionUtilities.h"
 #include <cmath>
@@ -52,6 +53,8 @@ void DemForce::setContactModel(ContactModel model) {
 }
 
 void DemForce::setNormalLaw(const std::string& expression) {
+    if (!expression.empty())
+        ContactLaws::NormalLawProgram check(expression);  // names what does not parse, or an unknown variable
     normalLaw = expression;
 }
 

@@ -1,5 +1,5 @@
 // The user's normal law: a Lepton expression flattened into a thread-safe postfix program.
-#include "NormalLawProgram.h"
+#include "openmmdem/internal/NormalLawProgram.h"
 #include "lepton/Exception.h"
 #include "lepton/Operation.h"
 #include "lepton/Parser.h"
