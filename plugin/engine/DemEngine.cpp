@@ -276,12 +276,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     if (lawFault)
         reportLawFault();
     // Dissipation is counted from the step's own evaluation only (historyDt > 0, committed right after),
-    // never from evaluations that only look at the state: each step's powers times its length.
+    // never from evaluations that only look at the state.
     if (historyDt > 0.0) {
-        stats.dissipatedNormalDamping += dissipation[0] * historyDt;
-        stats.dissipatedTangentialDamping += dissipation[1] * historyDt;
-        stats.dissipatedSliding += dissipation[2] * historyDt;
-        stats.dissipatedRolling += dissipation[3] * historyDt;
+        stats.dissipatedNormalDamping += dissipation[0];
+        stats.dissipatedTangentialDamping += dissipation[1];
+        stats.dissipatedSliding += dissipation[2];
+        stats.dissipatedRolling += dissipation[3];
     }
     if (timing) {
         double t4 = now();

@@ -124,7 +124,7 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
-        double dissipation[4];   // powers: normal damping, tangential damping, sliding, rolling
+        double dissipation[4];   // this step's: normal damping, tangential damping, sliding, rolling
         bool lawFault;           // a normal law gave NaN; its inputs:
         double lawFaultVariables[ContactLaws::NormalLawProgram::NumVariables];
         int pairContacts, face, edge, vertex;

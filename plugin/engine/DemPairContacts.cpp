@@ -143,10 +143,10 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             if (touched != nullptr)
                 touched[i] = touched[j] = 1;
             energy += r.energy;
-            normalDamping += r.normalDampingPower;
-            tangentialDamping += r.tangentialDampingPower;
-            sliding += r.slidingPower;
-            rolling += r.rollingPower;
+            normalDamping += r.normalDamping;
+            tangentialDamping += r.tangentialDamping;
+            sliding += r.sliding;
+            rolling += r.rolling;
             maxOverlap = std::max(maxOverlap, s.overlap);
         }
         contacts += currentCount;

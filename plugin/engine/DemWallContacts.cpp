@@ -237,10 +237,10 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             forces[i] += r.forceOnI;
             torques[i] += r.torqueOnI;
             out.wallEnergy += r.energy;
-            out.dissipation[0] += r.normalDampingPower;
-            out.dissipation[1] += r.tangentialDampingPower;
-            out.dissipation[2] += r.slidingPower;
-            out.dissipation[3] += r.rollingPower;
+            out.dissipation[0] += r.normalDamping;
+            out.dissipation[1] += r.tangentialDamping;
+            out.dissipation[2] += r.sliding;
+            out.dissipation[3] += r.rolling;
             if (w.feature == Face)
                 out.face++;
             else if (isEdge(w.feature))

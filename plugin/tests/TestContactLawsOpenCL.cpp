@@ -109,8 +109,8 @@ std::vector<double> evaluateInCpp(Case c) {
     std::vector<double> out;
     for (const Vec3& x : {r.forceOnI, r.torqueOnI, r.torqueOnJ})
         out.insert(out.end(), {x[0], x[1], x[2]});
-    out.insert(out.end(), {r.normalForce, r.energy, r.normalDampingPower, r.tangentialDampingPower, r.slidingPower,
-                           r.rollingPower, c.xi[0], c.xi[1], c.xi[2]});
+    out.insert(out.end(), {r.normalForce, r.energy, r.normalDamping, r.tangentialDamping, r.sliding,
+                           r.rolling, c.xi[0], c.xi[1], c.xi[2]});
     return out;
 }
 
@@ -140,8 +140,8 @@ __kernel void evaluate(__global const int* ints, __global const double* d, __glo
     o[0] = r.forceOnI.x; o[1] = r.forceOnI.y; o[2] = r.forceOnI.z;
     o[3] = r.torqueOnI.x; o[4] = r.torqueOnI.y; o[5] = r.torqueOnI.z;
     o[6] = r.torqueOnJ.x; o[7] = r.torqueOnJ.y; o[8] = r.torqueOnJ.z;
-    o[9] = r.normalForce; o[10] = r.energy; o[11] = r.normalDampingPower; o[12] = r.tangentialDampingPower;
-    o[13] = r.slidingPower; o[14] = r.rollingPower; o[15] = xi.x; o[16] = xi.y; o[17] = xi.z;
+    o[9] = r.normalForce; o[10] = r.energy; o[11] = r.normalDamping; o[12] = r.tangentialDamping;
+    o[13] = r.sliding; o[14] = r.rolling; o[15] = xi.x; o[16] = xi.y; o[17] = xi.z;
 }
 )CL";
 

@@ -89,12 +89,19 @@ typedef struct {
     DEM_REAL rollingInverseInertia;   /* 1/I_i + 1/I_j (1/I_i for a wall) */
 } DemContactInput;
 
-/** What one contact gives: forces, torques, energy and the power of each dissipative term. */
+/**
+ * What one contact gives: forces, torques, stored energy and the energy each dissipative term takes out
+ * over this step (historyDt; zero when the state is only looked at): each term is the work of that force
+ * against the relative motion it opposes, with the velocities the dashpots are fed.  The tangential force's
+ * work counts as sliding in a step where the Coulomb limit holds it and as tangential damping otherwise; the
+ * latter includes the work stored in a sticking contact's spring (returned if it unloads, lost when the
+ * contact slides or ends).  With the normal springs' energy, these terms close the energy balance.
+ */
 typedef struct {
     DEM_REAL3 forceOnI, torqueOnI, torqueOnJ;
     DEM_REAL normalForce;       /* signed total normal force (elastic part included even if not applied) */
     DEM_REAL energy;            /* elastic normal energy of the part this force applies */
-    DEM_REAL normalDampingPower, tangentialDampingPower, slidingPower, rollingPower;  /* >= 0, energy/time */
+    DEM_REAL normalDamping, tangentialDamping, sliding, rolling;  /* energy dissipated this step */
 } DemContactOutput;
 
 /* ------------------------------------------------------------------ normal family */
@@ -188,10 +195,10 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
     r.normalForce = elastic + damping;
     const DEM_REAL applied = (p->includeNormalSpring ? elastic : 0.0) + damping;
     r.energy = p->includeNormalSpring && p->normalLaw != DEM_NORMAL_CUSTOM ? energy : 0.0;
-    r.normalDampingPower = eta * vn * vn;
-    r.tangentialDampingPower = 0.0;
-    r.slidingPower = 0.0;
-    r.rollingPower = 0.0;
+    r.normalDamping = eta * vn * vn * historyDt;
+    r.tangentialDamping = 0.0;
+    r.sliding = 0.0;
+    r.rolling = 0.0;
     /* Coulomb and rolling limits use the compressive part only: a tensile dashpot tail must not keep
        friction acting as the spheres separate. */
     const DEM_REAL compressive = DEM_FMAX(r.normalForce, 0.0);
@@ -214,13 +221,16 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
         DEM_REAL3 ft = demSub(demScale(*xi, -kt), demScale(vtDamping, etaT));
         const DEM_REAL ftLen = DEM_SQRT(demDot(ft, ft));
         const DEM_REAL cap = p->friction * compressive;
-        if (ftLen > cap) {
+        const int slides = ftLen > cap;
+        if (slides) {
             ft = ftLen > 0.0 ? demScale(ft, cap / ftLen) : DEM_MAKE3(0.0, 0.0, 0.0);
             *xi = demScale(demAdd(ft, demScale(vtDamping, etaT)), -1.0 / kt);
-            r.slidingPower = -demDot(ft, vtDamping);
         }
+        const DEM_REAL lost = -demDot(ft, vtDamping) * historyDt;
+        if (slides)
+            r.sliding = lost;
         else
-            r.tangentialDampingPower = etaT * demDot(vtDamping, vtDamping);
+            r.tangentialDamping = lost;
         force = demAdd(force, ft);
         /* The contact point lies at -armI n from i and +armJ n from j. */
         torqueI = demCross(demScale(n, -in->armI), ft);
@@ -238,7 +248,7 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
             const DEM_REAL3 m = demScale(w, -magnitude / wLen);
             torqueI = demAdd(torqueI, m);
             torqueJ = demSub(torqueJ, m);
-            r.rollingPower = magnitude * wLen;
+            r.rolling = magnitude * wLen * historyDt;
         }
     }
     r.forceOnI = force;
