@@ -76,14 +76,18 @@ def tile_offsets(tiles, spacing=0.08):
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1):
+               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None):
     """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
-    own impeller (the same physics per particle at tiles**2 times the particles)."""
-    scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
+    own impeller (the same physics per particle at tiles**2 times the particles).  With
+    contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
+    hertz = contact_model == "hertz_mindlin"
+    scene = dem.Scene(stiffness=None if hertz else 1e4, normal_force=normal_force, contact_model=contact_model,
+                      normal_law=normal_law)
+    moduli = HERTZ_MODULI if hertz else {}
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
-                           name="granule")
+                           name="granule", **moduli)
     steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
-                         name="steel")
+                         name="steel", **moduli)
     offsets = tile_offsets(tiles)
     scene.add_particles(np.concatenate([x + o for o in offsets]), radius=RADIUS, material=granule,
                         velocities=None if v is None else np.concatenate([v] * len(offsets)),
@@ -101,6 +105,15 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
                            motion=dem.Rotation(rpm=rpm, origin=o) if moving else None, name="impeller" + suffix)
     return scene
 
+
+HERTZ_MODULI = dict(youngs_modulus=1e7, poisson_ratio=0.3)
+# the built-in Hertz-Mindlin normal force written as a user's law (SI), to time the law's evaluator
+HERTZ_MINDLIN_LAW = "4/3*E*sqrt(R)*delta^1.5 - 2*sqrt(5/6)*beta*sqrt(2*E*sqrt(R*delta)*m)*ddelta"
+CONTACT_MODELS = [
+    ("linear (the paper's)", {}),
+    ("Hertz-Mindlin", {"contact_model": "hertz_mindlin"}),
+    ("Hertz-Mindlin, normal force as normal_law", {"contact_model": "hertz_mindlin", "normal_law": HERTZ_MINDLIN_LAW}),
+]
 
 # What "model only what a scene requires" buys: the same bed with one term more or less.  The Mi-Pro
 # scene has friction, no rolling friction and a moving impeller; a frictionless free fall has no walls.
@@ -207,6 +220,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     sim.step(steps)
     wall = time.perf_counter() - start
     stats = sim.contact_statistics
+    x_end = sim.positions
+    outside = int(np.sum((np.hypot(x_end[:, 0], x_end[:, 2]) > 0.036 * scale + RADIUS) | (x_end[:, 1] < -RADIUS)))
     del sim
     gc.collect()
     with open(profile.name) as f:
@@ -214,7 +229,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     os.remove(profile.name)
     p = lines[-1] if lines else None
     row = dict(N=n, platform=platform, path=path, threads=threads if platform == "CPU" else 1, steps=steps,
-               wall=wall, rate=n * steps / wall, stats=stats)
+               wall=wall, rate=n * steps / wall, stats=stats, outside=outside if variant.get("tiles", 1) == 1 else None)
     if p is not None:
         # The engine timed the warm-up steps too: per-evaluation means (one evaluation per step).
         per = 1e3 / p["evaluations"]
@@ -292,6 +307,9 @@ def main(argv=None):
     ap.add_argument("--tiles", type=int, default=0,
                     help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
                          "its own bowl: the same physics per particle, so a growing cost per particle is the code's")
+    ap.add_argument("--contact-models", action="store_true",
+                    help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
+                         "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     args = ap.parse_args(argv)
@@ -345,6 +363,23 @@ def main(argv=None):
             print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  (build {r['build']:.3f}, "
                   f"pairs {r['pairs']:.3f}, walls {r['walls']:.3f}, other {r['other']:.3f} ms/step; "
                   f"{r['stats']['pair_contacts']} pair contacts, {r['builds']} builds)")
+    if args.contact_models or args.quick:
+        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
+        print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed "
+              f"at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the physics does)")
+        runs = {label: [] for label, _ in CONTACT_MODELS}
+        for _ in range(3):
+            for label, variant in CONTACT_MODELS:
+                runs[label].append(run_case(bed, "CPU", "native", cores, steps, **variant))
+        base = None
+        for label, _ in CONTACT_MODELS:
+            r = sorted(runs[label], key=lambda row: row["rate"])[1]
+            base = base or r["rate"]
+            st = r["stats"]
+            print(f"  {label:<44}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  pairs "
+                  f"{r.get('pairs', float('nan')):6.3f} walls {r.get('walls', float('nan')):6.3f} ms/step  contacts "
+                  f"{st['pair_contacts']:>6} pairs  max overlap {st['max_overlap'] / (2 * RADIUS):.2%} of d  "
+                  f"outside the bowl {r['outside']}")
     if args.omissions or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "

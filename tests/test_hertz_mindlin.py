@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-import hertz_benchmarks as hb
 import openmmdem as dem
+from openmmdem.study import impacts as hb
 
 SPEED = 3.9     # m/s
 FRICTION = 0.092

@@ -8,6 +8,7 @@
 - :mod:`.progress` -- a progress bar in simulated time (on a terminal only)
 - :mod:`.guards` -- ``InstabilityError`` and the stability monitor
 - :mod:`.validation` -- the drop test (Fig. 4) and the time-step study (Fig. 5)
+- :mod:`.impacts` -- single-impact benchmarks of the Hertz-Mindlin model (Chung & Ooi 2011)
 """
 from .checkpoint import ResumeError
 from .fill import FillError, FillRegion, fill_block

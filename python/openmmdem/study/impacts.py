@@ -1,7 +1,8 @@
-"""Single-impact benchmarks of the Hertz-Mindlin model after Chung & Ooi (2011), and an independent
-solution of the same single-contact equations (scipy solve_ivp) for the oblique impact.
+"""Single-impact benchmarks of the Hertz-Mindlin model after Chung & Ooi (2011, "Benchmark tests for
+verifying discrete element modelling codes at particle impact level"), and an independent solution of
+the same single-contact equations (scipy's solve_ivp) for the oblique impact.
 
-Shared by tests/test_hertz_mindlin.py and the table/figure script (examples/contact_models.py)."""
+Used by the validation tests and by examples/contact_models.py (tables and figure).  All SI."""
 import math
 import warnings
 
