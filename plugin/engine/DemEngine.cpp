@@ -102,6 +102,14 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         inverseInertia[i] = 1.0 / inertia[i];
         maxRadius = std::max(maxRadius, radius[i]);
     }
+    // what the Context was built with, which updateParameters may not change
+    stiffness = force.getStiffness();
+    tangentialStiffness = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * stiffness;
+    tangentialDampingRatio = force.getTangentialDampingRatio();
+    rollingModel = force.getRollingModel();
+    includeNormalSpring = force.getIncludeNormalSpring();
+    contactModel = force.getContactModel();
+    normalLawExpression = force.getNormalLaw();
     neighborListFactor = force.getNeighborListFactor();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
     initializeMeshes(force);
@@ -128,6 +136,59 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     meshTorque.assign(meshes.size(), Vec3());
     resetMeshLoadSums();
     setThreadCount(threadCount());
+}
+
+void DemEngine::updateParameters(const System& system, const DemForce& force) {
+    // Only the materials' and pairs' values may change in a Context; everything the lists, the meshes
+    // and the particles' constants were built from must be as it was.
+    const std::string what = "DemForce.updateParametersInContext: ";
+    if (force.getNumParticles() != numParticles || force.getNumMaterials() != numMaterials ||
+        force.getNumMeshes() != (int) meshes.size())
+        throw OpenMMException(what + "the numbers of particles, materials and meshes must be those of the Context (" +
+                              std::to_string(numParticles) + ", " + std::to_string(numMaterials) + ", " +
+                              std::to_string(meshes.size()) + "); make a new Context for another scene");
+    for (int i = 0; i < numParticles; i++) {
+        double r;
+        int m;
+        force.getParticleParameters(i, r, m);
+        if (r != radius[i] || m != material[i])
+            throw OpenMMException(what + "particle " + std::to_string(i) + " has another radius or material than in "
+                                  "the Context; only the materials' and pairs' values can be updated");
+    }
+    const double kt = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * force.getStiffness();
+    if (force.getStiffness() != stiffness || kt != tangentialStiffness ||
+        force.getTangentialDampingRatio() != tangentialDampingRatio || force.getNeighborListFactor() != neighborListFactor ||
+        force.getRollingModel() != rollingModel || force.getIncludeNormalSpring() != includeNormalSpring ||
+        force.getWallVelocityAtContactPoint() != wallVelocityAtContactPoint || force.getContactModel() != contactModel ||
+        force.getNormalLaw() != normalLawExpression)
+        throw OpenMMException(what + "the stiffnesses, damping ratio, neighbour-list factor, rolling model, contact model, "
+                              "normal law and spring and wall-velocity choices cannot change in a Context; only the "
+                              "materials' and pairs' values can");
+    for (int m = 0; m < (int) meshes.size(); m++) {
+        std::vector<Vec3> vertices;
+        std::vector<int> triangles;
+        int meshMaterial;
+        double k;
+        force.getMeshParameters(m, vertices, triangles, meshMaterial, k);
+        if (meshMaterial != meshes[m].material)
+            throw OpenMMException(what + "mesh " + std::to_string(m) + " has another material than in the Context");
+    }
+    const bool hadFriction = anyFriction;
+    initializeContactModel(system, force);   // every pair's and wall's laws from the new values
+    if (anyFriction != hadFriction) {
+        // Friction turned on or off in the whole scene: the springs are kept only where friction is, so
+        // their storage appears (empty: every contact starts without a spring) or goes.
+        keepWallHistory = anyFriction && !meshes.empty();
+        pairXi.assign(anyFriction ? pairIndex.size() : 0, Vec3());
+        pairActive.assign(anyFriction ? pairIndex.size() : 0, 0);
+        wallCount.assign(numParticles, 0);
+        wallCountTrial.assign(numParticles, 0);
+        int slots = keepWallHistory && listsBuilt ? setWallSlots(wallSlot) : 0;
+        if (slots == 0)
+            wallSlot.assign(numParticles, -1);
+        wallHistory.assign((size_t) slots * MaxWallContacts, WallHistory());
+        wallHistoryTrial.assign(wallHistory.size(), WallHistory());
+    }
 }
 
 void DemEngine::resetMeshLoadSums() {

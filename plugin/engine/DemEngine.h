@@ -53,6 +53,8 @@ public:
     DemEngine& operator=(const DemEngine&) = delete;
     ~DemEngine();
     void initialize(const OpenMM::System& system, const DemForce& force);
+    /** Take the materials' and pairs' values of `force` (DemForce::updateParametersInContext); an error names anything else that changed. */
+    void updateParameters(const OpenMM::System& system, const DemForce& force);
     /** Run on this many threads (1: serially, on the calling thread); results do not depend on the number beyond round-off. */
     void setThreadCount(int threads);
     int threadCount() const;
@@ -206,6 +208,12 @@ private:
     std::vector<ContactLaws::DemContactParameters> pairLaws, wallLaws;
     std::unique_ptr<ContactLaws::NormalLawProgram> normalLaw;  // the user's, if any
     double neighborListFactor, maxRadius = 0.0;
+    // the Context's fixed choices, kept to refuse their change in updateParameters
+    double stiffness = 0.0, tangentialStiffness = 0.0, tangentialDampingRatio = 0.0;
+    DemForce::RollingModel rollingModel = DemForce::RollingContactCircle;
+    DemForce::ContactModel contactModel = DemForce::ContactLinear;
+    bool includeNormalSpring = false;
+    std::string normalLawExpression;
     bool wallVelocityAtContactPoint, anyFriction = false;
     std::vector<Mesh> meshes;
     std::vector<OpenMM::Vec3> meshOmega;  // of the current evaluation
