@@ -85,6 +85,9 @@ def _time(sim):
 
 
 def _suggest(sim):
+    if getattr(sim.scene, "contact_model", "linear") == "hertz_mindlin":
+        # no constant stiffness: half the step, and no more than the scene's default (0.2 Rayleigh)
+        return min(0.5 * sim.timestep, sim.scene.default_timestep())
     return suggest_timestep(sim.timestep, float(np.min(sim.masses)), sim.scene.stiffness)
 
 
