@@ -170,3 +170,24 @@ def test_a_normal_law_giving_nan_is_reported_with_its_inputs():
     sim = scene.simulation(timestep=1e-7)
     with pytest.raises(openmm.OpenMMException, match=r"gave NaN at delta = .*ddelta"):
         sim.step(1)
+
+
+def test_the_custom_path_carries_the_hertz_spring_the_engine_limits_with():
+    """normal_force="custom" in a Hertz-Mindlin scene: the CustomNonbondedForce carries 8/15 E* sqrt(R*)
+    delta^(5/2), whose derivative is the Hertz force the engine uses for the dashpot and the limits, so an
+    oblique frictional impact comes out as on the native path (Reference: both in double precision)."""
+    def run(normal_force):
+        mat = dem.Material(density=2700.0, restitution=0.5, friction=0.3, youngs_modulus=hb.E, poisson_ratio=hb.NU)
+        scene = dem.Scene(contact_model="hertz_mindlin", gravity=(0, 0, 0), normal_force=normal_force)
+        scene.add_particles([[-0.1 - 1e-6, 0, 0], [0.1 + 1e-6, 0, 0]], 0.1, mat,
+                            velocities=[[1.0, 0.3, 0], [-1.0, -0.3, 0]])
+        tc = dem.contact.hertz_contact_time(dem.contact.sphere_mass(0.1, 2700.0) / 2, 0.05,
+                                            dem.contact.effective_youngs_modulus(hb.E, hb.NU, hb.E, hb.NU), 2.0)
+        sim = scene.simulation(timestep=tc / 400, impact_speed=2.0)
+        sim.step(700)
+        return sim.velocities, sim.angular_velocities
+    (v1, w1), (v2, w2) = run("native"), run("custom")
+    print(f"\nnative v {v1[0]}, w {w1[0]}; custom v {v2[0]}, w {w2[0]}")
+    assert np.abs(w1).max() > 1.0                 # the contact slid and spun the spheres
+    assert np.allclose(v2, v1, rtol=1e-9, atol=1e-9 * np.abs(v1).max())
+    assert np.allclose(w2, w1, rtol=1e-9, atol=1e-9 * np.abs(w1).max())
