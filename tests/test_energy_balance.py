@@ -25,7 +25,8 @@ def _energies(sim, g):
 
 def _stir(**physics):
     """Drop 200 particles onto the resting impeller for 0.05 s, then turn it at 250 RPM for 0.02 s.
-    Returns (impeller work J, energies before, energies after, sim)."""
+    Returns the impeller's work (J), the energy gained (J) and the energy dissipated by term (J),
+    all over the stirred window."""
     p = preset("quick", n_particles=200, **physics)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -33,21 +34,35 @@ def _stir(**physics):
     sim.step(sim.steps_for(0.05))
     sim.set_rpm(IMPELLER, RPM)
     sim.mean_mesh_loads(reset=True)
-    before = _energies(sim, p.gravity)
+    before, d0 = _energies(sim, p.gravity), sim.contact_statistics["dissipated_energy"]
     sim.step(sim.steps_for(0.02))
     loads = sim.mean_mesh_loads(reset=True)
+    after, d1 = _energies(sim, p.gravity), sim.contact_statistics["dissipated_energy"]
     omega = angular_velocity_vector(RPM, sim.scene.meshes[IMPELLER]["motion"].axis)
     # the impeller is the only wall that moves: its work on the particles is
     # sum F_wall->particle . (omega x (x - o)) dt = -tau . omega dt, tau the particles' torque on it
     work = float(-loads["torques"][IMPELLER] @ omega) * loads["steps"] * sim.timestep
-    return work, before, _energies(sim, p.gravity), sim
+    return work, float(np.sum(after - before)), {k: d1[k] - d0[k] for k in d1}
 
 
 def test_without_dissipation_the_impeller_work_is_the_energy_gained():
     # e = 1 (no dashpot) and no friction: nothing dissipates, so W = delta(KE + PE + elastic)
-    work, before, after, _ = _stir(restitution=1.0, friction_particle_particle=0.0,
-                                   friction_particle_geometry=0.0, rolling_friction=0.0)
-    gained = float(np.sum(after - before))
+    work, gained, dissipated = _stir(restitution=1.0, friction_particle_particle=0.0,
+                                     friction_particle_geometry=0.0, rolling_friction=0.0)
     assert work > 1e-5                           # the blades push the bed: ~1.8e-4 J here
+    assert abs(dissipated["total"]) < 1e-6 * work
     # tolerance: 1% of the work (the time integration's energy error; measured ~0.1%)
-    assert gained == pytest.approx(work, rel=0.01), (work, after - before)
+    assert gained == pytest.approx(work, rel=0.01)
+
+
+@pytest.mark.parametrize("rolling", [0.0, 0.05])
+def test_with_damping_and_friction_the_work_is_the_energy_gained_plus_the_dissipated(rolling):
+    # Table 2's e = 0.9 and mu = 0.3 (and a rolling friction): the engine's account of what its
+    # dashpots, sliding and rolling friction took closes the balance
+    work, gained, dissipated = _stir(restitution=0.9, friction_particle_particle=0.3,
+                                     friction_particle_geometry=0.3, rolling_friction=rolling)
+    assert dissipated["normal_damping"] > 0 and dissipated["sliding"] > 0
+    assert (dissipated["rolling"] > 0) == (rolling > 0)
+    assert dissipated["total"] > 0.3 * work               # a damped bed loses much of the work
+    # tolerance: 1% of the work (measured 0.5%; 0.1% without dissipation)
+    assert gained + dissipated["total"] == pytest.approx(work, rel=0.01), (work, gained, dissipated)
