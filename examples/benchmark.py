@@ -38,7 +38,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 import openmmdem as dem  # noqa: E402
-from openmmdem.geometry import mipro_bowl, mipro_impeller  # noqa: E402
+from openmmdem.geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller  # noqa: E402
 from openmmdem.motion import rotate_about_axis  # noqa: E402
 from openmmdem.study.fill import FillRegion, fill_block  # noqa: E402
 
@@ -93,12 +93,12 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
         if not moving and impeller_angle != 0.0:
             # a static impeller where the stirring left the moving one
             impeller = impeller.copy()
-            impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle)
+            impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle, MIPRO_AXIS)
         for k, o in enumerate(offsets):
             suffix = f" {k}" if tiles > 1 else ""
             scene.add_mesh(bowl.copy().apply_translation(o), steel, name="bowl" + suffix)
             scene.add_mesh(impeller.copy().apply_translation(o), steel,
-                           motion=dem.Rotation(rpm=rpm, origin=o) if moving else None, name="impeller" + suffix)
+                           motion=dem.Rotation(rpm=rpm, axis=MIPRO_AXIS, origin=o) if moving else None, name="impeller" + suffix)
     return scene
 
 

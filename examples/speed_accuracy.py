@@ -122,14 +122,14 @@ def timestep_study(quick):
 
 def small_bowl_bed(n_side=9, rpm=250.0, k_ab=1.5, wall_velocity="reference_point", normal_force="native",
                    platform="Reference", stiffness=K, bowl_triangles=428, impeller_triangles=868):
-    from openmmdem.geometry import mipro_bowl, mipro_impeller
+    from openmmdem.geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 
     mat = dem.Material(density=RHO, restitution=0.9, friction=0.3)
     scene = _scene(stiffness=stiffness, neighbor_list_factor=k_ab, wall_velocity=wall_velocity,
                    normal_force=normal_force)
     scene.add_mesh(mipro_bowl(triangles=bowl_triangles), material=mat, name="bowl")
     scene.add_mesh(mipro_impeller(triangles=impeller_triangles), material=mat, name="impeller",
-                   motion=dem.Rotation(rpm=rpm))
+                   motion=dem.Rotation(rpm=rpm, axis=MIPRO_AXIS))
     g = np.stack(np.meshgrid(np.arange(-n_side, n_side + 1), np.arange(2), np.arange(-n_side, n_side + 1),
                              indexing="ij"), -1).reshape(-1, 3)
     pos = g * 2.2e-3 + [0, 0.0191, 0]   # just above the blades

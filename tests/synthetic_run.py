@@ -13,11 +13,12 @@ import h5py
 import numpy as np
 import trimesh
 
-from openmmdem.motion import angular_velocity_vector, rotate_about_axis
+from openmmdem.motion import ROTATION_CONVENTION, angular_velocity_vector, rotate_about_axis
 
 R_BOWL, H_BOWL = 0.036, 0.065
 HUB, TIP, BLADE_TOP, BLADE_BOTTOM, BLADE_THICK = 0.005, 0.033, 0.018, 0.0005, 0.003
-Y = np.array([0.0, 1.0, 0.0])
+# The impeller turns like the Mi-Pro one (right-handed about -y: +x towards +z), unless told otherwise.
+PAPER_AXIS = np.array([0.0, -1.0, 0.0])
 
 
 def _y_cylinder(radius, height, sections):
@@ -33,7 +34,7 @@ def impeller_bodies():
     for k in range(3):
         b = trimesh.creation.box(extents=[TIP - HUB, BLADE_TOP - BLADE_BOTTOM, BLADE_THICK])
         b.apply_translation([(TIP + HUB) / 2, (BLADE_TOP + BLADE_BOTTOM) / 2, 0.0])
-        b.vertices = rotate_about_axis(b.vertices, 2 * math.pi * k / 3)
+        b.vertices = rotate_about_axis(b.vertices, 2 * math.pi * k / 3, PAPER_AXIS)
         bodies.append(b)
     return bodies
 
@@ -64,7 +65,7 @@ def _uniform_in_cylinder(rng, n, r_max, y_max):
 
 def write_run(run_dir, field="solid_body", n_particles=400, n_frames=20, dt=1e-3, t0=0.0,
               rpm=250.0, angle0=0.3, radius=1e-3, density=1750.0, fill_height=0.054, seed=0,
-              dcd=False, with_velocities=True, rpm_parameter=None):
+              dcd=False, with_velocities=True, rpm_parameter=None, axis=PAPER_AXIS):
     """Write ``run_dir`` and return a dict of what the analysis should find.
 
     field "solid_body": particles turn with the impeller (omega x r, blade-relative 0);
@@ -76,20 +77,20 @@ def write_run(run_dir, field="solid_body", n_particles=400, n_frames=20, dt=1e-3
     omega = omega_of(rpm)
     time = t0 + dt * np.arange(n_frames)
     imp_angle = angle0 + omega * (time - t0)
-    w = angular_velocity_vector(rpm)
+    w = angular_velocity_vector(rpm, axis)
     iv, it = impeller_mesh()
     bodies = impeller_bodies()
     pos = np.empty((n_frames, n_particles, 3))
     if field == "solid_body":
         p0 = _uniform_in_cylinder(rng, n_particles, R_BOWL - radius, fill_height)
         for f in range(n_frames):
-            pos[f] = rotate_about_axis(p0, imp_angle[f] - angle0)
+            pos[f] = rotate_about_axis(p0, imp_angle[f] - angle0, axis)
     elif field == "random":
         for f in range(n_frames):
             got = np.empty((0, 3))
             while len(got) < n_particles:
                 p = _uniform_in_cylinder(rng, 2 * n_particles, R_BOWL, fill_height)
-                ref = rotate_about_axis(p, -imp_angle[f])  # into the impeller's own frame
+                ref = rotate_about_axis(p, -imp_angle[f], axis)  # into the impeller's own frame
                 inside = np.zeros(len(p), bool)
                 for b in bodies:
                     inside |= b.contains(ref)
@@ -104,6 +105,7 @@ def write_run(run_dir, field="solid_body", n_particles=400, n_frames=20, dt=1e-3
               "save_every": int(round(dt / 5.41e-6))}
     with h5py.File(os.path.join(run_dir, "frames.h5"), "w") as f:
         f.attrs["parameters"] = json.dumps(params)
+        f.attrs["rotation_convention"] = ROTATION_CONVENTION
 
         def put(name, data, units, resizable=True):
             data = np.asarray(data)
@@ -126,7 +128,7 @@ def write_run(run_dir, field="solid_body", n_particles=400, n_frames=20, dt=1e-3
             g = f.create_group(f"meshes/{i}")
             g.create_dataset("vertices", data=v).attrs["units"] = "m"
             g.create_dataset("triangles", data=t).attrs["units"] = "1"
-            g.attrs.update(name=name, axis=Y, origin=np.zeros(3), rotating=rot)
+            g.attrs.update(name=name, axis=np.asarray(axis, float), origin=np.zeros(3), rotating=rot)
     if dcd:
         import mdtraj as md
         top = md.Topology()

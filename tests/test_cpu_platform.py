@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import openmmdem as dem
-from openmmdem.geometry import mipro_scene_meshes
+from openmmdem.geometry import MIPRO_AXIS, mipro_scene_meshes
 
 R = 1e-3
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -49,7 +49,7 @@ def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=
     mat = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling)
     scene.add_particles(x, radius=R, material=mat, velocities=v, angular_velocities=w)
     scene.add_mesh(bowl, mat, name="bowl")
-    scene.add_mesh(impeller, mat, motion=dem.Rotation(rpm=250.0), name="impeller")
+    scene.add_mesh(impeller, mat, motion=dem.Rotation(rpm=250.0, axis=MIPRO_AXIS), name="impeller")
     return scene
 
 

@@ -10,7 +10,7 @@ import trimesh
 
 import openmmdem as dem
 from helpers import pair_apart, run_until_separated, square_floor, two_sphere_collision
-from openmmdem.geometry import mipro_bowl, mipro_impeller
+from openmmdem.geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 
 
 def restitution_of(sim, C=0.02):
@@ -170,7 +170,7 @@ def test_impeller_at_5000_rpm_keeps_every_particle_in_the_bowl():
     mat = dem.Material(density=1750.0, restitution=0.9, friction=0.3)
     scene = dem.Scene(normal_force="native")
     scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
-    scene.add_mesh(mipro_impeller(), material=mat, motion=dem.Rotation(rpm=5000.0), name="impeller")
+    scene.add_mesh(mipro_impeller(), material=mat, motion=dem.Rotation(rpm=5000.0, axis=MIPRO_AXIS), name="impeller")
     g = np.stack(np.meshgrid(np.arange(-10, 11), [0], np.arange(-10, 11), indexing="ij"), -1).reshape(-1, 3)
     pos = g * 2.6e-3 + [0, 0.01, 0]
     r = np.hypot(pos[:, 0], pos[:, 2])

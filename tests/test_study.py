@@ -139,7 +139,18 @@ def test_tiny_quick_run_writes_every_file(tiny_run):
         names = {f["meshes"][k].attrs["name"]: f["meshes"][k] for k in f["meshes"]}
         assert set(names) == {"bowl", "impeller"}
         assert bool(names["impeller"].attrs["rotating"]) and not bool(names["bowl"].attrs["rotating"])
-        np.testing.assert_allclose(names["impeller"].attrs["axis"], [0, 1, 0])
+        # the paper's sense, recorded by the right-hand rule: a positive angle about -y
+        np.testing.assert_allclose(names["impeller"].attrs["axis"], [0, -1, 0])
+        assert f.attrs["rotation_convention"] == "right-hand rule"
+        nodes = names["impeller"]["nodes"]   # the impeller's vertices at every save
+        assert nodes.shape == (F,) + names["impeller"]["vertices"].shape and "nodes" not in names["bowl"]
+        k = F - 1
+        a = f["mesh_angles"][k, 1]
+        v0 = names["impeller"]["vertices"][...]
+        # +x carried towards +z: the polar angle atan2(z, x) of every blade node grew by the angle
+        turned = np.angle(np.exp(1j * (np.arctan2(nodes[k][:, 2], nodes[k][:, 0]) - np.arctan2(v0[:, 2], v0[:, 0]))))
+        far = np.hypot(v0[:, 0], v0[:, 2]) > 1e-3
+        np.testing.assert_allclose(turned[far], np.angle(np.exp(1j * a)), atol=1e-9)
         assert names["bowl"]["vertices"].attrs["units"] == "m" and names["bowl"]["triangles"].shape[1] == 3
         params = json.loads(f.attrs["parameters"])
     for key in list(TABLE2) + ["save_every"]:

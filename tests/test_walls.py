@@ -8,7 +8,7 @@ import trimesh
 
 import openmmdem as dem
 from helpers import square_floor, table1_drop
-from openmmdem.geometry import MeshError, mipro_bowl, mipro_impeller
+from openmmdem.geometry import MIPRO_AXIS, MeshError, mipro_bowl, mipro_impeller
 
 PHASES = np.arange(40) / 40.0
 
@@ -154,16 +154,17 @@ def test_rotating_disc_carries_a_particle_and_the_angle_does_not_drift(wall_velo
     if wall_velocity == "contact_point":
         expected = np.cross(dem.motion.angular_velocity_vector(rpm), x)
     else:   # the velocity of the incentre of the triangle it sits on
-        k = int(np.floor(((np.arctan2(x[2], x[0]) - sim.mesh_angle(0)) % (2 * np.pi)) / (2 * np.pi / 24)))
-        a, b = sim.mesh_angle(0) + 2 * np.pi / 24 * k, sim.mesh_angle(0) + 2 * np.pi / 24 * (k + 1)
+        # right-hand rule about +y: the disc's polar angles atan2(z, x) fall by the mesh angle
+        k = int(np.floor(((np.arctan2(x[2], x[0]) + sim.mesh_angle(0)) % (2 * np.pi)) / (2 * np.pi / 24)))
+        a, b = -sim.mesh_angle(0) + 2 * np.pi / 24 * k, -sim.mesh_angle(0) + 2 * np.pi / 24 * (k + 1)
         tri = np.array([[0, 0, 0], [0.03 * np.cos(a), 0, 0.03 * np.sin(a)], [0.03 * np.cos(b), 0, 0.03 * np.sin(b)]])
         side = [np.linalg.norm(tri[1] - tri[2]), np.linalg.norm(tri[2] - tri[0]), np.linalg.norm(tri[0] - tri[1])]
         incentre = (np.array(side)[:, None] * tri).sum(axis=0) / sum(side)
         expected = np.cross(dem.motion.angular_velocity_vector(rpm), incentre)
     np.testing.assert_allclose(v, expected, atol=0.02 * omega * 0.015)
     assert sim.mesh_angle(0) == pytest.approx(n * omega * sim.timestep, rel=1e-12)
-    # positive rpm carried the particle from +x towards +z
-    assert 0 < np.arctan2(x[2], x[0]) < np.pi
+    # right-hand rule: a positive rpm about +y carried the particle from +x towards -z
+    assert -np.pi < np.arctan2(x[2], x[0]) < 0
 
 
 def inside_bowl(x, radius=0.036, height=0.065):
@@ -176,7 +177,7 @@ def test_no_leaks_from_the_mipro_bowl_at_1000_rpm():
     scene = dem.Scene(normal_force="native")
     scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
     impeller = mipro_impeller()
-    scene.add_mesh(impeller, material=mat, motion=dem.Rotation(rpm=1000.0), name="impeller")
+    scene.add_mesh(impeller, material=mat, motion=dem.Rotation(rpm=1000.0, axis=MIPRO_AXIS), name="impeller")
     rng = np.random.default_rng(1)
     g = np.stack(np.meshgrid(np.arange(-12, 13), [0, 1], np.arange(-12, 13), indexing="ij"), -1).reshape(-1, 3)
     pos = g * [2.5e-3, 2.5e-3, 2.5e-3] + [0, 0.02, 0] + rng.uniform(-2e-4, 2e-4, g.shape)

@@ -4,6 +4,7 @@
     openmmdem drop [--out DIR]
     openmmdem timestep-study [--out DIR]
     openmmdem analyze RUN_DIR [...]
+    openmmdem paraview RUN_DIR
 
 Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
 unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
@@ -136,6 +137,8 @@ def _parser():
 
     sub.add_parser("analyze", help="analyse a run directory (openmmdem analyze RUN_DIR --help)",
                    add_help=False)
+    sub.add_parser("paraview", help="write RUN_DIR/frames.xdmf for ParaView (every run writes it; "
+                   "this is for runs made before)", add_help=False)
     return p
 
 
@@ -292,6 +295,9 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "analyze":
         return _analyze(argv[1:])
+    if argv and argv[0] == "paraview":
+        from .study.xdmf import main as paraview_main
+        return paraview_main(argv[1:])
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)

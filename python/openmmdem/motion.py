@@ -1,15 +1,27 @@
 """Prescribed motion of meshes, and the one rotation convention the whole package uses.
 
-Sense of rotation (the paper's, DESIGN.md section 3): a positive angle, or a positive RPM, turns
-the geometry so that, for ``axis=(0, 1, 0)``, the +x direction is carried towards +z.  That is a
-*left-handed* turn about ``axis`` (a right-handed turn about ``-axis``).  With this sense the
-paper's Eq. 17, ``v_t = v_z cos(a) - v_x sin(a)``, is positive in the impeller's direction.
+Sense of rotation: the right-hand rule, as in LIGGGHTS (``fix move/mesh rotate``), EDEM, trimesh
+and scipy.  A positive angle, or a positive RPM, about ``axis`` turns the geometry counter-clockwise
+seen from the tip of ``axis`` looking back at the origin; for ``axis=(0, 1, 0)`` the +z direction is
+carried towards +x.  The angular velocity vector is ``omega * axis``.
+
+The Mi-Pro impeller of the paper turns the other way, +x towards +z seen with y up (clockwise seen
+from above): :data:`openmmdem.geometry.MIPRO_AXIS` is ``(0, -1, 0)`` so that a positive RPM is
+the paper's sense.  The analysis reports Eq. 17's tangential velocity positive in whatever sense the
+impeller turns.
+
+Files record the convention (:data:`ROTATION_CONVENTION`): frames.h5 in its attribute
+``rotation_convention``, checkpoints in their header.  Files written before it (when a positive RPM
+turned left-handed) are converted on reading (frames.h5: the same motion, right-handed about the
+reversed axis) or refused (checkpoints: they depend on the script that reads them).
 """
 import math
 
 import numpy as np
 
-__all__ = ["Rotation", "rotate_about_axis", "angular_velocity_vector"]
+__all__ = ["Rotation", "rotate_about_axis", "angular_velocity_vector", "ROTATION_CONVENTION"]
+
+ROTATION_CONVENTION = "right-hand rule"
 
 
 def _unit(axis):
@@ -21,25 +33,52 @@ def _unit(axis):
 
 
 def rotate_about_axis(points, angle, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0)):
-    """Rotate ``points`` (..., 3) by ``angle`` radians in the package's sense about a line.
+    """Turn ``points`` by ``angle`` about a line, by the right-hand rule.
 
-    For ``axis=(0, 1, 0)`` this is ``x' = x cos(angle) - z sin(angle)``,
-    ``z' = x sin(angle) + z cos(angle)``: +x goes towards +z for a positive angle.
-    Use ``-angle`` to rotate back.
+    Parameters
+    ----------
+    points : array_like, shape (..., 3)
+        Points (or, with ``origin`` zero, vectors) in metres (any unit of length).
+    angle : float
+        Angle in radians; positive turns counter-clockwise seen from the tip of ``axis``
+        (for ``axis=(0, 1, 0)``: ``x' = x cos(angle) + z sin(angle)``, ``z' = -x sin(angle) + z cos(angle)``).
+        Use ``-angle`` to turn back.
+    axis : array_like, shape (3,)
+        Direction of the axis (normalised here; must not be zero).
+    origin : array_like, shape (3,)
+        A point on the axis, in the unit of ``points``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+        The turned points.
     """
     a = _unit(axis)
     o = np.asarray(origin, dtype=float).reshape(3)
     p = np.asarray(points, dtype=float) - o
-    # Rodrigues' formula for a right-handed turn by -angle about a.
-    c, s = math.cos(angle), -math.sin(angle)
+    # Rodrigues' formula.
+    c, s = math.cos(angle), math.sin(angle)
     cross = np.cross(a, p)
     dot = p @ a
     return o + p * c + cross * s + np.multiply.outer(dot, a) * (1.0 - c)
 
 
 def angular_velocity_vector(rpm, axis=(0.0, 1.0, 0.0)):
-    """The angular velocity (rad/s, a 3-vector) of a turn at ``rpm`` in the package's sense."""
-    return -_unit(axis) * (2.0 * math.pi * float(rpm) / 60.0)
+    """The angular velocity vector of a turn at ``rpm`` about ``axis``.
+
+    Parameters
+    ----------
+    rpm : float
+        Speed in revolutions per minute (positive: right-handed about ``axis``).
+    axis : array_like, shape (3,)
+        Direction of the axis (normalised here).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        omega in rad/s.
+    """
+    return _unit(axis) * (2.0 * math.pi * float(rpm) / 60.0)
 
 
 class Rotation:
@@ -48,10 +87,11 @@ class Rotation:
     Parameters
     ----------
     rpm : float
-        Initial speed in revolutions per minute (positive: +x towards +z for axis +y).
-    axis : 3-vector
+        Initial speed in revolutions per minute; positive turns right-handed about ``axis``
+        (counter-clockwise seen from its tip).
+    axis : array_like, shape (3,)
         Direction of the rotation axis (normalised here).
-    origin : 3-vector
+    origin : array_like, shape (3,)
         A point on the axis, in metres.
     """
 
@@ -67,8 +107,14 @@ class Rotation:
 
     @property
     def omega(self):
-        """Angular speed in rad/s (signed, the package's sense)."""
+        """Angular speed in rad/s (signed: positive is right-handed about :attr:`axis`)."""
         return 2.0 * math.pi * self.rpm / 60.0
+
+    @property
+    def engine_axis(self):
+        """The axis handed to the C++ engine, whose positive sense is a left-handed turn: ``-axis``
+        (a left-handed turn about ``-axis`` is the right-handed turn about ``axis``)."""
+        return -self.axis + 0.0   # + 0.0: no negative zeros
 
     def __repr__(self):
         return f"Rotation(rpm={self.rpm}, axis={tuple(self.axis)}, origin={tuple(self.origin)})"

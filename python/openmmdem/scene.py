@@ -264,7 +264,7 @@ class Scene:
             motion = entry["motion"]
             if motion is not None:
                 o = to_openmm(motion.origin, "length")
-                dem.setMeshRotationXYZ(index, *o.tolist(), *motion.axis.tolist(), motion.rpm)
+                dem.setMeshRotationXYZ(index, *o.tolist(), *motion.engine_axis.tolist(), motion.rpm)
         system.addForce(dem)
         spring = None
         if self.normal_force == "custom":

@@ -6,10 +6,20 @@ import numpy as np
 import openmm
 from openmm import unit
 
+from .motion import ROTATION_CONVENTION
 from .plugin import DemForce, DemIntegrator
 from .units import from_openmm, si, to_openmm
 
-__all__ = ["Simulation"]
+__all__ = ["Simulation", "CheckpointError"]
+
+# First line of every checkpoint file: what wrote it and how its mesh angles turn the meshes.  The
+# Context's own checkpoint follows unchanged.
+_CHECKPOINT_HEADER = f"openmmdem checkpoint; rotation: {ROTATION_CONVENTION}\n".encode()
+_CHECKPOINT_MAGIC = b"openmmdem checkpoint"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file this version cannot restore (older convention, or not a checkpoint)."""
 
 _DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
 
@@ -225,17 +235,48 @@ class Simulation:
     def save_checkpoint(self, path):
         """Write a checkpoint (positions, velocities, spins, friction history, mesh angles, speeds).
 
-        The file is written under a temporary name and renamed, so a crash never leaves half a checkpoint.
+        The file is written under a temporary name and renamed, so a crash never leaves half a
+        checkpoint.  Its first line records the rotation convention (the right-hand rule).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file to write.
         """
         data = self.context.createCheckpoint()
         tmp = f"{path}.tmp"
         with open(tmp, "wb") as f:
+            f.write(_CHECKPOINT_HEADER)
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
 
     def load_checkpoint(self, path):
-        """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene."""
+        """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene.
+
+        Parameters
+        ----------
+        path : str or Path
+            A file written by :meth:`save_checkpoint`.
+
+        Raises
+        ------
+        CheckpointError
+            For a file without the header (written before rotations followed the right-hand rule,
+            or not a checkpoint of openmmdem) or with another rotation convention.
+        """
         with open(path, "rb") as f:
-            self.context.loadCheckpoint(f.read())
+            data = f.read()
+        if not data.startswith(_CHECKPOINT_HEADER):
+            line = data.split(b"\n", 1)[0][:80]
+            if data.startswith(_CHECKPOINT_MAGIC):
+                raise CheckpointError(f"{path} was written with another rotation convention "
+                                      f"({line.decode(errors='replace')!r}); this version expects "
+                                      f"{ROTATION_CONVENTION!r}")
+            raise CheckpointError(
+                f"{path} is not an openmmdem checkpoint of this version: it lacks the line recording "
+                f"the rotation convention ({ROTATION_CONVENTION}), as checkpoints written before "
+                "rotations followed the right-hand rule do; their mesh angles would turn the meshes of "
+                "a current script the other way, so restart the run rather than resume it")
+        self.context.loadCheckpoint(data[len(_CHECKPOINT_HEADER):])

@@ -1,8 +1,11 @@
 """Cylindrical components about the bowl axis (the y axis through the origin).
 
 The paper's Eq. 17: with a = atan2(z, x), the tangential component of a horizontal vector is
-v_t = v_z cos(a) - v_x sin(a), positive in the impeller's direction (+x carried towards +z);
-the radial component is v_r = v_x cos(a) + v_z sin(a), positive away from the axis.
+v_t = v_z cos(a) - v_x sin(a), positive from +x towards +z, the paper's impeller's direction.
+An impeller that turns the other way gets ``sense=-1`` (see
+:attr:`openmmdem.analysis.ImpellerMotion.sense`), so v_t is always positive in the impeller's own
+direction of turning.  The radial component is v_r = v_x cos(a) + v_z sin(a), positive away from
+the axis.
 """
 import numpy as np
 
@@ -16,16 +19,32 @@ def radial_distance(positions):
 
 
 def polar_angle(positions):
-    """a = atan2(z, x) in (-pi, pi] rad; increases in the impeller's direction."""
+    """a = atan2(z, x) in (-pi, pi] rad (increases from +x towards +z)."""
     p = np.asarray(positions)
     return np.arctan2(p[..., 2], p[..., 0])
 
 
-def tangential_component(positions, vectors):
-    """Eq. 17: v_t = v_z cos(a) - v_x sin(a) (units of ``vectors``)."""
+def tangential_component(positions, vectors, sense=1.0):
+    """Eq. 17, positive in the impeller's direction of turning.
+
+    Parameters
+    ----------
+    positions : array_like, shape (..., 3)
+        Where the vectors are taken, m.
+    vectors : array_like, shape (..., 3)
+        Velocities (m/s) or any other vectors.
+    sense : {1.0, -1.0}
+        +1 for an impeller that carries +x towards +z (the paper's), -1 for one turning the
+        other way.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...,)
+        ``sense * (v_z cos(a) - v_x sin(a))`` in the units of ``vectors``.
+    """
     a = polar_angle(positions)
     v = np.asarray(vectors)
-    return v[..., 2] * np.cos(a) - v[..., 0] * np.sin(a)
+    return sense * (v[..., 2] * np.cos(a) - v[..., 0] * np.sin(a))
 
 
 def radial_component(positions, vectors):

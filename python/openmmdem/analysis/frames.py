@@ -25,13 +25,24 @@ __all__ = ["ImpellerMotion", "BladeFrames", "impeller_motion", "to_blade_frame",
 @dataclass
 class ImpellerMotion:
     """Impeller angle (F,) rad (unwrapped) and angular speed omega (F,) rad/s at every save
-    point of a run; ``source`` says where omega came from ("mesh_angles" or "rpm parameter")."""
+    point of a run, turning by the right-hand rule about ``axis`` (unit vector) through ``origin``
+    (m); ``source`` says where omega came from ("mesh_angles" or "rpm parameter")."""
     time: np.ndarray
     angle: np.ndarray
     omega: np.ndarray
     axis: np.ndarray
     origin: np.ndarray
     source: str
+
+    @property
+    def sense(self):
+        """+1.0 when the impeller carries +x towards +z about the vertical y axis (the paper's
+        sense: clockwise seen from above), -1.0 when it turns the other way.  Eq. 17 is reported
+        as ``sense * (v_z cos a - v_x sin a)``, positive in the impeller's own direction.  Taken
+        from the median speed; an impeller at rest counts as turning at a positive speed."""
+        omega = float(np.median(self.omega)) if len(self.omega) else 0.0
+        spin_y = (omega if omega != 0.0 else 1.0) * float(self.axis[1])
+        return 1.0 if spin_y < 0.0 else -1.0
 
 
 def impeller_motion(run):
@@ -59,7 +70,8 @@ class BladeFrames:
     """Save points seen from the impeller at ``reference_angle`` (rad).
 
     positions (F, N, 3) m and velocities (F, N, 3) m/s turned into the blade frame;
-    relative_velocities (F, N, 3) m/s = velocities - omega x r; omega (F,) rad/s.
+    relative_velocities (F, N, 3) m/s = velocities - omega x r; omega (F,) rad/s; sense the
+    impeller's :attr:`ImpellerMotion.sense`.
     """
     time: np.ndarray
     positions: np.ndarray
@@ -67,6 +79,7 @@ class BladeFrames:
     relative_velocities: np.ndarray
     omega: np.ndarray
     reference_angle: float
+    sense: float = 1.0
 
 
 def to_blade_frame(frames: Frames, motion: ImpellerMotion, reference_angle: float) -> BladeFrames:
@@ -83,7 +96,7 @@ def to_blade_frame(frames: Frames, motion: ImpellerMotion, reference_angle: floa
         # omega x r is the same vector field in every frame turned about the axis.
         w = angular_velocity_vector(omega[k] * 60.0 / (2.0 * math.pi), motion.axis)
         rel[k] = vel[k] - np.cross(w, pos[k] - motion.origin)
-    return BladeFrames(frames.time, pos, vel, rel, omega, float(reference_angle))
+    return BladeFrames(frames.time, pos, vel, rel, omega, float(reference_angle), motion.sense)
 
 
 def blade_centre_angle(vertices, triangles, n_blades=3):

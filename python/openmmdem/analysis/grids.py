@@ -100,6 +100,7 @@ class VerticalGrid:
     radius: float = BOWL_RADIUS
     height: float = BOWL_HEIGHT
     blade_angle: float = 0.0
+    sense: float = 1.0   # the impeller's ImpellerMotion.sense: which side is "behind" the blade
 
     @property
     def n_wedges(self):
@@ -145,7 +146,7 @@ class VerticalGrid:
     def angle_behind(self, positions):
         """Angle (rad) behind the blade, folded into [0, fold)."""
         fold = math.radians(self.fold_deg)
-        return np.mod(self.blade_angle - polar_angle(positions), fold)
+        return np.mod(self.sense * (self.blade_angle - polar_angle(positions)), fold)
 
     def flat_index(self, positions):
         """Cell number (...,) of each centre, -1 outside the grid."""

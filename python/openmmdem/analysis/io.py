@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..motion import rotate_about_axis
+from ..motion import ROTATION_CONVENTION, rotate_about_axis
 
-__all__ = ["AnalysisError", "Mesh", "Frames", "Run", "load_run", "FRAMES_FILE", "DCD_FILE"]
+__all__ = ["AnalysisError", "Mesh", "Frames", "Run", "load_run", "check_rotation_convention", "FRAMES_FILE",
+           "DCD_FILE"]
 
 FRAMES_FILE = "frames.h5"
 DCD_FILE = "trajectory.dcd"
@@ -38,7 +39,7 @@ class Mesh:
     """One triangle mesh of the scene, at its reference (angle 0) position.
 
     vertices (V, 3) m; triangles (T, 3) int; axis (3,) unit vector and origin (3,) m of the
-    rotation; ``rotating`` is True for the impeller.
+    rotation (the right-hand rule); ``rotating`` is True for the impeller.
     """
     name: str
     vertices: np.ndarray
@@ -48,7 +49,7 @@ class Mesh:
     rotating: bool = False
 
     def vertices_at(self, angle):
-        """Vertices (V, 3) m after turning the mesh by ``angle`` rad (package sense)."""
+        """Vertices (V, 3) m after turning the mesh by ``angle`` rad (right-handed about :attr:`axis`)."""
         return rotate_about_axis(self.vertices, float(angle), self.axis, self.origin)
 
 
@@ -198,7 +199,56 @@ def _check_units(name, dset):
         raise AnalysisError(f"dataset '{name}' has units '{got}', expected '{want}'")
 
 
-def _read_meshes(f):
+def check_rotation_convention(f, path, convert_in_place=False):
+    """Check which sense of rotation an open ``frames.h5`` was written with.
+
+    Files written before openmmdem followed the right-hand rule have no ``rotation_convention``
+    attribute: their mesh angles were left-handed turns about the recorded axis, which is the
+    same motion as right-handed turns about the reversed axis.  Such a file is read with its axes
+    reversed (a warning says so) and, with ``convert_in_place``, rewritten that way.
+
+    Parameters
+    ----------
+    f : h5py.File
+        The open file (writable when ``convert_in_place``).
+    path : str or Path
+        Its path, for the messages.
+    convert_in_place : bool
+        Reverse the stored axes and record the convention in the file.
+
+    Returns
+    -------
+    bool
+        True when the recorded axes must be reversed to be read by the right-hand rule.
+
+    Raises
+    ------
+    AnalysisError
+        For a convention this version does not know.
+    """
+    got = f.attrs.get("rotation_convention")
+    if isinstance(got, bytes):
+        got = got.decode()
+    if got == ROTATION_CONVENTION:
+        return False
+    if got is not None:
+        raise AnalysisError(f"{path} records the rotation convention {got!r}; this version of openmmdem "
+                            f"reads {ROTATION_CONVENTION!r} only")
+    warnings.warn(f"{path} was written before openmmdem followed the right-hand rule for rotations: its "
+                  "mesh axes are read reversed (the same motion)"
+                  + ("; the file now records the right-hand rule" if convert_in_place else
+                     "; 'openmmdem paraview RUN_DIR' converts the file"), stacklevel=2)
+    if convert_in_place:
+        for key in f.get("meshes", {}):
+            g = f["meshes"][key]
+            if "axis" in g.attrs:
+                g.attrs["axis"] = -np.asarray(g.attrs["axis"], float) + 0.0
+        f.attrs["rotation_convention"] = ROTATION_CONVENTION
+        return False
+    return True
+
+
+def _read_meshes(f, reverse_axes=False):
     meshes = []
     if "meshes" not in f:
         return meshes
@@ -211,7 +261,8 @@ def _read_meshes(f):
         name = name.decode() if isinstance(name, bytes) else str(name)
         meshes.append(Mesh(name=name, vertices=np.asarray(g["vertices"][...], float),
                            triangles=np.asarray(g["triangles"][...], np.int64),
-                           axis=np.asarray(g.attrs.get("axis", (0.0, 1.0, 0.0)), float),
+                           axis=(-1.0 if reverse_axes else 1.0)
+                           * np.asarray(g.attrs.get("axis", (0.0, 1.0, 0.0)), float) + 0.0,
                            origin=np.asarray(g.attrs.get("origin", (0.0, 0.0, 0.0)), float),
                            rotating=bool(g.attrs.get("rotating", False))))
     return meshes
@@ -268,7 +319,7 @@ def load_run(run_dir, source="auto", dcd=None, topology=None):
         # A run cut short may leave datasets one save point apart: use what all of them hold.
         lengths = [len(f["time"])] + [len(f[d]) for d in ("positions", "velocities", "mesh_angles")
                                        if d in f and (source == "h5" or d != "positions")]
-        meshes = _read_meshes(f)
+        meshes = _read_meshes(f, check_rotation_convention(f, h5))
         params = f.attrs.get("parameters", "{}")
         try:
             params = json.loads(params.decode() if isinstance(params, bytes) else params)

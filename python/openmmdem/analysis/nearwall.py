@@ -70,8 +70,9 @@ class NearWallVelocity:
 class NearWallAccumulator:
     """Streams consecutive lab-frame chunks; crossings may span chunks."""
 
-    def __init__(self, n_particles, window=NearWallWindow()):
+    def __init__(self, n_particles, window=NearWallWindow(), sense=1.0):
         self.window = window
+        self.sense = float(sense)   # the impeller's ImpellerMotion.sense
         self.open_sum = np.zeros(n_particles)
         self.open_n = np.zeros(n_particles, np.int64)
         self.crossings = []
@@ -81,7 +82,7 @@ class NearWallAccumulator:
 
     def add(self, time, positions, velocities):
         inside = self.window.contains(positions)
-        vt = tangential_component(positions, velocities)
+        vt = tangential_component(positions, velocities, self.sense)
         for k in range(len(time)):
             i, v = inside[k], vt[k]
             ended = (self.open_n > 0) & ~i

@@ -42,12 +42,13 @@ class ProfileAccumulator:
     """
 
     def __init__(self, heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, radius=BOWL_RADIUS,
-                 min_samples=10):
+                 min_samples=10, sense=1.0):
         self.heights = np.asarray(heights, float)
         self.band = float(band)
         n_r = max(1, int(np.ceil(radius / dr - 1e-9)))
         self.r_edges = np.arange(n_r + 1) * dr
         self.min_samples = int(min_samples)
+        self.sense = float(sense)   # the impeller's ImpellerMotion.sense
         shape = (len(self.heights), n_r)
         self.count = np.zeros(shape)
         self.sum_vt = np.zeros(shape)
@@ -57,7 +58,7 @@ class ProfileAccumulator:
         """positions, velocities (F, N, 3) in m and m/s."""
         y = positions[..., 1].ravel()
         r = radial_distance(positions).ravel()
-        vt = tangential_component(positions, velocities).ravel()
+        vt = tangential_component(positions, velocities, self.sense).ravel()
         n_r = len(self.r_edges) - 1
         ir = np.floor(r / (self.r_edges[1] - self.r_edges[0])).astype(np.int64)
         inr = ir < n_r

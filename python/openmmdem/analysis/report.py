@@ -119,12 +119,13 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     blade = blade_centre_angle(imp_v, imp_t) if imp is not None else 0.0
 
     hgrid = HorizontalGrid(cell_size, slab_height, n_slabs, bowl_r)
-    vgrid = VerticalGrid(wedge_deg, fold_deg, vertical_cell, vertical_cell, bowl_r, bowl_h, blade)
+    sense = motion.sense
+    vgrid = VerticalGrid(wedge_deg, fold_deg, vertical_cell, vertical_cell, bowl_r, bowl_h, blade, sense)
     hacc = SectionAccumulator(hgrid, run.radii, section_min_samples)
     vacc = SectionAccumulator(vgrid, run.radii, section_min_samples)
-    pacc = ProfileAccumulator(heights, band, dr, bowl_r, profile_min_samples)
+    pacc = ProfileAccumulator(heights, band, dr, bowl_r, profile_min_samples, sense)
     window = window or NearWallWindow(bowl_radius=bowl_r)
-    nacc = NearWallAccumulator(run.n_particles, window)
+    nacc = NearWallAccumulator(run.n_particles, window, sense)
     for chunk in run.iter_frames(frames, chunk_size):
         b = to_blade_frame(chunk, motion, ref_angle)
         hacc.add(b)
@@ -194,7 +195,10 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
         "impeller": {"omega_source": motion.source, "omega_mean": float(np.mean(omega_window)),
                      "rpm_mean": float(np.mean(omega_window) * 60 / (2 * math.pi)),
                      "rpm_parameter": run.rpm, "reference_angle": ref_angle,
-                     "blade_centre_angle": blade},
+                     "blade_centre_angle": blade, "axis": motion.axis,
+                     "sense": ("+x towards +z (clockwise seen from above; tangential velocities positive "
+                               "that way)" if sense > 0 else "+z towards +x (counter-clockwise seen from "
+                               "above; tangential velocities positive that way)")},
         "near_wall_tangential_velocity": near.crossing_mean,
         "near_wall": {"crossing_mean": near.crossing_mean, "sample_mean": near.mean,
                       "std": near.std, "n_samples": near.n_samples, "n_crossings": near.n_crossings,

@@ -61,7 +61,7 @@ class SectionAccumulator:
         keep = idx >= 0
         idx = idx[keep]
         values = {"v_x": rel[..., 0], "v_y": rel[..., 1], "v_z": rel[..., 2],
-                  "v_t": tangential_component(pos, rel), "v_r": radial_component(pos, rel)}
+                  "v_t": tangential_component(pos, rel, blade.sense), "v_r": radial_component(pos, rel)}
         self.count += np.bincount(idx, minlength=self.n_bins)
         vol = np.broadcast_to(self.particle_volume, pos.shape[:2]).ravel()[keep]
         self.volume += np.bincount(idx, weights=vol, minlength=self.n_bins)

@@ -3,7 +3,7 @@
 All lengths are in metres; y is vertical (floor at y = 0), the bowl axis is the y axis.
 """
 from .meshcheck import MeshError, MeshReport, MeshWarning, check_mesh, load_mesh
-from .mipro import mipro_bowl, mipro_impeller, mipro_scene_meshes
+from .mipro import MIPRO_AXIS, mipro_bowl, mipro_impeller, mipro_scene_meshes
 
-__all__ = ["mipro_bowl", "mipro_impeller", "mipro_scene_meshes", "load_mesh", "check_mesh",
+__all__ = ["MIPRO_AXIS", "mipro_bowl", "mipro_impeller", "mipro_scene_meshes", "load_mesh", "check_mesh",
            "MeshError", "MeshReport", "MeshWarning"]

@@ -19,10 +19,15 @@ import trimesh
 
 from ..motion import rotate_about_axis
 
-__all__ = ["mipro_bowl", "mipro_impeller", "mipro_scene_meshes"]
+__all__ = ["MIPRO_AXIS", "mipro_bowl", "mipro_impeller", "mipro_scene_meshes"]
 
 _SIN60 = math.sqrt(3.0) / 2.0
 _TWO_PI = 2.0 * math.pi
+
+# The paper's impeller turns +x towards +z with y up (clockwise seen from above): by the right-hand
+# rule that is a positive turn about -y.  The study gives the impeller this axis, so its positive
+# RPM is the paper's sense of turning.
+MIPRO_AXIS = (0.0, -1.0, 0.0)
 
 
 class _Builder:
@@ -274,7 +279,7 @@ def _impeller_builder(p, nc, ng, j_below, m_blend, n_coarse, m_coarse, n1, n2, r
                      + w * np.sqrt(p["rt"] ** 2 - z * z))
             for face, dy in ((lead, 0.0), (trail, -t_v)):
                 local = np.column_stack([x, y_lead(z) + dy, z])
-                face.append(b.add(rotate_about_axis(local, phi)))
+                face.append(b.add(rotate_about_axis(local, phi, MIPRO_AXIS)))
         for q in range(len(radii) - 1):
             L0, L1, T0, T1 = lead[q], lead[q + 1], trail[q], trail[q + 1]
             for k in range(nc - 1):

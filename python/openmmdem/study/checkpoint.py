@@ -18,6 +18,8 @@ import json
 import os
 from pathlib import Path
 
+from ..motion import ROTATION_CONVENTION
+from ..simulation import CheckpointError
 from .output import write_json
 
 __all__ = ["Checkpointer", "CHECKPOINT_STATE", "load_state", "ResumeError"]
@@ -68,7 +70,8 @@ class Checkpointer:
         sim.load_checkpoint(str(self.run_dir / name))
         previous = _read(self.run_dir / CHECKPOINT_STATE)
         write_json(self.run_dir / CHECKPOINT_STATE,
-                   dict(extra, file=name, frames_written=int(frames_written), step=sim.step_count))
+                   dict(extra, file=name, frames_written=int(frames_written), step=sim.step_count,
+                        rotation_convention=ROTATION_CONVENTION))
         if previous is not None and previous["file"] != name:
             try:
                 os.remove(self.run_dir / previous["file"])
@@ -78,5 +81,13 @@ class Checkpointer:
 
     @staticmethod
     def restore(sim, run_dir, state):
-        """Load the checkpoint ``state`` names into ``sim``."""
-        sim.load_checkpoint(str(Path(run_dir) / state["file"]))
+        """Load the checkpoint ``state`` names into ``sim``; a checkpoint of an older convention is
+        a :class:`ResumeError`."""
+        if state.get("rotation_convention") != ROTATION_CONVENTION:
+            raise ResumeError(f"{Path(run_dir) / CHECKPOINT_STATE} was written before rotations followed the "
+                              f"{ROTATION_CONVENTION} (or with another convention): its impeller angles would "
+                              "turn the other way; start the run again instead of resuming it")
+        try:
+            sim.load_checkpoint(str(Path(run_dir) / state["file"]))
+        except CheckpointError as exc:
+            raise ResumeError(str(exc)) from None

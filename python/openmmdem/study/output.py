@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 from openmm import app, unit
 
+from ..motion import ROTATION_CONVENTION, rotate_about_axis
 from ..units import from_openmm
 
 __all__ = ["FRAMES", "DCD", "TOPOLOGY", "SUMMARY", "FramesWriter", "DcdWriter", "Frame",
@@ -86,7 +87,10 @@ class FramesWriter:
     (F, N, 3) in m, m/s, rad/s, N; ``mesh_angles`` (F, M) rad.  Static: ``radii`` (N,) m,
     ``masses`` (N,) kg, ``materials`` (N,) material index; group ``meshes/<i>`` with the mesh's
     ``vertices`` (V, 3) m at angle 0 and ``triangles`` (T, 3), attributes ``name``, ``axis``,
-    ``origin`` (m), ``rotating``.  File attribute ``parameters``: the run's parameters as JSON.
+    ``origin`` (m), ``rotating``, and for a moving mesh ``nodes`` (F, V, 3) m, its vertices at every
+    save (``frames.xdmf`` shows them in ParaView).  File attributes: ``parameters``, the run's
+    parameters as JSON; ``rotation_convention``, the sense of ``mesh_angles`` about each ``axis``
+    (the right-hand rule, :data:`openmmdem.motion.ROTATION_CONVENTION`).
 
     Each per-particle frame is one gzip-compressed chunk; the file is flushed after every frame
     so that it stays readable after an exception, a kill or Ctrl-C (HDF5 leaves the file in its
@@ -110,6 +114,7 @@ class FramesWriter:
         f = self.f
         f.attrs["parameters"] = json.dumps(parameters, default=_json_default)
         f.attrs["format"] = "openmmdem frames 1"
+        f.attrs["rotation_convention"] = ROTATION_CONVENTION
         f.attrs["time_origin"] = "time is counted from the start of the main run (impeller at its rpm)"
         comp = dict(compression="gzip", compression_opts=4, shuffle=True)
         self._grow("time", (), np.float64, "s", chunk=1024, **comp)
@@ -130,6 +135,9 @@ class FramesWriter:
             g.attrs["axis"] = motion.axis if motion is not None else np.array([0.0, 1.0, 0.0])
             g.attrs["origin"] = motion.origin if motion is not None else np.zeros(3)
             g.attrs["origin_units"] = "m"
+            if motion is not None:
+                v = np.asarray(entry["mesh"].vertices, float).shape
+                self._grow(f"meshes/{i}/nodes", v, np.float64, "m", chunk=1, **comp)
         f.flush()
 
     def _grow(self, name, shape, dtype, units, chunk, **kw):
@@ -143,14 +151,19 @@ class FramesWriter:
     @property
     def count(self):
         """Frames held (the shortest dataset: a write cut short leaves one longer)."""
-        names = ["time", "step", "mesh_angles"] + list(_PER_PARTICLE)
-        return min(len(self.f[k]) for k in names)
+        return min(len(self.f[k]) for k in self._per_save())
+
+    def _per_save(self):
+        return ["time", "step", "mesh_angles"] + list(_PER_PARTICLE) + self._nodes()
+
+    def _nodes(self):
+        return [f"meshes/{k}/nodes" for k in self.f.get("meshes", {}) if "nodes" in self.f["meshes"][k]]
 
     def truncate(self, n):
         """Cut every per-save dataset to its first ``n`` frames."""
         if n > self.count:
             raise ValueError(f"{self.path} has {self.count} frames, cannot keep {n}")
-        for k in ["time", "step", "mesh_angles"] + list(_PER_PARTICLE):
+        for k in self._per_save():
             d = self.f[k]
             d.resize(n, axis=0)
         self.f.flush()
@@ -161,17 +174,27 @@ class FramesWriter:
         values = {"time": frame.time, "step": frame.step, "mesh_angles": frame.mesh_angles,
                   "positions": frame.positions, "velocities": frame.velocities,
                   "angular_velocities": frame.angular_velocities, "forces": frame.forces}
+        for k in self._nodes():   # the moving meshes' nodes at this save
+            g = self.f[k.rsplit("/", 1)[0]]
+            values[k] = rotate_about_axis(g["vertices"][...], frame.mesh_angles[int(k.split("/")[1])],
+                                          g.attrs["axis"], g.attrs["origin"])
         # time last: a reader that trusts `time` never sees a frame whose data is missing.
-        for k in ["step", "mesh_angles"] + list(_PER_PARTICLE) + ["time"]:
+        for k in ["step", "mesh_angles"] + list(_PER_PARTICLE) + self._nodes() + ["time"]:
             d = self.f[k]
             d.resize(i + 1, axis=0)
             d[i] = values[k]
         self.f.flush()
 
     def close(self):
+        """Flush and close; then write ``frames.xdmf`` beside the file (ParaView's view of it)."""
         if self.f.id.valid:
             self.f.flush()
             self.f.close()
+            from .xdmf import write_xdmf
+            try:
+                write_xdmf(self.path)
+            except ValueError:   # no save point yet: nothing for ParaView to show
+                pass
 
 
 # ------------------------------------------------------------------------------- DCD

@@ -62,7 +62,7 @@ class RunOptions:
 def build_scene(params: MiproParameters):
     """The Mi-Pro scene of ``params``: bowl (mesh 0, static), impeller (mesh 1, at rest), and
     ``n_particles`` filled above the blades.  Raises :class:`~openmmdem.study.fill.FillError`."""
-    from ..geometry import mipro_bowl, mipro_impeller
+    from ..geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 
     positions = fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
                            jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
@@ -77,7 +77,9 @@ def build_scene(params: MiproParameters):
     scene.set_pair(granule, wall, restitution=params.restitution,
                    friction=params.friction_particle_geometry, rolling_friction=params.rolling_friction)
     scene.add_mesh(mipro_bowl(params.bowl_triangles), wall, name="bowl")
-    scene.add_mesh(mipro_impeller(params.impeller_triangles), wall, motion=Rotation(0.0), name="impeller")
+    # The paper's sense of turning: a positive RPM about MIPRO_AXIS (-y) carries +x towards +z.
+    scene.add_mesh(mipro_impeller(params.impeller_triangles), wall, motion=Rotation(0.0, axis=MIPRO_AXIS),
+                   name="impeller")
     return scene
 
 
