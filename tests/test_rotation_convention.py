@@ -142,3 +142,13 @@ def test_resuming_a_run_of_the_older_convention_is_refused(tmp_path):
     (tmp_path / CHECKPOINT_STATE).write_text(json.dumps({"file": "checkpoint-0000001.chk"}))
     with pytest.raises(ResumeError, match="right-hand rule"):
         Checkpointer.restore(None, tmp_path, json.loads((tmp_path / CHECKPOINT_STATE).read_text()))
+
+
+def test_subpackages_are_attributes_of_the_package():
+    import subprocess
+    code = ("import openmmdem as dem; assert len(dem.geometry.mipro_bowl().faces) > 0; "
+            "assert callable(dem.analysis.analyze_run) and callable(dem.study.run_mipro); "
+            "assert {'geometry', 'analysis', 'study'} <= set(dir(dem))")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        dem.nothing

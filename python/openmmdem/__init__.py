@@ -33,4 +33,20 @@ from .simulation import Simulation  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["DemForce", "DemIntegrator", "DemContactStatistics", "Material", "Rotation", "Scene",
-           "Simulation", "contact", "units", "rotate_about_axis"]
+           "Simulation", "contact", "units", "rotate_about_axis", "geometry", "analysis", "study"]
+
+# The larger subpackages load on first use (``dem.geometry.mipro_bowl()``, ``dem.analysis``,
+# ``dem.study``), so that ``import openmmdem`` stays quick (the analysis pulls in matplotlib).
+_SUBPACKAGES = ("geometry", "analysis", "study")
+
+
+def __getattr__(name):
+    if name in _SUBPACKAGES:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'openmmdem' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_SUBPACKAGES))

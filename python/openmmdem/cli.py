@@ -5,6 +5,7 @@
     openmmdem timestep-study [--out DIR]
     openmmdem analyze RUN_DIR [...]
     openmmdem paraview RUN_DIR
+    openmmdem movie RUN_DIR [--every K] [--out FILE]
 
 Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
 unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
@@ -17,13 +18,17 @@ from pathlib import Path
 
 __all__ = ["main"]
 
+# The platforms with DemForce/DemIntegrator kernels (as openmmdem.simulation.SUPPORTED_PLATFORMS,
+# repeated here so that --help does not have to load the plugin).
+SUPPORTED_PLATFORMS = ("CPU", "Reference")
+
 _EPILOG_MIPRO = """\
 presets (every entry of the paper's Table 2 is the same in both, except the number of particles):
   paper  Table 2 and section 3.5 exactly: 18,000 particles of r = 1 mm, rho = 1750 kg/m^3,
          e = 0.9, mu = 0.3 (particle-particle and particle-geometry), k = 1e4 N/m,
          dt = 5.41e-6 s, 250 RPM; settle, jog +-360 deg at 60 RPM, 10 s main run, a save every
-         1 ms.  Hours on two cores.
-  quick  (default) a few minutes on two cores (Reference).  It trades away:
+         1 ms.  About 3.3e10 particle-steps: 30-60 min on two cores (CPU platform).
+  quick  (default) about 2 minutes on two cores (CPU platform).  It trades away:
 {quick}
 
 A run directory holds trajectory.dcd (OpenMM DCDReporter) with topology.cif (load both with
@@ -96,7 +101,7 @@ def _parser():
     m.add_argument("--save-every", type=_positive(float), metavar="S",
                    help="seconds of simulated time between saved frames, rounded to whole time steps "
                    "(paper 0.001, quick %g)" % QUICK.save_every)
-    m.add_argument("--platform", default="CPU", metavar="CPU|Reference|OpenCL",
+    m.add_argument("--platform", default="CPU", metavar="|".join(SUPPORTED_PLATFORMS),
                    help="OpenMM platform (default CPU, the fast one; Reference runs the same engine on one thread)")
     m.add_argument("--threads", type=_positive(int), metavar="T",
                    help="CPU threads (CPU platform only; default all cores)")
@@ -111,7 +116,7 @@ def _parser():
                    help="seconds of simulated main run between checkpoints (default 0.1)")
     m.add_argument("--normal-force", choices=("native", "custom"), default=None,
                    help="who computes the elastic normal spring: native (default, DemForce, fast) or "
-                   "custom (an editable CustomNonbondedForce, same law, ~50x slower on Reference)")
+                   "custom (an editable CustomNonbondedForce, same law, 3-4.5x slower on the CPU platform)")
     m.add_argument("--no-analysis", action="store_true", help="skip the analysis after the run")
     m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
     m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
@@ -124,7 +129,7 @@ def _parser():
                    help="requested restitution coefficients (default 0.1,0.2,...,1.0)")
     d.add_argument("--timestep", type=_positive(float), metavar="S", help="time step in s (default 3.42e-6, Table 1)")
     d.add_argument("--height", type=_positive(float), metavar="M", help="drop height in m (default 0.03)")
-    d.add_argument("--platform", default="Reference", metavar="NAME", help="OpenMM platform (default Reference)")
+    d.add_argument("--platform", default="Reference", metavar="|".join(SUPPORTED_PLATFORMS), help="OpenMM platform (default Reference)")
 
     t = sub.add_parser("timestep-study", help="the time-step study of Fig. 5: energy error against C",
                        description="An undamped 1 mm sphere dropped from 0.042 m for each C of Eq. 14 "
@@ -133,12 +138,14 @@ def _parser():
     t.add_argument("--C", dest="Cs", type=_floats, metavar="C1,C2,...",
                    help="values of C (default 0.02,0.05,0.1,0.15,0.2,0.3,0.4,0.5,0.6,0.8,1.0)")
     t.add_argument("--height", type=_positive(float), metavar="M", help="drop height in m (default 0.042)")
-    t.add_argument("--platform", default="Reference", metavar="NAME", help="OpenMM platform (default Reference)")
+    t.add_argument("--platform", default="Reference", metavar="|".join(SUPPORTED_PLATFORMS), help="OpenMM platform (default Reference)")
 
     sub.add_parser("analyze", help="analyse a run directory (openmmdem analyze RUN_DIR --help)",
                    add_help=False)
     sub.add_parser("paraview", help="write RUN_DIR/frames.xdmf for ParaView (every run writes it; "
                    "this is for runs made before)", add_help=False)
+    sub.add_parser("movie", help="animate a run: side and top views coloured by speed "
+                   "(openmmdem movie RUN_DIR --help)", add_help=False)
     return p
 
 
@@ -150,7 +157,10 @@ def _platforms():
 
 def _check_platform(name, threads=None):
     if name not in _platforms():
-        raise _BadArguments(f"unknown OpenMM platform {name!r}; this machine has {', '.join(_platforms())}")
+        raise _BadArguments(f"unknown OpenMM platform {name!r}; openmmdem runs on {' and '.join(SUPPORTED_PLATFORMS)}")
+    if name not in SUPPORTED_PLATFORMS:
+        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
+                            f"not {name}")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
 
@@ -187,7 +197,7 @@ def _mipro(a):
     print(f"openmmdem mipro: preset {params.name}, {params.n_particles} particles, {params.rpm:g} RPM for "
           f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
     if params.trades_away:
-        print("this preset trades away: " + "; ".join(params.trades_away))
+        print("against the paper's run this trades away: " + "; ".join(params.trades_away))
     try:
         summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite)
     except ResumeError as exc:
@@ -290,14 +300,34 @@ def _analyze(argv):
 
 # ------------------------------------------------------------------------------ entry point
 
+def _one_line_warnings(prog):
+    """Format warnings as ``prog: warning: message``, one line, without Python's file and source line
+    (a formatter, not a new ``showwarning``, so code that records warnings still gets them)."""
+    def format_warning(message, category, filename, lineno, line=None):
+        return f"{prog}: warning: {' '.join(str(message).split())}\n"
+    return format_warning
+
+
 def main(argv=None):
     """Run the command line ``argv`` (default sys.argv[1:]); returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = warnings.formatwarning
+    warnings.formatwarning = _one_line_warnings("openmmdem" + (f" {argv[0]}" if argv and not argv[0].startswith("-") else ""))
+    try:
+        return _main(argv)
+    finally:
+        warnings.formatwarning = previous
+
+
+def _main(argv):
     if argv and argv[0] == "analyze":
         return _analyze(argv[1:])
     if argv and argv[0] == "paraview":
         from .study.xdmf import main as paraview_main
         return paraview_main(argv[1:])
+    if argv and argv[0] == "movie":
+        from .analysis.movie import main as movie_main
+        return movie_main(argv[1:])
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)

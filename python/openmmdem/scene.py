@@ -1,5 +1,8 @@
 """A DEM scene in SI units, turned into an OpenMM System with the terms the scene needs and no more."""
+from __future__ import annotations
+
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import openmm
@@ -10,7 +13,7 @@ from .motion import Rotation
 from .plugin import DemForce
 from .units import array, choice, quantity, to_openmm, vector
 
-__all__ = ["Scene"]
+__all__ = ["Scene", "SceneMesh"]
 
 _ROLLING_MODELS = {"contact_circle": DemForce.RollingContactCircle, "fixed_arm": DemForce.RollingFixedArm}
 _NORMAL_FORCE = ("custom", "native")
@@ -30,6 +33,30 @@ def _array3(name, values, n, kind):
     if n in (None, 1) and single:
         return array(values, name, kind, shape=(3,), row="component").reshape(1, 3)
     return array(values, name, kind, shape=(n, 3), row="particle")
+
+
+@dataclass
+class SceneMesh:
+    """One triangle-mesh wall of a :class:`Scene` (an entry of ``Scene.meshes``).
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The triangles at their reference position (angle 0), vertices in metres.
+    material : Material
+        The wall's material.
+    motion : Rotation or None
+        Its prescribed motion (None: static).
+    stiffness : float or None
+        Its own normal spring constant in N/m (None: the scene's).
+    name : str
+        Its label in messages and output files.
+    """
+    mesh: object
+    material: Material
+    motion: Rotation | None
+    stiffness: float | None
+    name: str
 
 
 class Scene:
@@ -84,7 +111,7 @@ class Scene:
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
         self._velocities, self._spins = [], []
-        self.meshes = []  # dicts: mesh (trimesh, metres), material, motion, stiffness, name
+        self.meshes = []  # SceneMesh entries, in the order of add_mesh
 
     # ------------------------------------------------------------------ contents
     def _material_index(self, material):
@@ -97,9 +124,25 @@ class Scene:
         return len(self.materials) - 1
 
     def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None):
-        """Add spheres; returns their indices.
+        """Add spheres of one material.
 
-        positions (N, 3) m; radius m (scalar or (N,)); velocities (N, 3) m/s; angular_velocities (N, 3) rad/s.
+        Parameters
+        ----------
+        positions : array_like, shape (N, 3)
+            Centres in m (or an ``openmm.unit`` length quantity).
+        radius : float or array_like, shape (N,)
+            Radii in m, one for all or one each.
+        material : Material
+            Their material.
+        velocities : array_like, shape (N, 3), optional
+            Initial velocities in m/s (default at rest).
+        angular_velocities : array_like, shape (N, 3), optional
+            Initial spins in rad/s (default none).
+
+        Returns
+        -------
+        numpy.ndarray of int, shape (N,)
+            The new particles' indices.
         """
         positions = _array3("positions", positions, None, "length")
         n = positions.shape[0]
@@ -129,7 +172,21 @@ class Scene:
         return np.arange(start, start + n)
 
     def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None):
-        """Override the contact parameters of one pair of materials (unset ones: geometric means)."""
+        """Override the contact parameters between two materials.
+
+        Parameters
+        ----------
+        material1, material2 : Material
+            The pair (either order).
+        restitution : float, optional
+            Coefficient of restitution e in (0, 1] of their contacts.
+        friction : float, optional
+            Sliding friction coefficient mu (dimensionless).
+        rolling_friction : float, optional
+            Rolling friction coefficient (dimensionless, see :class:`Material`).
+
+        Unset values are the geometric means of the two materials' own.
+        """
         a, b = self._material_index(material1), self._material_index(material2)
         base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
                 for f in ("restitution", "friction", "rolling_friction")]
@@ -140,10 +197,29 @@ class Scene:
         self._pairs[(min(a, b), max(a, b))] = tuple(values)
 
     def add_mesh(self, mesh, material, motion=None, stiffness=None, name=None, check=True):
-        """Add a triangle-mesh wall (a trimesh.Trimesh or a path to STL/OBJ/PLY, in metres); returns its index.
+        """Add a triangle-mesh wall.
 
-        ``motion`` is None (static) or a :class:`Rotation`.  ``check`` runs the mesh test (errors for
-        degenerate, duplicate or flipped triangles; a warning for an open mesh).
+        Parameters
+        ----------
+        mesh : trimesh.Trimesh or str or Path
+            The triangles, or a file trimesh reads (STL, OBJ, PLY), vertices in metres.
+        material : Material
+            The wall's material.
+        motion : Rotation, optional
+            Its prescribed motion (default None: static).
+        stiffness : float, optional
+            Its own normal spring constant in N/m (default: the scene's).
+        name : str, optional
+            Its label in messages and output files (default "mesh <index>").
+        check : bool
+            Run the mesh test first: errors for degenerate, duplicate or flipped triangles, a
+            warning for an open mesh.
+
+        Returns
+        -------
+        int
+            The mesh's index (for ``Simulation.set_rpm`` and ``mesh_angle``); the entry itself is
+            ``scene.meshes[index]``, a :class:`SceneMesh`.
         """
         from .geometry import check_mesh, load_mesh
 
@@ -156,13 +232,14 @@ class Scene:
         if stiffness is not None:
             stiffness = quantity(stiffness, "mesh stiffness", "stiffness", positive=True)
         self._material_index(material)
-        self.meshes.append({"mesh": mesh, "material": material, "motion": motion, "stiffness": stiffness,
-                            "name": label})
+        self.meshes.append(SceneMesh(mesh=mesh, material=material, motion=motion, stiffness=stiffness,
+                                     name=label))
         return len(self.meshes) - 1
 
     # ------------------------------------------------------------------ arrays
     @property
     def num_particles(self):
+        """Number of particles added so far."""
         return int(sum(len(r) for r in self._radii))
 
     def _cat(self, parts, shape):
@@ -170,22 +247,27 @@ class Scene:
 
     @property
     def positions(self):
+        """Initial centres, (N, 3) m."""
         return self._cat(self._positions, (0, 3))
 
     @property
     def velocities(self):
+        """Initial velocities, (N, 3) m/s."""
         return self._cat(self._velocities, (0, 3))
 
     @property
     def angular_velocities(self):
+        """Initial spins, (N, 3) rad/s."""
         return self._cat(self._spins, (0, 3))
 
     @property
     def radii(self):
+        """Radii, (N,) m."""
         return self._cat(self._radii, (0,))
 
     @property
     def material_indices(self):
+        """Each particle's index into :attr:`materials`, (N,) int."""
         return self._cat(self._material_ids, (0,)).astype(int)
 
     @property
@@ -195,8 +277,14 @@ class Scene:
         return contact.sphere_mass(self.radii, dens[self.material_indices]) if self.num_particles else np.zeros(0)
 
     def critical_timestep(self):
-        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k), m* the smallest effective mass
-        (half the lightest particle between particles, the lightest particle against a wall)."""
+        """Eq. 13's critical time step of the stiffest contact the scene can have.
+
+        Returns
+        -------
+        float
+            2 sqrt(m*/k) in s, m* the smallest effective mass (half the lightest particle between
+            particles, the lightest particle against a wall); ``inf`` for one particle and no walls.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.num_particles == 1 and not self.meshes:
@@ -204,22 +292,36 @@ class Scene:
         m = float(np.min(self.masses))
         limits = [contact.critical_timestep(m / 2.0, self.stiffness)] if self.num_particles > 1 else []
         for entry in self.meshes:
-            limits.append(contact.critical_timestep(m, entry["stiffness"] or self.stiffness))
+            limits.append(contact.critical_timestep(m, entry.stiffness or self.stiffness))
         return min(limits)
 
     def default_timestep(self, C=0.1):
-        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text)."""
+        """Eq. 14's time step for the lightest particle and the stiffest spring.
+
+        Parameters
+        ----------
+        C : float
+            The dimensionless factor (default 0.1, the paper's text; Table 2's step is C = 0.2).
+
+        Returns
+        -------
+        float
+            C sqrt(m/k) in s.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
-        k = max([self.stiffness] + [e["stiffness"] or self.stiffness for e in self.meshes])
+        k = max([self.stiffness] + [e.stiffness or self.stiffness for e in self.meshes])
         return contact.timestep(float(np.min(self.masses)), k, C)
 
     # ------------------------------------------------------------------ OpenMM objects
     def create_system(self):
-        """Return (system, dem_force, spring_force): the OpenMM objects for this scene.
+        """Build the OpenMM objects of this scene.
 
-        ``spring_force`` is the ``CustomNonbondedForce`` carrying the elastic normal spring, or None with
-        ``normal_force="native"``.
+        Returns
+        -------
+        tuple of (openmm.System, DemForce, openmm.CustomNonbondedForce or None)
+            The System (masses in Da), its ``DemForce``, and the ``CustomNonbondedForce`` carrying
+            the elastic normal spring (None with ``normal_force="native"``).
         """
         n = self.num_particles
         if n == 0:
@@ -245,12 +347,12 @@ class Scene:
         for r, mat in zip(radii_nm, self.material_indices):
             dem.addParticle(float(r), int(mat))
         for entry in self.meshes:
-            mesh = entry["mesh"]
-            stiffness = to_openmm(entry["stiffness"], "stiffness") if entry["stiffness"] else 0.0
+            mesh = entry.mesh
+            stiffness = to_openmm(entry.stiffness, "stiffness") if entry.stiffness else 0.0
             index = dem.addMeshFlat(to_openmm(np.asarray(mesh.vertices, float), "length").ravel().tolist(),
                                     np.asarray(mesh.faces, dtype=float).ravel().tolist(),
-                                    self._material_index(entry["material"]), stiffness)
-            motion = entry["motion"]
+                                    self._material_index(entry.material), stiffness)
+            motion = entry.motion
             if motion is not None:
                 o = to_openmm(motion.origin, "length")
                 dem.setMeshRotationXYZ(index, *o.tolist(), *motion.engine_axis.tolist(), motion.rpm)
@@ -270,13 +372,27 @@ class Scene:
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
                    properties=None):
-        """Build the System and a Context; returns a :class:`Simulation`.
+        """Build the System and a Context.
 
-        timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
-            particle and the stiffest spring.  A step above Eq. 13's critical step is an error.
-        platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
-        threads : CPU threads (CPU platform).
-        damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
+        Parameters
+        ----------
+        timestep : float, optional
+            Time step in s; None: Eq. 14 with ``C`` on the lightest particle and the stiffest spring.
+            A step above Eq. 13's critical step is an error.
+        platform : {"Reference", "CPU"}
+            The OpenMM platform (those with openmmdem kernels); always named, never guessed.
+        threads : int, optional
+            CPU threads (CPU platform only; default all cores).
+        C : float
+            Eq. 14's factor when ``timestep`` is None (default 0.1, the paper's text).
+        damping : {"predicted", "half_step"}
+            The velocity the dashpots are fed (see docs/design.md).
+        properties : dict, optional
+            Further OpenMM platform properties.
+
+        Returns
+        -------
+        Simulation
         """
         from .simulation import Simulation
 

@@ -32,7 +32,7 @@ def _platform(name):
     if not isinstance(name, str):
         raise InputTypeError(f"platform must be the name of an OpenMM platform ({', '.join(names)}), got {name!r}")
     if name not in names:
-        raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
+        raise ValueError(f"unknown OpenMM platform {name!r}; the installed ones are {names}")
     if name not in SUPPORTED_PLATFORMS:
         raise ValueError(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
                          f"not {name!r} (GPU kernels are not written yet)")
@@ -91,7 +91,25 @@ class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
     ``sim.context``, ``sim.system``, ``sim.integrator``, ``sim.dem_force`` and ``sim.spring_force`` are
-    the plain OpenMM objects; everything else here is in SI units.
+    the plain OpenMM objects; everything else here is in SI units.  Usually made by
+    :meth:`Scene.simulation`, whose parameters these are.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to simulate.
+    timestep : float, optional
+        Time step in s (None: Eq. 14 with ``C``).
+    platform : {"Reference", "CPU"}
+        The OpenMM platform.
+    threads : int, optional
+        CPU threads (CPU platform only).
+    C : float
+        Eq. 14's factor when ``timestep`` is None.
+    damping : {"predicted", "half_step"}
+        The velocity the dashpots are fed.
+    properties : dict, optional
+        Further OpenMM platform properties.
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
@@ -239,24 +257,55 @@ class Simulation:
         return mesh_index
 
     def set_rpm(self, mesh_index, rpm):
-        """Change a rotating mesh's speed (revolutions per minute, or a Quantity as for
-        :class:`Rotation`) from the next step on."""
+        """Change a rotating mesh's speed from the next step on.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``; it must have a :class:`Rotation`.
+        rpm : float or openmm.unit.Quantity
+            Revolutions per minute, right-handed about the rotation's axis (or a Quantity as for
+            :class:`Rotation`).
+        """
         mesh_index = self._rotating(mesh_index)
         rpm = quantity(rpm, "rpm", "rpm")
         self.context.setParameter(DemForce.getMeshRpmParameterName(mesh_index), rpm)
 
     def rpm(self, mesh_index):
-        """A rotating mesh's current speed in RPM."""
+        """A rotating mesh's current speed.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        float
+            Revolutions per minute, right-handed about the rotation's axis.
+        """
         mesh_index = self._rotating(mesh_index)
         return self.context.getParameter(DemForce.getMeshRpmParameterName(mesh_index))
 
     def mesh_angle(self, mesh_index):
-        """Angle (rad) a mesh has turned through, in the package's sense (0 for a static mesh)."""
+        """The angle a mesh has turned through.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        float
+            Radians, right-handed about the rotation's axis (0 for a static mesh).
+        """
         mesh_index = self._mesh(mesh_index)
         return self.integrator.getMeshAngle(mesh_index)
 
     @property
     def mesh_angles(self):
+        """Every mesh's :meth:`mesh_angle`, (M,) rad."""
         return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
 
     # ------------------------------------------------------------------ loads on the meshes

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from .nearwall import PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED
 
 __all__ = ["plot_horizontal_sections", "plot_vertical_sections", "plot_packing_horizontal",
-           "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots",
+           "plot_packing_vertical", "plot_tangential_profile", "plot_near_wall", "plot_snapshots", "draw_snapshot",
            "plot_mixing"]
 
 MM = 1e3
@@ -168,6 +168,55 @@ def plot_near_wall(nw, path):
     return _save(fig, path)
 
 
+def draw_snapshot(side, top, positions, velocities, impeller_mesh=None, angle=0.0, vmax=1.0,
+                  bowl_radius=0.036, bowl_height=0.065, title=None):
+    """Draw one save point as in Fig. 8: particles coloured by speed, side (x-y) and top (x-z).
+
+    Parameters
+    ----------
+    side, top : matplotlib.axes.Axes
+        The axes of the side view (seen from +z) and of the top view (seen from +y).
+    positions, velocities : ndarray, shape (N, 3)
+        Particle centres (m) and velocities (m/s).
+    impeller_mesh : openmmdem.analysis.io.Mesh, optional
+        Drawn turned by ``angle`` (rad) as a wire frame.
+    vmax : float
+        Speed (m/s) at the top of the colour scale.
+    bowl_radius, bowl_height : float
+        Extent of the views, m.
+    title : str, optional
+        Title of the side view.
+
+    Returns
+    -------
+    matplotlib.collections.PathCollection
+        The top view's scatter (for a colour bar).
+    """
+    p = np.asarray(positions)
+    speed = np.linalg.norm(velocities, axis=1)
+    sc = None
+    for ax, (i, j, lab) in ((side, (0, 1, "y")), (top, (0, 2, "z"))):
+        # Painter's order: the side view is seen from +z, the top view from +y.
+        order = np.argsort(p[:, 2]) if ax is side else np.argsort(p[:, 1])
+        sc = ax.scatter(p[order, i] * MM, p[order, j] * MM, c=speed[order], s=1.5,
+                        cmap="turbo", vmin=0, vmax=vmax, linewidths=0)
+        if impeller_mesh is not None:
+            tri = impeller_mesh.vertices_at(angle)[impeller_mesh.triangles]
+            ax.add_collection(PolyCollection(tri[:, :, [i, j]] * MM, facecolors="none",
+                                             edgecolors="k", linewidths=0.2))
+        if ax is side:
+            ax.set_xlim(-bowl_radius * MM, bowl_radius * MM)
+            ax.set_ylim(0, bowl_height * MM)
+            if title:
+                ax.set_title(title, fontsize=9)
+        else:
+            _bowl_circle(ax, bowl_radius)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)", fontsize=8)
+        ax.set_ylabel(f"{lab} (mm)", fontsize=8)
+    return sc
+
+
 def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_height=0.065):
     """Fig. 8: particles coloured by speed, side (x-y) and top (x-z) projections.
 
@@ -179,26 +228,8 @@ def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_
     axes = fig.subplots(2, n, squeeze=False)
     vmax = max(np.linalg.norm(v, axis=1).max() for _, _, v, _ in snapshots) or 1.0
     for k, (t, p, v, a) in enumerate(snapshots):
-        speed = np.linalg.norm(v, axis=1)
-        for row, (i, j, lab) in enumerate([(0, 1, "y"), (0, 2, "z")]):
-            ax = axes[row, k]
-            # Painter's order: the side view is seen from +z, the top view from +y.
-            order = np.argsort(p[:, 2]) if row == 0 else np.argsort(p[:, 1])
-            sc = ax.scatter(p[order, i] * MM, p[order, j] * MM, c=speed[order], s=1.5,
-                            cmap="turbo", vmin=0, vmax=vmax, linewidths=0)
-            if impeller_mesh is not None:
-                tri = impeller_mesh.vertices_at(a)[impeller_mesh.triangles]
-                ax.add_collection(PolyCollection(tri[:, :, [i, j]] * MM, facecolors="none",
-                                                 edgecolors="k", linewidths=0.2))
-            if row == 0:
-                ax.set_xlim(-bowl_radius * MM, bowl_radius * MM)
-                ax.set_ylim(0, bowl_height * MM)
-                ax.set_title(f"t = {t:.3f} s", fontsize=9)
-            else:
-                _bowl_circle(ax, bowl_radius)
-            ax.set_aspect("equal")
-            ax.set_xlabel("x (mm)", fontsize=8)
-            ax.set_ylabel(f"{lab} (mm)", fontsize=8)
+        sc = draw_snapshot(axes[0, k], axes[1, k], p, v, impeller_mesh, a, vmax, bowl_radius, bowl_height,
+                           title=f"t = {t:.3f} s")
     fig.colorbar(sc, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="speed (m/s)")
     return _save(fig, path)
 

@@ -1,8 +1,8 @@
-"""Parametric surface meshes of the 250 ml Mi-Pro granulator (DESIGN.md section 7).
+"""Parametric surface meshes of the 250 ml Mi-Pro granulator (docs/design.md, "The Mi-Pro scene").
 
 Units are metres.  The bowl floor is the plane y = 0, the bowl axis is the y axis, gravity is
-along -y.  Angles follow :mod:`openmmdem.motion`: a positive angle carries +x towards +z about +y,
-and a point at angle ``theta`` on a circle of radius ``r`` is ``(r cos theta, y, r sin theta)``.
+along -y.  Angles here are polar angles atan2(z, x), positive from +x towards +z (the paper's
+sense of turning, a right-handed turn about :data:`MIPRO_AXIS` = -y); a point at angle ``theta`` on a circle of radius ``r`` is ``(r cos theta, y, r sin theta)``.
 
 Both meshes are closed, consistently wound and have outward normals (trimesh's convention; the
 bowl's "outside" is away from the space the particles fill).  Their triangle counts follow a

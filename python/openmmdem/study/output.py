@@ -127,16 +127,16 @@ class FramesWriter:
         self._static("materials", sim.scene.material_indices.astype(np.int32), "1")
         for i, entry in enumerate(sim.scene.meshes):
             g = f.create_group(f"meshes/{i}")
-            g.create_dataset("vertices", data=np.asarray(entry["mesh"].vertices, float)).attrs["units"] = "m"
-            g.create_dataset("triangles", data=np.asarray(entry["mesh"].faces, np.int64)).attrs["units"] = "1"
-            motion = entry["motion"]
-            g.attrs["name"] = entry["name"]
+            g.create_dataset("vertices", data=np.asarray(entry.mesh.vertices, float)).attrs["units"] = "m"
+            g.create_dataset("triangles", data=np.asarray(entry.mesh.faces, np.int64)).attrs["units"] = "1"
+            motion = entry.motion
+            g.attrs["name"] = entry.name
             g.attrs["rotating"] = motion is not None
             g.attrs["axis"] = motion.axis if motion is not None else np.array([0.0, 1.0, 0.0])
             g.attrs["origin"] = motion.origin if motion is not None else np.zeros(3)
             g.attrs["origin_units"] = "m"
             if motion is not None:
-                v = np.asarray(entry["mesh"].vertices, float).shape
+                v = np.asarray(entry.mesh.vertices, float).shape
                 self._grow(f"meshes/{i}/nodes", v, np.float64, "m", chunk=1, **comp)
         f.flush()
 

@@ -21,7 +21,7 @@ Everything else (r, rho, e, mu, k, time step, 250 RPM) is Table 2's.  Time step:
 """
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = ["MiproParameters", "PAPER", "QUICK", "PRESETS", "TABLE2_KEYS", "preset"]
 
@@ -52,7 +52,7 @@ class MiproParameters:
     how often the energy is looked at, s).  Not in the paper: ``rolling_friction`` (0: the
     paper gives none), the fill (``fill_gap``, ``fill_jitter``, ``fill_footprint``, ``seed``),
     the mesh resolutions, and ``normal_force`` ("native": DemForce computes the same linear
-    spring as the editable CustomNonbondedForce, "custom", in one pass and ~50x faster on
+    spring as the editable CustomNonbondedForce, "custom", in one pass and about 30x faster on
     Reference).
     """
     name: str = "paper"
@@ -86,7 +86,6 @@ class MiproParameters:
     normal_force: str = "native"
     wall_velocity: str = "reference_point"
     damping: str = "predicted"
-    trades_away: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
         positive = ("particle_radius", "particle_density", "timestep", "stiffness", "save_every",
@@ -117,6 +116,33 @@ class MiproParameters:
                              f"({self.timestep} s)")
 
     # ------------------------------------------------------------------ derived
+    @property
+    def trades_away(self):
+        """What these parameters give up against the paper's run (:data:`PAPER`), one phrase each,
+        worked out from the values themselves (so ``--particles 800`` says 800)."""
+        p = PAPER
+        out = []
+        if self.n_particles != p.n_particles:
+            out.append(f"{self.n_particles:,} particles instead of {p.n_particles:,}"
+                       + (" (a shallower bed)" if self.n_particles < p.n_particles else " (a deeper bed)"))
+        for key in TABLE2_KEYS:
+            if key not in ("n_particles", "rpm") and getattr(self, key) != getattr(p, key):
+                out.append(f"{key.replace('_', ' ')} {getattr(self, key):g} instead of {getattr(p, key):g}")
+        if self.rpm != p.rpm:
+            out.append(f"{self.rpm:g} RPM instead of {p.rpm:g}")
+        if (self.jog_angle_deg, self.jog_rpm) != (p.jog_angle_deg, p.jog_rpm):
+            out.append(f"a jog of +-{self.jog_angle_deg:g} deg at {self.jog_rpm:g} RPM instead of "
+                       f"+-{p.jog_angle_deg:g} deg at {p.jog_rpm:g} RPM")
+        if self.duration != p.duration:
+            late = " (the paper's steady-state window from 5 s on is not reached)" if self.duration < 5.0 else ""
+            out.append(f"a {self.duration:g} s main run instead of {p.duration:g} s{late}")
+        if self.save_every != p.save_every:
+            out.append(f"a save every {self.save_every * 1e3:g} ms instead of {p.save_every * 1e3:g} ms")
+        if (self.settle_speed, self.settle_max) != (p.settle_speed, p.settle_max):
+            out.append(f"settle until the RMS speed is below {self.settle_speed:g} m/s or {self.settle_max:g} s "
+                       f"(paper preset: {p.settle_speed:g} m/s, {p.settle_max:g} s)")
+        return tuple(out)
+
     def steps(self, seconds):
         """Whole time steps in ``seconds`` (rounded)."""
         return int(round(seconds / self.timestep))
@@ -170,14 +196,7 @@ PAPER = MiproParameters()
 
 QUICK = MiproParameters(
     name="quick", n_particles=4_000, jog_angle_deg=120.0, duration=1.0, save_every=5e-3,
-    settle_speed=0.02, settle_max=0.4,
-    trades_away=(
-        "4,000 particles instead of 18,000: a ~1 cm bed, below the 18 mm blade tops",
-        "jog of +-120 deg (one blade pitch) at 60 RPM instead of +-360 deg",
-        "1 s main run instead of 10 s: the paper's 5 s steady-state window is not reached",
-        "a save every 5 ms instead of 1 ms",
-        "settle until the RMS speed is below 0.02 m/s or 0.4 s (paper preset: 0.005 m/s, 2 s)",
-    ))
+    settle_speed=0.02, settle_max=0.4)
 
 PRESETS = {"paper": PAPER, "quick": QUICK}
 

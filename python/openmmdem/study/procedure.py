@@ -45,7 +45,7 @@ class SettleWarning(UserWarning):
 
 @dataclass
 class RunOptions:
-    """How (not what) to run: platform ("Reference", "CPU", "OpenCL"), threads (CPU),
+    """How (not what) to run: platform ("CPU" or "Reference"), threads (CPU),
     checkpoint_every (s of simulated main run between checkpoints), monitor_every (steps between
     stability checks), max_overlap (fraction of the diameter that counts as unstable), progress
     (True, False, None = on a terminal only)."""
