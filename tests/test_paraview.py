@@ -89,3 +89,18 @@ def test_paraview_command_on_a_folder_without_frames(tmp_path, capsys):
     assert main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "frames.h5 not found" in err[0]
+
+
+def test_a_float32_run_with_positions_only_reads_back(tmp_path):
+    """--float32 --save-fields positions: the XDMF follows the datasets the run has."""
+    h5 = tmp_path / "frames.h5"
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(3, 10, 3)).astype(np.float32)
+    with h5py.File(h5, "w") as f:
+        f["time"] = np.array([0.0, 0.1, 0.2])
+        f["positions"] = pos
+        f["radii"] = np.full(10, 1e-3)
+    series = _read(write_xdmf(h5))
+    frame = series[sorted(series)[2]]["particles"]
+    np.testing.assert_array_equal(vtk_to_numpy(frame.GetPoints().GetData()), pos[2])
+    assert frame.GetPointData().GetArray("velocity") is None

@@ -86,7 +86,7 @@ def _hdf(h5_name, dataset, dims, number="Float", precision=8):
             f'Precision="{precision}" Format="HDF">{escape(h5_name)}:{escape(dataset)}</DataItem>')
 
 
-def _slab(h5_name, dataset, k, shape):
+def _slab(h5_name, dataset, k, shape, precision=8):
     """Row ``k`` of the (F, ...) dataset ``dataset`` of shape ``shape``, as an XDMF hyperslab."""
     rest = shape[1:]
     start = " ".join(["%d" % k] + ["0"] * len(rest))
@@ -94,7 +94,7 @@ def _slab(h5_name, dataset, k, shape):
     count = " ".join(["1"] + [str(s) for s in rest])
     return (f'<DataItem ItemType="HyperSlab" Dimensions="{" ".join(map(str, rest))}" Type="HyperSlab">'
             f'<DataItem Dimensions="3 {len(shape)}" Format="XML">{start} {stride} {count}</DataItem>'
-            f'{_hdf(h5_name, dataset, shape)}</DataItem>')
+            f'{_hdf(h5_name, dataset, shape, precision=precision)}</DataItem>')
 
 
 def write_xdmf(h5_path, xdmf_path=None):
@@ -131,6 +131,7 @@ def write_xdmf(h5_path, xdmf_path=None):
         time = np.asarray(f["time"][:n_frames], float)
         n = f["positions"].shape[1]
         full = {d: f[d].shape for d in ["positions"] + [d for d, _ in _POINT_DATA] if d in f}
+        width = {d: f[d].dtype.itemsize for d in full}   # 8, or 4 for a run saved in float32
         meshes = []
         for key in sorted(f.get("meshes", {}), key=int):
             g = f["meshes"][key]
@@ -150,12 +151,12 @@ def write_xdmf(h5_path, xdmf_path=None):
         out.append(f'<Time Value="{float(time[k])!r}"/>')
         out.append('<Grid Name="particles" GridType="Uniform">')
         out.append(f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1"/>')
-        out.append(f'<Geometry GeometryType="XYZ">{_slab(name, "/positions", k, full["positions"])}</Geometry>')
+        out.append(f'<Geometry GeometryType="XYZ">{_slab(name, "/positions", k, full["positions"], width["positions"])}</Geometry>')
         out.append(f'<Attribute Name="radius" AttributeType="Scalar" Center="Node">{radius}</Attribute>')
         for dataset, label in _POINT_DATA:
             if dataset in full:
                 out.append(f'<Attribute Name="{label}" AttributeType="Vector" Center="Node">'
-                           f'{_slab(name, "/" + dataset, k, full[dataset])}</Attribute>')
+                           f'{_slab(name, "/" + dataset, k, full[dataset], width[dataset])}</Attribute>')
         out.append("</Grid>")
         for key, label, moving, vshape, tshape, nshape in meshes:
             out.append(f"<Grid Name={quoteattr(label)} GridType=\"Uniform\">")
