@@ -72,10 +72,11 @@ def test_dry_run_says_the_disk_and_a_full_disk_refuses_the_run(tmp_path, capsys,
     out = tmp_path / "dry"
     assert cli.main(["mipro", "--preset", "paper", "--dry-run", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "disk: up to 19.5 GB" in text and "free" in text
+    # 19.6 GB: 18,000 particles x 4 fields x 10,001 frames, plus the impeller's nodes at every frame
+    assert "disk: up to 19.6 GB" in text and "free" in text
     assert cli.main(["mipro", "--preset", "paper", "--dry-run", "--float32", "--save-fields",
                      "positions", "--out", str(tmp_path / "dry2")]) == 0
-    assert "disk: up to 4.36 GB" in capsys.readouterr().out
+    assert "disk: up to 4.47 GB" in capsys.readouterr().out
     Usage = namedtuple("Usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda p: Usage(10**9, 10**9 - 10**5, 10**5))
     run = tmp_path / "full"

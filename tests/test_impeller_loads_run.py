@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from openmmdem.analysis import analyze_run
+from openmmdem.geometry import MIPRO_AXIS
 from openmmdem.motion import angular_velocity_vector
 from openmmdem.study import RunOptions, SettleWarning, preset, run_mipro
 
@@ -37,7 +38,7 @@ def test_frames_h5_holds_the_mean_loads(stirred):
     assert np.isnan(tq[0]).all() and np.isnan(pw[0])          # no main-run step before frame 0
     assert np.isfinite(tq[1:]).all() and np.isfinite(pw[1:]).all()
     # the power is -tau . omega of the impeller's own torque (omega along -y at +250 RPM)
-    np.testing.assert_allclose(pw[1:], -tq[1:, 1] @ angular_velocity_vector(250.0), rtol=1e-12)
+    np.testing.assert_allclose(pw[1:], -tq[1:, 1] @ angular_velocity_vector(250.0, MIPRO_AXIS), rtol=1e-12)
     assert np.mean(pw[1:]) > 0                                  # stirring a bed takes work
 
 

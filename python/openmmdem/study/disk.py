@@ -31,14 +31,16 @@ def parse_save_fields(text):
     return tuple(f for f in SAVE_FIELDS if f == "positions" or f in names)
 
 
-def estimate_disk(n_particles, n_frames, n_meshes=2, fields=SAVE_FIELDS, float32=False):
+def estimate_disk(n_particles, n_frames, n_meshes=2, fields=SAVE_FIELDS, float32=False, moving_vertices=0):
     """Bytes a main run of ``n_frames`` save points writes, as a dict: frames_h5, dcd,
-    checkpoints, total (each an upper bound, see the module's note)."""
+    checkpoints, total (each an upper bound, see the module's note).  ``moving_vertices``: the
+    vertices of the moving meshes, whose nodes frames.h5 stores at every save (float64)."""
     n, f = int(n_particles), int(n_frames)
     per_value = 4 if float32 else 8
     per_frame = n * 3 * per_value * len(fields)
     # time, step, mesh angles; the meshes' mean forces and torques and the impeller power
     per_frame += 8 + 8 + 8 * n_meshes + 2 * 8 * 3 * n_meshes + 8
+    per_frame += 8 * 3 * int(moving_vertices)
     static = n * (8 + 8 + 4) + 200_000   # radii, masses, materials; the meshes and metadata
     h5 = f * per_frame + static
     dcd = _DCD_HEADER + f * 3 * (4 + 4 * n + 4)

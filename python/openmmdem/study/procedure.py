@@ -270,8 +270,11 @@ def _run_info(options):
 def disk_needed(params, options=RunOptions(), frames_done=0):
     """The disk (bytes, a dict: frames_h5, dcd, checkpoints, total) the main run still needs
     after ``frames_done`` saved frames (:func:`~openmmdem.study.disk.estimate_disk`)."""
+    # The impeller is one closed genus-0 mesh: V = T/2 + 2 vertices; 10 % more allows for the
+    # builder landing a few triangles above the count asked for (building it here would take seconds).
     return estimate_disk(params.n_particles, params.n_saves + 1 - int(frames_done), 2,
-                         options.save_fields, options.float32)
+                         options.save_fields, options.float32,
+                         moving_vertices=int(0.55 * params.impeller_triangles) + 2)
 
 
 def dry_run(params, out, options=RunOptions()):
