@@ -73,7 +73,7 @@ def make_movie(run_dir, out=None, every=1, fps=20, progress=None):
     from tqdm import tqdm
 
     from .figures import draw_snapshot
-    from .report import _bowl_size
+    from .report import run_geometry
 
     every = int(every)
     if every < 1:
@@ -85,7 +85,8 @@ def make_movie(run_dir, out=None, every=1, fps=20, progress=None):
     writer = _writer(out, fps)
     picks = np.arange(0, run.n_frames, every)
     imp, imp_col = run.impeller, run.impeller_index
-    bowl_r, bowl_h = _bowl_size(run)
+    geo = run_geometry(run)   # the bowl's radius and height, measured on its mesh
+    bowl_r, bowl_h = geo.radius, geo.height
     sample = picks[np.linspace(0, len(picks) - 1, min(len(picks), _MAX_SPEED_SAMPLES)).round().astype(int)]
     vmax = max(float(np.linalg.norm(run.read_frames(int(i), int(i) + 1).velocities[0], axis=1).max())
                for i in sample) or 1.0
