@@ -148,6 +148,33 @@ def test_second_granulator_end_to_end(files, tmp_path, tiny_preset, capsys):
     assert a["grids"]["horizontal"]["n_slabs"] == math.ceil(40 / 4.5)
     assert a["grids"]["horizontal"]["radius"] == pytest.approx(0.025, abs=1e-8)
     assert a["near_wall"]["window"]["bowl_radius"] == pytest.approx(0.025, abs=1e-8)
+    # the same command continues the run from its checkpoint (the geometry is part of the check)
+    longer = [x if x != "0.02" else "0.03" for x in argv] + ["--resume", "--no-analysis"]
+    assert cli.main(longer) == 0
+    with h5py.File(out / "frames.h5", "r") as f:
+        assert len(f["time"]) == 7
+    other = longer.copy()
+    other[other.index("--impeller") + 1] = files["four"]
+    assert cli.main(other) == 2 and "geometry" in capsys.readouterr().err
+
+
+def test_leaving_over_an_open_top_is_not_a_leak(files):
+    """A centre that has been above the rim is gone, wherever it falls next; a centre beyond
+    the wall that never was is a leak."""
+    from openmmdem.study.granulator import CavityWatch
+
+    g = load_geometry(files["open"], files["two"], "mm", (0, 0, 1))
+    watch = CavityWatch(g.cavity, 3)
+    inside = [0.0, 0.02, 0.0]
+    frames = [[inside, [0.02, 0.039, 0.0], inside],
+              [inside, [0.024, 0.045, 0.0], inside],          # particle 1 over the rim
+              [inside, [0.030, 0.020, 0.0], [0.030, 0.010, 0.0]]]   # 1 falls outside; 2 goes through the wall
+    seen = [(watch.outside(np.array(f)).tolist(), watch.above_top(np.array(f)).tolist()) for f in frames]
+    assert seen == [([], []), ([], [1]), ([2], [1])]
+    again = CavityWatch(g.cavity, 3, watch.state())                 # as a resume restores it
+    assert again.outside(np.array(frames[-1])).tolist() == [2]
+    lidded = load_geometry(files["lidded"], files["two"], "mm", (0, 0, 1)).cavity
+    assert lidded.outside(np.array(frames[1])).tolist() == [1] and lidded.above_top(np.array(frames[1])).size == 0
 
 
 def test_fill_height_and_blades_in_a_dry_run(files, tmp_path):

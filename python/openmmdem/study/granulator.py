@@ -220,7 +220,7 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
         # an open-top bowl is open by design: the mesh test's "open" is no news there
         notes = [(n, t) for n, t in notes if not (n == "bowl" and " is open:" in t)]
         reports["bowl"]["open_edges"] = "at the rim only (an open-top bowl)"
-    clash = swept_clash(cavity, imp)
+    clash = swept_clash(cavity, imp, tolerance=1e-6 * cavity.height)   # STL's float32 round-off
     if clash is not None:
         raise GeometryError(f"{clash}: the impeller must turn freely inside the bowl (check "
                             "--axis, --origin and --units)")
