@@ -47,7 +47,7 @@ class SettleWarning(UserWarning):
 
 @dataclass
 class RunOptions:
-    """How (not what) to run: platform ("Reference", "CPU", "OpenCL"), threads (CPU),
+    """How (not what) to run: platform ("CPU" or "Reference"), threads (CPU),
     checkpoint_every (s of simulated main run between checkpoints), monitor_every (steps between
     stability checks), max_overlap (fraction of the diameter that counts as unstable), progress
     (True, False, None = on a terminal only), save_fields (the per-particle datasets of
@@ -91,7 +91,10 @@ def build_scene(params: MiproParameters, geometry=None):
                    friction=params.friction_particle_geometry, rolling_friction=params.rolling_friction)
     # the mesh test has run on both already (granulator.load_geometry / mipro_geometry)
     scene.add_mesh(geometry.bowl, wall, name="bowl", check=False)
-    scene.add_mesh(geometry.impeller, wall, motion=Rotation(0.0), name="impeller", check=False)
+    # geometry.impeller_axis names the sense of turning: MIPRO_AXIS (-y) for the built-in Mi-Pro, the
+    # paper's sense (+x towards +z); +y for a user's granulator (--rpm right-handed about --axis)
+    scene.add_mesh(geometry.impeller, wall, motion=Rotation(0.0, axis=geometry.impeller_axis), name="impeller",
+                   check=False)
     return scene
 
 
@@ -221,7 +224,7 @@ def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame
     n_total = params.n_saves + 1
     step_s = params.save_steps * sim.timestep
 
-    axis = sim.scene.meshes[IMPELLER]["motion"].axis
+    axis = sim.scene.meshes[IMPELLER].motion.axis
 
     def save(index):
         t = (sim.step_count - main_start_step) * sim.timestep
@@ -283,8 +286,11 @@ def _run_info(options):
 def disk_needed(params, options=RunOptions(), frames_done=0):
     """The disk (bytes, a dict: frames_h5, dcd, checkpoints, total) the main run still needs
     after ``frames_done`` saved frames (:func:`~openmmdem.study.disk.estimate_disk`)."""
+    # The impeller is one closed genus-0 mesh: V = T/2 + 2 vertices; 10 % more allows for the
+    # builder landing a few triangles above the count asked for (building it here would take seconds).
     return estimate_disk(params.n_particles, params.n_saves + 1 - int(frames_done), 2,
-                         options.save_fields, options.float32)
+                         options.save_fields, options.float32,
+                         moving_vertices=int(0.55 * params.impeller_triangles) + 2)
 
 
 def dry_run(params, out, options=RunOptions(), geometry=None):
