@@ -38,7 +38,7 @@ def _stir(**physics):
     sim.step(sim.steps_for(0.02))
     loads = sim.mean_mesh_loads(reset=True)
     after, d1 = _energies(sim, p.gravity), sim.contact_statistics["dissipated_energy"]
-    omega = angular_velocity_vector(RPM, sim.scene.meshes[IMPELLER]["motion"].axis)
+    omega = angular_velocity_vector(RPM, sim.scene.meshes[IMPELLER].motion.axis)
     # the impeller is the only wall that moves: its work on the particles is
     # sum F_wall->particle . (omega x (x - o)) dt = -tau . omega dt, tau the particles' torque on it
     work = float(-loads["torques"][IMPELLER] @ omega) * loads["steps"] * sim.timestep
