@@ -64,6 +64,28 @@ def test_the_three_kinds_of_bowl(files):
         assert g.section_slabs == math.ceil(40 / 4.5)
 
 
+def test_any_axis_and_origin_give_the_same_granulator(tmp_path, files):
+    """The same bowl and impeller lying along -x with the bottom's centre at (10, 20, 5) mm:
+    after --axis and --origin the measured granulator is the same as the z-up one."""
+    import trimesh
+
+    turn = trimesh.transformations.rotation_matrix(-math.pi / 2, [0, 1, 0])   # z -> -x
+    turn[:3, 3] = [10.0, 20.0, 5.0]
+    paths = []
+    for name, mesh in (("bowl", gs.bowl("lidded")), ("impeller", gs.impeller(4))):
+        mesh.apply_transform(turn)
+        paths.append(gs.write(tmp_path / f"{name}_x.stl", mesh))
+    moved = load_geometry(*paths, "mm", (-1, 0, 0), (10, 20, 5))
+    base = load_geometry(files["lidded"], files["four"], "mm", (0, 0, 1))
+    for key in ("floor", "top", "open_top", "kind", "radius"):
+        assert getattr(moved.cavity, key) == pytest.approx(getattr(base.cavity, key), abs=1e-8), key
+    for key in ("tip_radius", "blade_top", "blade_bottom", "shaft_radius", "n_blades"):
+        assert getattr(moved.impeller_shape, key) == pytest.approx(getattr(base.impeller_shape, key), abs=1e-8), key
+    rot, shift = np.array(moved.source["rotation"]), np.array(moved.source["shift_m"])
+    np.testing.assert_allclose(rot @ np.array([-1.0, 0, 0]), [0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(rot @ (np.array([10.0, 20.0, 5.0]) * MM) + shift, 0.0, atol=1e-12)
+
+
 def test_open_top_is_no_warning_but_a_hole_in_the_floor_is(tmp_path, files):
     g = load_geometry(files["open"], files["two"], "mm", (0, 0, 1))
     assert g.warnings == [] and g.mesh_check["bowl"]["open_edges"].startswith("at the rim only")
@@ -180,8 +202,9 @@ def test_leaving_over_an_open_top_is_not_a_leak(files):
 def test_fill_height_and_blades_in_a_dry_run(files, tmp_path):
     out = tmp_path / "dry"
     assert cli.main(_args(files, "solid", "four") + ["--fill-height", "0.0125", "--blades", "2",
-                                                     "--dry-run", "--out", str(out)]) == 0
+                                                     "--gravity", "0,0,-5", "--dry-run", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
+    assert s["parameters"]["gravity"] == 5.0 and s["geometry"]["gravity_direction"] == [0.0, -1.0, 0.0]
     n = s["parameters"]["n_particles"]
     # one layer of 1 mm spheres at 2.1 mm spacing: about pi 23.4^2 / (2.1^2 sqrt(3)/2) = 450 in
     # the wall's 23.4 mm less the 11 mm square round the shaft, 32: about 420
