@@ -20,8 +20,9 @@ def _z_cylinder(radius, z0, z1, sections=48):
 
 
 def bowl(kind="open", radius=R_BOWL, height=H_BOWL):
-    """The bowl (mm, z up): "open" (side and floor, no lid), "lidded" (closed surface) or
-    "solid" (a thick-walled open-top solid: its cavity has radius ``radius``, floor at z = 0)."""
+    """The bowl (mm, z up): "open" (side and floor, no lid), "lidded" (closed surface),
+    "holed" (lidded, with holes for a shaft in the floor and the lid) or "solid" (a
+    thick-walled open-top solid: its cavity has radius ``radius``, floor at z = 0)."""
     if kind == "solid":   # the wall's cross-section (r, z) turned about the z axis
         outer = radius + WALL
         profile = [[0.0, -WALL], [outer, -WALL], [outer, height], [radius, height], [radius, 0.0],
@@ -30,6 +31,10 @@ def bowl(kind="open", radius=R_BOWL, height=H_BOWL):
         if m.volume < 0:
             m.invert()
         return m
+    if kind == "holed":   # lidded, with a 5 mm hole round the axis in the floor and in the lid
+        hole = SHAFT + 1.0
+        return trimesh.creation.revolve(np.array([[hole, 0.0], [radius, 0.0], [radius, height],
+                                                  [hole, height]]), sections=48)
     c = _z_cylinder(radius, 0.0, height)
     if kind == "open":
         top = np.all(np.isclose(c.vertices[c.faces][:, :, 2], height), axis=1)

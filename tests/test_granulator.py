@@ -96,6 +96,14 @@ def test_open_top_is_no_warning_but_a_hole_in_the_floor_is(tmp_path, files):
     assert any("is open" in w for w in g.warnings) and "open_edges" not in g.mesh_check["bowl"]
 
 
+def test_a_shaft_hole_in_floor_and_lid(tmp_path, files):
+    """The axis runs through holes (a drive shaft): the floor and lid are found beside it."""
+    holed = gs.write(tmp_path / "holed.stl", gs.bowl("holed"))
+    c = load_geometry(holed, files["two"], "mm", (0, 0, 1)).cavity
+    assert (c.floor, c.open_top) == (0.0, False) and c.top == pytest.approx(0.040, abs=1e-9)
+    assert c.radius == pytest.approx(0.025, abs=1e-8)
+
+
 def test_blade_count_detected_and_overridden(files):
     assert load_geometry(files["open"], files["two"], "mm", (0, 0, 1)).impeller_shape.n_blades == 2
     g = load_geometry(files["open"], files["two"], "mm", (0, 0, 1), blades=4)

@@ -6,8 +6,9 @@ analysis measure the same things the same way.
 
 The cavity is the space the particles are filled into.  It is found from the bowl alone, on the
 axis: from a point half-way up the bowl's bounding box, the nearest bowl surface below is the
-floor and the nearest above is the lid; with nothing above, the bowl is open at the top and the
-cavity ends at the rim (the bowl's highest point).  This reads the three kinds of CAD bowl alike:
+floor and the nearest above is the lid (beside the axis where a shaft's hole leaves nothing on
+it); with nothing above, the bowl is open at the top and the cavity ends at the rim (the bowl's
+highest point).  This reads the three kinds of CAD bowl alike:
 a closed surface around the particles (a lidded container, as the built-in Mi-Pro bowl), a
 thick-walled solid (the cavity is the pocket of the solid: its inner surface is the wall) and an
 open single surface (no lid).  At a set of heights the wall is the first surface a horizontal
@@ -86,23 +87,47 @@ def _snap_y(mesh, tri, y):
     return float(v[0, 1]) if np.all(v[:, 1] == v[0, 1]) else float(y)
 
 
-def _axis_hits(mesh):
-    """(floor y, lid y or None) of the cavity on the axis, from the bounding box's mid-height."""
-    lo, hi = np.asarray(mesh.bounds)[:, 1]
-    mid = 0.5 * (lo + hi)
-    ray = _ray(mesh)
+def _vertical_hits(mesh, points, d):
+    """For each start point, (y, triangle) of the nearest hit along (0, d, 0), or None."""
+    loc, ray_i, tri = _ray(mesh).intersects_location(points, np.tile([0.0, d, 0.0], (len(points), 1)),
+                                                     multiple_hits=True)
     out = []
-    for d in (-1.0, 1.0):
-        loc, _, tri = ray.intersects_location([[0.0, mid, 0.0]], [[0.0, d, 0.0]], multiple_hits=True)
-        if len(loc) == 0:
+    for i, p in enumerate(points):
+        k = np.flatnonzero(ray_i == i)
+        if len(k) == 0:
             out.append(None)
             continue
-        k = int(np.argmin(np.abs(loc[:, 1] - mid)))
-        out.append(_snap_y(mesh, tri[k], loc[k, 1]))
-    if out[0] is None:
-        raise ValueError("the bowl has no floor on the axis: seen from half-way up, nothing lies "
-                         "below on the axis (is --axis the bowl's axis, and --origin on it?)")
-    return out[0], out[1]
+        j = k[np.argmin(np.abs(loc[k, 1] - p[1]))]
+        out.append(_snap_y(mesh, tri[j], loc[j, 1]))
+    return out
+
+
+def _axis_hits(mesh):
+    """(floor y, lid y or None) of the cavity, seen from the bounding box's mid-height.
+
+    On the axis first; where the axis passes through a hole (a drive shaft through the floor or
+    the lid), on rings of 8 points at a fifth, a third and a half of the bowl's half-width: the
+    first ring whose eight rays all meet a surface gives the lowest floor (or lowest lid) there.
+    """
+    lo, hi = np.asarray(mesh.bounds)[:, 1]
+    mid = 0.5 * (lo + hi)
+    half = 0.5 * float(np.max(np.ptp(np.asarray(mesh.vertices)[:, [0, 2]], axis=0)))
+    phi = np.arange(8) * math.pi / 4
+    found = []
+    for d in (-1.0, 1.0):
+        hit = _vertical_hits(mesh, [[0.0, mid, 0.0]], d)[0]
+        for frac in (0.2, 1.0 / 3.0, 0.5):
+            if hit is not None:
+                break
+            ring = np.column_stack([frac * half * np.cos(phi), np.full(8, mid), frac * half * np.sin(phi)])
+            ys = _vertical_hits(mesh, ring, d)
+            if all(y is not None for y in ys):
+                hit = min(ys)
+        found.append(hit)
+    if found[0] is None:
+        raise ValueError("the bowl has no floor: seen from half-way up, nothing lies below on or "
+                         "near the axis (is --axis the bowl's axis pointing up, and --origin on it?)")
+    return found[0], found[1]
 
 
 @dataclass(frozen=True)
