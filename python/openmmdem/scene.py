@@ -1,5 +1,8 @@
 """A DEM scene in SI units, turned into an OpenMM System with the terms the scene needs and no more."""
+from __future__ import annotations
+
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import openmm
@@ -10,7 +13,7 @@ from .motion import Rotation
 from .plugin import DemForce
 from .units import array, choice, quantity, to_openmm, vector
 
-__all__ = ["Scene"]
+__all__ = ["Scene", "SceneMesh"]
 
 _ROLLING_MODELS = {"contact_circle": DemForce.RollingContactCircle, "fixed_arm": DemForce.RollingFixedArm}
 _NORMAL_FORCE = ("custom", "native")
@@ -54,6 +57,30 @@ def _array3(name, values, n, kind):
     if n in (None, 1) and single:
         return array(values, name, kind, shape=(3,), row="component").reshape(1, 3)
     return array(values, name, kind, shape=(n, 3), row="particle")
+
+
+@dataclass
+class SceneMesh:
+    """One triangle-mesh wall of a :class:`Scene` (an entry of ``Scene.meshes``).
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The triangles at their reference position (angle 0), vertices in metres.
+    material : Material
+        The wall's material.
+    motion : Rotation or None
+        Its prescribed motion (None: static).
+    stiffness : float or None
+        Its own normal spring constant in N/m (None: the scene's).
+    name : str
+        Its label in messages and output files.
+    """
+    mesh: object
+    material: Material
+    motion: Rotation | None
+    stiffness: float | None
+    name: str
 
 
 class Scene:
@@ -149,7 +176,7 @@ class Scene:
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
         self._velocities, self._spins = [], []
-        self.meshes = []  # dicts: mesh (trimesh, metres), material, motion, stiffness, name
+        self.meshes = []  # SceneMesh entries, in the order of add_mesh
 
     # ------------------------------------------------------------------ contents
     def _material_index(self, material):
@@ -166,9 +193,25 @@ class Scene:
         return len(self.materials) - 1
 
     def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None):
-        """Add spheres; returns their indices.
+        """Add spheres of one material.
 
-        positions (N, 3) m; radius m (scalar or (N,)); velocities (N, 3) m/s; angular_velocities (N, 3) rad/s.
+        Parameters
+        ----------
+        positions : array_like, shape (N, 3)
+            Centres in m (or an ``openmm.unit`` length quantity).
+        radius : float or array_like, shape (N,)
+            Radii in m, one for all or one each.
+        material : Material
+            Their material.
+        velocities : array_like, shape (N, 3), optional
+            Initial velocities in m/s (default at rest).
+        angular_velocities : array_like, shape (N, 3), optional
+            Initial spins in rad/s (default none).
+
+        Returns
+        -------
+        numpy.ndarray of int, shape (N,)
+            The new particles' indices.
         """
         positions = _array3("positions", positions, None, "length")
         n = positions.shape[0]
@@ -198,7 +241,21 @@ class Scene:
         return np.arange(start, start + n)
 
     def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None):
-        """Override the contact parameters of one pair of materials (unset ones: geometric means)."""
+        """Override the contact parameters between two materials.
+
+        Parameters
+        ----------
+        material1, material2 : Material
+            The pair (either order).
+        restitution : float, optional
+            Coefficient of restitution e in (0, 1] of their contacts.
+        friction : float, optional
+            Sliding friction coefficient mu (dimensionless).
+        rolling_friction : float, optional
+            Rolling friction coefficient (dimensionless, see :class:`Material`).
+
+        Unset values are the geometric means of the two materials' own.
+        """
         a, b = self._material_index(material1), self._material_index(material2)
         base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
                 for f in ("restitution", "friction", "rolling_friction")]
@@ -209,10 +266,29 @@ class Scene:
         self._pairs[(min(a, b), max(a, b))] = tuple(values)
 
     def add_mesh(self, mesh, material, motion=None, stiffness=None, name=None, check=True):
-        """Add a triangle-mesh wall (a trimesh.Trimesh or a path to STL/OBJ/PLY, in metres); returns its index.
+        """Add a triangle-mesh wall.
 
-        ``motion`` is None (static) or a :class:`Rotation`.  ``check`` runs the mesh test (errors for
-        degenerate, duplicate or flipped triangles; a warning for an open mesh).
+        Parameters
+        ----------
+        mesh : trimesh.Trimesh or str or Path
+            The triangles, or a file trimesh reads (STL, OBJ, PLY), vertices in metres.
+        material : Material
+            The wall's material.
+        motion : Rotation, optional
+            Its prescribed motion (default None: static).
+        stiffness : float, optional
+            Its own normal spring constant in N/m (default: the scene's).
+        name : str, optional
+            Its label in messages and output files (default "mesh <index>").
+        check : bool
+            Run the mesh test first: errors for degenerate, duplicate or flipped triangles, a
+            warning for an open mesh.
+
+        Returns
+        -------
+        int
+            The mesh's index (for ``Simulation.set_rpm`` and ``mesh_angle``); the entry itself is
+            ``scene.meshes[index]``, a :class:`SceneMesh`.
         """
         from .geometry import check_mesh, load_mesh
 
@@ -228,13 +304,14 @@ class Scene:
                                  f"a wall's stiffness comes from its material's youngs_modulus and poisson_ratio")
             stiffness = quantity(stiffness, "mesh stiffness", "stiffness", positive=True)
         self._material_index(material)
-        self.meshes.append({"mesh": mesh, "material": material, "motion": motion, "stiffness": stiffness,
-                            "name": label})
+        self.meshes.append(SceneMesh(mesh=mesh, material=material, motion=motion, stiffness=stiffness,
+                                     name=label))
         return len(self.meshes) - 1
 
     # ------------------------------------------------------------------ arrays
     @property
     def num_particles(self):
+        """Number of particles added so far."""
         return int(sum(len(r) for r in self._radii))
 
     def _cat(self, parts, shape):
@@ -242,22 +319,27 @@ class Scene:
 
     @property
     def positions(self):
+        """Initial centres, (N, 3) m."""
         return self._cat(self._positions, (0, 3))
 
     @property
     def velocities(self):
+        """Initial velocities, (N, 3) m/s."""
         return self._cat(self._velocities, (0, 3))
 
     @property
     def angular_velocities(self):
+        """Initial spins, (N, 3) rad/s."""
         return self._cat(self._spins, (0, 3))
 
     @property
     def radii(self):
+        """Radii, (N,) m."""
         return self._cat(self._radii, (0,))
 
     @property
     def material_indices(self):
+        """Each particle's index into :attr:`materials`, (N,) int."""
         return self._cat(self._material_ids, (0,)).astype(int)
 
     @property
@@ -272,14 +354,14 @@ class Scene:
         through the scene's height."""
         speeds = [0.0]
         for entry in self.meshes:
-            motion = entry["motion"]
+            motion = entry.motion
             if motion is not None:
-                v = np.asarray(entry["mesh"].vertices, float) - motion.origin
+                v = np.asarray(entry.mesh.vertices, float) - motion.origin
                 radial = v - np.outer(v @ motion.axis, motion.axis)
                 speeds.append(contact.tip_speed(abs(motion.rpm), float(np.max(np.linalg.norm(radial, axis=1)))))
         if self.num_particles:
             speeds.append(float(np.max(np.linalg.norm(self.velocities, axis=1))))
-            points = [self.positions] + [np.asarray(e["mesh"].vertices, float) for e in self.meshes]
+            points = [self.positions] + [np.asarray(e.mesh.vertices, float) for e in self.meshes]
             g = float(np.linalg.norm(self.gravity))
             if g > 0:
                 heights = np.concatenate(points) @ (self.gravity / g)
@@ -290,7 +372,7 @@ class Scene:
         """(smallest m*, smallest R*, largest E*) of particle pairs, and the same against walls."""
         r, m = self.radii, self.masses
         particle_materials = sorted(set(self.material_indices.tolist()))
-        wall_materials = sorted({self._material_index(e["material"]) for e in self.meshes})
+        wall_materials = sorted({self._material_index(e.material) for e in self.meshes})
 
         def largest_modulus(others):
             return max(contact.effective_youngs_modulus(self.materials[a].youngs_modulus, self.materials[a].poisson_ratio,
@@ -324,7 +406,7 @@ class Scene:
         m = float(np.min(self.masses))
         limits = [contact.critical_timestep(m / 2.0, self.stiffness)] if self.num_particles > 1 else []
         for entry in self.meshes:
-            limits.append(contact.critical_timestep(m, entry["stiffness"] or self.stiffness))
+            limits.append(contact.critical_timestep(m, entry.stiffness or self.stiffness))
         return min(limits)
 
     def default_timestep(self, C=0.1, rayleigh_fraction=0.2):
@@ -339,15 +421,18 @@ class Scene:
                                                mat.youngs_modulus, mat.poisson_ratio)
                      for a, mat in enumerate(self.materials) if np.any(self.material_indices == a)]
             return fraction * min(steps)
-        k = max([self.stiffness] + [e["stiffness"] or self.stiffness for e in self.meshes])
+        k = max([self.stiffness] + [e.stiffness or self.stiffness for e in self.meshes])
         return contact.timestep(float(np.min(self.masses)), k, C)
 
     # ------------------------------------------------------------------ OpenMM objects
     def create_system(self):
-        """Return (system, dem_force, spring_force): the OpenMM objects for this scene.
+        """Build the OpenMM objects of this scene.
 
-        ``spring_force`` is the ``CustomNonbondedForce`` carrying the elastic normal spring, or None with
-        ``normal_force="native"``.
+        Returns
+        -------
+        tuple of (openmm.System, DemForce, openmm.CustomNonbondedForce or None)
+            The System (masses in Da), its ``DemForce``, and the ``CustomNonbondedForce`` carrying
+            the elastic normal spring (None with ``normal_force="native"``).
         """
         n = self.num_particles
         if n == 0:
@@ -378,15 +463,15 @@ class Scene:
         for r, mat in zip(radii_nm, self.material_indices):
             dem.addParticle(float(r), int(mat))
         for entry in self.meshes:
-            mesh = entry["mesh"]
-            stiffness = to_openmm(entry["stiffness"], "stiffness") if entry["stiffness"] else 0.0
+            mesh = entry.mesh
+            stiffness = to_openmm(entry.stiffness, "stiffness") if entry.stiffness else 0.0
             index = dem.addMeshFlat(to_openmm(np.asarray(mesh.vertices, float), "length").ravel().tolist(),
                                     np.asarray(mesh.faces, dtype=float).ravel().tolist(),
-                                    self._material_index(entry["material"]), stiffness)
-            motion = entry["motion"]
+                                    self._material_index(entry.material), stiffness)
+            motion = entry.motion
             if motion is not None:
                 o = to_openmm(motion.origin, "length")
-                dem.setMeshRotationXYZ(index, *o.tolist(), *motion.axis.tolist(), motion.rpm)
+                dem.setMeshRotationXYZ(index, *o.tolist(), *motion.engine_axis.tolist(), motion.rpm)
         system.addForce(dem)
         spring = None
         if self.normal_force == "custom":

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 from openmm import app, unit
 
+from ..motion import ROTATION_CONVENTION, rotate_about_axis
 from ..units import from_openmm
 
 __all__ = ["FRAMES", "DCD", "TOPOLOGY", "SUMMARY", "FramesWriter", "DcdWriter", "Frame",
@@ -98,7 +99,10 @@ class FramesWriter:
     (F, N, 3) in m, m/s, rad/s, N; ``mesh_angles`` (F, M) rad.  Static: ``radii`` (N,) m,
     ``masses`` (N,) kg, ``materials`` (N,) material index; group ``meshes/<i>`` with the mesh's
     ``vertices`` (V, 3) m at angle 0 and ``triangles`` (T, 3), attributes ``name``, ``axis``,
-    ``origin`` (m), ``rotating``.  File attribute ``parameters``: the run's parameters as JSON.
+    ``origin`` (m), ``rotating``, and for a moving mesh ``nodes`` (F, V, 3) m, its vertices at every
+    save (``frames.xdmf`` shows them in ParaView).  File attributes: ``parameters``, the run's
+    parameters as JSON; ``rotation_convention``, the sense of ``mesh_angles`` about each ``axis``
+    (the right-hand rule, :data:`openmmdem.motion.ROTATION_CONVENTION`).
     ``fields`` picks the per-particle datasets written (positions always; attribute
     ``saved_fields`` lists them) and ``float32`` stores them in single precision.
     ``mesh_forces``, ``mesh_torques`` (F, M, 3) N and N m and ``impeller_power`` (F,) W are the
@@ -130,6 +134,7 @@ class FramesWriter:
         f = self.f
         f.attrs["parameters"] = json.dumps(parameters, default=_json_default)
         f.attrs["format"] = "openmmdem frames 1"
+        f.attrs["rotation_convention"] = ROTATION_CONVENTION
         f.attrs["time_origin"] = "time is counted from the start of the main run (impeller at its rpm)"
         comp = dict(compression="gzip", compression_opts=4, shuffle=True)
         self._grow("time", (), np.float64, "s", chunk=1024, **comp)
@@ -150,14 +155,17 @@ class FramesWriter:
         self._static("materials", sim.scene.material_indices.astype(np.int32), "1")
         for i, entry in enumerate(sim.scene.meshes):
             g = f.create_group(f"meshes/{i}")
-            g.create_dataset("vertices", data=np.asarray(entry["mesh"].vertices, float)).attrs["units"] = "m"
-            g.create_dataset("triangles", data=np.asarray(entry["mesh"].faces, np.int64)).attrs["units"] = "1"
-            motion = entry["motion"]
-            g.attrs["name"] = entry["name"]
+            g.create_dataset("vertices", data=np.asarray(entry.mesh.vertices, float)).attrs["units"] = "m"
+            g.create_dataset("triangles", data=np.asarray(entry.mesh.faces, np.int64)).attrs["units"] = "1"
+            motion = entry.motion
+            g.attrs["name"] = entry.name
             g.attrs["rotating"] = motion is not None
             g.attrs["axis"] = motion.axis if motion is not None else np.array([0.0, 1.0, 0.0])
             g.attrs["origin"] = motion.origin if motion is not None else np.zeros(3)
             g.attrs["origin_units"] = "m"
+            if motion is not None:
+                v = np.asarray(entry.mesh.vertices, float).shape
+                self._grow(f"meshes/{i}/nodes", v, np.float64, "m", chunk=1, **comp)
         f.flush()
 
     def _grow_loads(self, m):
@@ -185,14 +193,19 @@ class FramesWriter:
     @property
     def count(self):
         """Frames held (the shortest dataset: a write cut short leaves one longer)."""
-        names = ["time", "step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS]
-        return min(len(self.f[k]) for k in names)
+        return min(len(self.f[k]) for k in self._per_save())
+
+    def _per_save(self):
+        return ["time", "step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS] + self._nodes()
+
+    def _nodes(self):
+        return [f"meshes/{k}/nodes" for k in self.f.get("meshes", {}) if "nodes" in self.f["meshes"][k]]
 
     def truncate(self, n):
         """Cut every per-save dataset to its first ``n`` frames."""
         if n > self.count:
             raise ValueError(f"{self.path} has {self.count} frames, cannot keep {n}")
-        for k in ["time", "step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS]:
+        for k in self._per_save():
             d = self.f[k]
             d.resize(n, axis=0)
         self.f.flush()
@@ -206,17 +219,27 @@ class FramesWriter:
         for k, _, _ in _LOADS:
             v = getattr(frame, k)
             values[k] = np.nan if v is None else v
+        for k in self._nodes():   # the moving meshes' nodes at this save
+            g = self.f[k.rsplit("/", 1)[0]]
+            values[k] = rotate_about_axis(g["vertices"][...], frame.mesh_angles[int(k.split("/")[1])],
+                                          g.attrs["axis"], g.attrs["origin"])
         # time last: a reader that trusts `time` never sees a frame whose data is missing.
-        for k in ["step", "mesh_angles"] + list(self.fields) + [k for k, _, _ in _LOADS] + ["time"]:
+        for k in self._per_save()[1:] + ["time"]:
             d = self.f[k]
             d.resize(i + 1, axis=0)
             d[i] = values[k]
         self.f.flush()
 
     def close(self):
+        """Flush and close; then write ``frames.xdmf`` beside the file (ParaView's view of it)."""
         if self.f.id.valid:
             self.f.flush()
             self.f.close()
+            from .xdmf import write_xdmf
+            try:
+                write_xdmf(self.path)
+            except ValueError:   # no save point yet: nothing for ParaView to show
+                pass
 
 
 # ------------------------------------------------------------------------------- DCD
