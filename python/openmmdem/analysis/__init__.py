@@ -1,7 +1,8 @@
 """Analysis of openmm-dem runs: the results processing of Watson et al., sections 3.7 and 4.
 
 Pure Python (numpy, scipy, h5py, mdtraj, trimesh, matplotlib), SI units, y vertical, the
-bowl floor at y = 0 and the impeller axis the y axis.  ``analyze_run(run_dir)`` does it all;
+bowl floor at y = 0 and the impeller axis the y axis (turning either way: Eq. 17 is positive in
+the impeller's own sense).  ``analyze_run(run_dir)`` does it all;
 the pieces stream save points in chunks and can be used on their own:
 
 - :mod:`.io` -- load_run, Run, Frames, Mesh, AnalysisError
@@ -11,6 +12,7 @@ the pieces stream save points in chunks and can be used on their own:
 - :mod:`.cutcell`, :mod:`.packing` -- Eq. 18 with cut-cell volumes (Figs. 12, 13)
 - :mod:`.nearwall` -- the camera cell of section 3.6 (Fig. 7)
 - :mod:`.figures` -- the pictures; :mod:`.params_chart` -- Fig. 3 (needs openmmdem.contact)
+- :mod:`.movie` -- ``openmmdem movie``: an animation of a run (side and top views by speed)
 """
 from .cutcell import CutCellVolumes, ExcludedRegion, box_free_volumes, wedge_free_volumes
 from .cylindrical import polar_angle, radial_component, radial_distance, tangential_component

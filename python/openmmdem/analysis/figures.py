@@ -53,9 +53,10 @@ def _bowl_circle(ax, radius):
     ax.plot(radius * MM * np.cos(a), radius * MM * np.sin(a), "k-", lw=0.8)
 
 
-def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036):
+def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036, sense=1.0):
     """Fig. 9: blade-relative (v_x, v_z) vectors in every horizontal slab, coloured by speed.
-    impeller: (vertices, triangles) in the blade frame, its section at mid-slab outlined."""
+    impeller: (vertices, triangles) in the blade frame, its section at mid-slab outlined;
+    sense: the impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense` (for the title)."""
     g = avg.grid
     fig, axes = _grid_axes(g.n_slabs)
     X, Z = np.meshgrid(g.x_centres * MM, g.z_centres * MM, indexing="ij")
@@ -75,7 +76,8 @@ def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036):
         ax.set_xlabel("x (mm)", fontsize=8)
         ax.set_ylabel("z (mm)", fontsize=8)
     fig.colorbar(q, cax=fig.add_axes([0.89, 0.15, 0.015, 0.7]), label="blade-relative speed (m/s)")
-    fig.suptitle("Blade-relative velocity, horizontal sections (impeller turns +x to +z)")
+    turning = "+x to +z" if sense > 0 else "+z to +x"
+    fig.suptitle(f"Blade-relative velocity, horizontal sections (impeller turns {turning})")
     return _save(fig, path)
 
 

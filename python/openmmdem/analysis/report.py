@@ -236,7 +236,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
         impeller = (imp_v, imp_t) if imp is not None else None
         pics = {
             "fig09_horizontal_sections":
-                lambda p: figures.plot_horizontal_sections(hsec, p, impeller, bowl_r),
+                lambda p: figures.plot_horizontal_sections(hsec, p, impeller, bowl_r, sense),
             "fig10_vertical_sections": lambda p: figures.plot_vertical_sections(vsec, p),
             "fig11_tangential_profile": lambda p: figures.plot_tangential_profile(
                 prof, p, float(np.median(motion.omega[frames.start:frames.stop])), geo.tip_radius),

@@ -183,6 +183,11 @@ def mipro_bowl(triangles=428, radius=0.036, height=0.065, lid=True):
         Inner radius and height in metres (vertices lie on the cylinder of this radius).
     lid : bool
         Close the top (default) so the mesh is closed; without it the mesh is open.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        The bowl, vertices in metres, normals pointing away from the space the particles fill.
     """
     if triangles < 20 or radius <= 0 or height <= 0:
         raise ValueError("mipro_bowl needs triangles >= 20 and positive radius and height")
@@ -356,6 +361,12 @@ def mipro_impeller(triangles=868, hub_radius=0.005, tip_radius=0.033, blade_top=
     z_r = hub_radius sin(angle)) and the half chord grows linearly with radius to the full one
     at radius hub_radius + (full - z_r).  Lengths are in metres.  ``triangles`` is the requested
     count (paper: 868), matched as closely as the integer resolution parameters allow.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        The impeller at angle 0, vertices in metres, one closed mesh with outward normals.  It
+        turns in the paper's sense for a positive RPM about :data:`MIPRO_AXIS`.
     """
     alpha = math.radians(blade_angle_deg)
     if not 0.0 < alpha < 0.5 * math.pi:
@@ -395,5 +406,16 @@ def mipro_impeller(triangles=868, hub_radius=0.005, tip_radius=0.033, blade_top=
 
 
 def mipro_scene_meshes(bowl_triangles=428, impeller_triangles=868):
-    """(bowl, impeller) of the Mi-Pro scene with the default dimensions; impeller at angle 0."""
+    """The Mi-Pro scene's meshes with the default dimensions.
+
+    Parameters
+    ----------
+    bowl_triangles, impeller_triangles : int
+        Requested triangle counts (the paper's 428 and 868).
+
+    Returns
+    -------
+    tuple of (trimesh.Trimesh, trimesh.Trimesh)
+        (bowl, impeller), metres, the impeller at angle 0.
+    """
     return mipro_bowl(bowl_triangles), mipro_impeller(impeller_triangles)

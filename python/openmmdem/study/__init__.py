@@ -6,6 +6,7 @@
 - :mod:`.granulator` -- a bowl and an impeller from mesh files (``openmmdem granulator``), or the
   built-in Mi-Pro, tested, placed and measured for the procedure
 - :mod:`.output` -- trajectory.dcd (OpenMM's DCDReporter), topology.cif, frames.h5, summary.json
+- :mod:`.xdmf` -- frames.xdmf, ParaView's view of frames.h5 (``openmmdem paraview``)
 - :mod:`.checkpoint` -- periodic checkpoints and resume, bit for bit
 - :mod:`.progress` -- a progress bar in simulated time (on a terminal only)
 - :mod:`.guards` -- ``InstabilityError`` and the stability monitor
