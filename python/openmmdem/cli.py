@@ -96,7 +96,8 @@ def _parser():
     m.add_argument("--particles", type=_positive(int), metavar="N",
                    help="number of particles (paper: 18000; quick: %d)" % QUICK.n_particles)
     m.add_argument("--rpm", type=float, metavar="R", help="impeller speed of the main run in revolutions "
-                   "per minute (default 250, Table 2; negative turns backwards)")
+                   "per minute (default 250, Table 2; positive is the paper's sense, clockwise seen from "
+                   "above; negative turns backwards)")
     m.add_argument("--duration", type=_non_negative, metavar="S",
                    help="main-run length in seconds of simulated time (paper 10, quick %g)" % QUICK.duration)
     m.add_argument("--save-every", type=_positive(float), metavar="S",

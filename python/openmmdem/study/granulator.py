@@ -409,6 +409,11 @@ def add_granulator_parser(sub, mipro):
         if action.dest == "out":
             action = copy.copy(action)
             action.help = "run directory (default runs/granulator-PRESET-DATE-TIME)"
+        if action.dest == "rpm":   # the right-hand rule about the user's axis
+            action = copy.copy(action)
+            action.help = ("impeller speed of the main run in revolutions per minute (default 250); positive "
+                           "turns right-handed about --axis (counter-clockwise seen from its tip), negative "
+                           "the other way")
         if action.dest != "help":
             g._add_action(action)
     return g
