@@ -11,7 +11,9 @@ is copied: each save point is one spatial collection of
 
 In ParaView: File > Open > frames.xdmf, choose the "Xdmf Reader", Apply; colour the particles by
 ``velocity`` (its magnitude is the speed) and show them with the "Point Gaussian" representation
-scaled by ``radius``.  The file uses XDMF version 2, which both ParaView's XDMF readers read.
+scaled by ``radius``.  The file is XDMF version 2, the format of ParaView's "Xdmf Reader" (VTK's
+``vtkXdmfReader``, which the tests read it back with).  That reader logs a note that it cannot cache
+geometry given as a hyperslab; the data are read all the same.
 """
 from __future__ import annotations
 
