@@ -281,13 +281,30 @@ def _dcd_length(dcd):
 
 
 def load_run(run_dir, source="auto", dcd=None, topology=None):
-    """Open a run directory and return a :class:`Run`.
+    """Open a run directory.
 
-    source: "h5" (positions and velocities from ``frames.h5``), "dcd" (positions from the DCD
-    via mdtraj, nm converted to m; times, radii, meshes from ``frames.h5``; velocities from
-    ``frames.h5`` when it has them for those save points, else central finite differences of
-    the DCD positions, with a warning), or "auto" (h5 when ``frames.h5`` has positions).
-    dcd, topology: paths (default ``RUN_DIR/trajectory.dcd`` and ``RUN_DIR/topology.*``).
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory (it must hold ``frames.h5``).
+    source : {"auto", "h5", "dcd"}
+        "h5": positions and velocities from ``frames.h5``; "dcd": positions from the DCD via
+        mdtraj (nm converted to m; times, radii, meshes from ``frames.h5``; velocities from
+        ``frames.h5`` when it has them, else central finite differences of the DCD positions,
+        with a warning); "auto": h5 when ``frames.h5`` has positions.
+    dcd, topology : str or Path, optional
+        Default ``RUN_DIR/trajectory.dcd`` and ``RUN_DIR/topology.*``.
+
+    Returns
+    -------
+    Run
+        Times (s), mesh angles (rad, right-handed about each mesh's axis), radii (m), masses (kg),
+        meshes and parameters in memory; save points read on demand.
+
+    Raises
+    ------
+    AnalysisError
+        For a missing directory or file, a missing dataset, wrong units or inconsistent lengths.
     """
     import h5py
 
