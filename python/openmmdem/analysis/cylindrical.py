@@ -13,13 +13,35 @@ __all__ = ["radial_distance", "polar_angle", "tangential_component", "radial_com
 
 
 def radial_distance(positions):
-    """Distance (m) of ``positions`` (..., 3) from the y axis."""
+    """Distance from the y axis.
+
+    Parameters
+    ----------
+    positions : array_like, shape (..., 3)
+        Points, m.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...,)
+        sqrt(x^2 + z^2), m.
+    """
     p = np.asarray(positions)
     return np.hypot(p[..., 0], p[..., 2])
 
 
 def polar_angle(positions):
-    """a = atan2(z, x) in (-pi, pi] rad (increases from +x towards +z)."""
+    """Polar angle about the y axis.
+
+    Parameters
+    ----------
+    positions : array_like, shape (..., 3)
+        Points, m.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...,)
+        a = atan2(z, x) in (-pi, pi] rad, increasing from +x towards +z.
+    """
     p = np.asarray(positions)
     return np.arctan2(p[..., 2], p[..., 0])
 
@@ -48,7 +70,20 @@ def tangential_component(positions, vectors, sense=1.0):
 
 
 def radial_component(positions, vectors):
-    """v_r = v_x cos(a) + v_z sin(a) (units of ``vectors``), outward positive."""
+    """Radial component, outward positive.
+
+    Parameters
+    ----------
+    positions : array_like, shape (..., 3)
+        Where the vectors are taken, m.
+    vectors : array_like, shape (..., 3)
+        Velocities (m/s) or any other vectors.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...,)
+        v_r = v_x cos(a) + v_z sin(a), in the units of ``vectors``.
+    """
     a = polar_angle(positions)
     v = np.asarray(vectors)
     return v[..., 0] * np.cos(a) + v[..., 2] * np.sin(a)

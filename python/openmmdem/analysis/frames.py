@@ -46,7 +46,24 @@ class ImpellerMotion:
 
 
 def impeller_motion(run):
-    """The :class:`ImpellerMotion` of a :class:`~openmmdem.analysis.io.Run`."""
+    """How the impeller of a run turned.
+
+    Parameters
+    ----------
+    run : openmmdem.analysis.io.Run
+        The run.
+
+    Returns
+    -------
+    ImpellerMotion
+        Angles (rad) and speeds (rad/s) at every save point, from the recorded mesh angles (or the
+        ``rpm`` parameter when there are none).
+
+    Raises
+    ------
+    AnalysisError
+        When neither is there.
+    """
     imp = run.impeller
     axis = np.array([0.0, 1.0, 0.0]) if imp is None else imp.axis
     origin = np.zeros(3) if imp is None else imp.origin
@@ -83,7 +100,22 @@ class BladeFrames:
 
 
 def to_blade_frame(frames: Frames, motion: ImpellerMotion, reference_angle: float) -> BladeFrames:
-    """Turn a chunk of save points into the blade frame of ``reference_angle`` (rad)."""
+    """Turn a chunk of save points into the blade frame.
+
+    Parameters
+    ----------
+    frames : Frames
+        Consecutive save points of the run.
+    motion : ImpellerMotion
+        The run's :func:`impeller_motion`.
+    reference_angle : float
+        Impeller angle (rad) the frame stands still at (the first save point analysed).
+
+    Returns
+    -------
+    BladeFrames
+        Positions (m), velocities and blade-relative velocities (m/s) in that frame.
+    """
     pos = np.empty_like(frames.positions)
     vel = np.empty_like(frames.velocities)
     rel = np.empty_like(frames.velocities)
