@@ -22,7 +22,20 @@ def _positive(name, value):
 
 
 def sphere_mass(radius, density):
-    """Mass (kg) of a solid sphere of ``radius`` (m) and ``density`` (kg/m^3)."""
+    """Mass of a solid sphere.
+
+    Parameters
+    ----------
+    radius : float or array_like
+        m.
+    density : float or array_like
+        kg/m^3.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        4/3 pi r^3 rho, kg.
+    """
     radius = _positive("radius", radius)
     density = _positive("density", density)
     m = 4.0 / 3.0 * math.pi * np.power(radius, 3) * density
@@ -30,7 +43,18 @@ def sphere_mass(radius, density):
 
 
 def effective_mass(m1, m2=None):
-    """The contact's effective mass m* = m1 m2/(m1 + m2); ``m2=None`` means a wall (m* = m1)."""
+    """The contact's effective mass.
+
+    Parameters
+    ----------
+    m1, m2 : float or array_like
+        The two masses, kg; ``m2=None`` means a wall.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        m* = m1 m2/(m1 + m2) (m1 against a wall), kg.
+    """
     if m2 is None:
         return _positive("mass", m1)
     m = _positive("mass", m1) * _positive("mass", m2) / (np.asarray(m1) + np.asarray(m2))
@@ -38,7 +62,20 @@ def effective_mass(m1, m2=None):
 
 
 def tip_speed(rpm, radius):
-    """Eq. 7: speed (m/s) of a point at ``radius`` (m) on a body turning at ``rpm``."""
+    """Eq. 7: the speed of a point on a turning body.
+
+    Parameters
+    ----------
+    rpm : float or array_like
+        Revolutions per minute.
+    radius : float or array_like
+        Distance from the axis, m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        2 pi rpm r / 60, m/s (signed like ``rpm``).
+    """
     v = 2.0 * math.pi * np.asarray(rpm, dtype=float) * np.asarray(radius, dtype=float) / 60.0
     return v if v.ndim else float(v)
 
@@ -48,7 +85,23 @@ def spring_constant(mass, velocity, diameter, overlap_fraction):
 
     ``overlap_fraction`` is the largest allowed overlap as a fraction of the diameter (0.01 = 1 %),
     so f = 1 / overlap_fraction and k = m v0^2 / (overlap_fraction d)^2: the spring that stores the
-    kinetic energy m v0^2 / 2 at that overlap.  Returns N/m.
+    kinetic energy m v0^2 / 2 at that overlap.
+
+    Parameters
+    ----------
+    mass : float
+        The particle mass, kg.
+    velocity : float
+        The impact speed v0, m/s (e.g. Eq. 7's tip speed).
+    diameter : float
+        Particle diameter d, m.
+    overlap_fraction : float
+        Largest allowed overlap as a fraction of d.
+
+    Returns
+    -------
+    float
+        k, N/m.
     """
     mass = _positive("mass", mass)
     diameter = _positive("diameter", diameter)
@@ -59,7 +112,18 @@ def spring_constant(mass, velocity, diameter, overlap_fraction):
 
 
 def damping_ratio(restitution):
-    """zeta = -ln e / sqrt(pi^2 + ln^2 e): the damping ratio that gives restitution ``e``."""
+    """The damping ratio of a linear spring-dashpot that gives a restitution.
+
+    Parameters
+    ----------
+    restitution : float or array_like
+        e in (0, 1].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        zeta = -ln e / sqrt(pi^2 + ln^2 e), dimensionless.
+    """
     e = np.asarray(restitution, dtype=float)
     if np.any(~np.isfinite(e)) or np.any(e <= 0) or np.any(e > 1):
         raise ValueError(f"restitution must be in (0, 1], got {e.tolist()}")
@@ -75,6 +139,20 @@ def damping_coefficient(restitution, mass, stiffness):
     dashpot force is written +eta v; this returns the positive magnitude (force = -eta v_n).  Use the
     contact's effective mass (``effective_mass``).  It assumes the contact ends when the overlap
     returns to zero, with the small tensile dashpot force at the end allowed.
+
+    Parameters
+    ----------
+    restitution : float or array_like
+        e in (0, 1].
+    mass : float or array_like
+        The contact's effective mass, kg.
+    stiffness : float or array_like
+        k, N/m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        eta = 2 zeta sqrt(m k), N s/m.
     """
     mass = _positive("mass", mass)
     stiffness = _positive("stiffness", stiffness)
@@ -85,7 +163,19 @@ def damping_coefficient(restitution, mass, stiffness):
 def restitution(damping, mass, stiffness):
     """Inverse of Eq. 12: restitution of a linear spring-dashpot with coefficient ``damping`` (N s/m).
 
-    Returns 0 for critical or over-damping (the spheres do not separate).
+    Parameters
+    ----------
+    damping : float or array_like
+        eta, N s/m.
+    mass : float or array_like
+        The contact's effective mass, kg.
+    stiffness : float or array_like
+        k, N/m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        e in [0, 1]; 0 for critical or over-damping (the spheres do not separate).
     """
     mass = _positive("mass", mass)
     stiffness = _positive("stiffness", stiffness)
@@ -100,7 +190,20 @@ def restitution(damping, mass, stiffness):
 
 def critical_timestep(mass, stiffness):
     """Eq. 13 (Cundall & Strack 1979): dt_crit = 2 sqrt(m / k), the stability limit of the explicit
-    scheme for one spring; use the smallest effective mass and the stiffest contact of a scene."""
+    scheme for one spring; use the smallest effective mass and the stiffest contact of a scene.
+
+    Parameters
+    ----------
+    mass : float or array_like
+        Effective mass, kg.
+    stiffness : float or array_like
+        k, N/m.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        dt_crit, s.
+    """
     dt = 2.0 * np.sqrt(_positive("mass", mass) / _positive("stiffness", stiffness))
     return dt if np.ndim(dt) else float(dt)
 
@@ -112,6 +215,20 @@ def timestep(mass, stiffness, C=0.1):
     r = 1 mm, rho = 1750 kg/m^3, k = 1e4 N/m with m the particle mass.  Both are available; the
     ``paper`` preset uses Table 2's value and says so.  Restitution is most accurate when C is counted
     on the contact's effective mass (m* = m/2 for equal spheres), which makes the same step C*sqrt(2).
+
+    Parameters
+    ----------
+    mass : float or array_like
+        kg.
+    stiffness : float or array_like
+        k, N/m.
+    C : float
+        The dimensionless factor.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        dt, s.
     """
     C = _positive("C", C)
     dt = C * np.sqrt(_positive("mass", mass) / _positive("stiffness", stiffness))
