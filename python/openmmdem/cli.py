@@ -4,6 +4,7 @@
     openmmdem drop [--out DIR]
     openmmdem timestep-study [--out DIR]
     openmmdem analyze RUN_DIR [...]
+    openmmdem sweep [SPEC.toml] [--vary NAME=V1,V2 ...] [mipro options] [--out DIR]
 
 Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
 unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
@@ -106,6 +107,10 @@ def _parser():
     m.add_argument("--dry-run", action="store_true",
                    help="write DIR/summary.json with the resolved parameters (SI) and exit")
     m.add_argument("--seed", type=int, metavar="SEED", help="seed of the fill's random jitter (default 0)")
+    m.add_argument("--settle-max", type=_non_negative, metavar="S",
+                   help="time limit of the settle in s (paper 2, quick %g; short settles warn)" % QUICK.settle_max)
+    m.add_argument("--jog-angle", type=_non_negative, metavar="DEG",
+                   help="jog angle each way in degrees (paper 360, quick %g; 0: no jog)" % QUICK.jog_angle_deg)
     m.add_argument("--checkpoint-every", type=_positive(float), default=0.1, metavar="S",
                    help="seconds of simulated main run between checkpoints (default 0.1)")
     m.add_argument("--normal-force", choices=("native", "custom"), default=None,
@@ -136,7 +141,16 @@ def _parser():
 
     sub.add_parser("analyze", help="analyse a run directory (openmmdem analyze RUN_DIR --help)",
                    add_help=False)
+    sub.add_parser("sweep", help="a study of many runs on Dask (openmmdem sweep --help)", add_help=False)
     return p
+
+
+def command_parser(name):
+    """The argparse parser of the subcommand ``name`` (a sweep reads its base command's options)."""
+    for action in _parser()._subparsers._group_actions:
+        if isinstance(action, argparse._SubParsersAction) and name in action.choices:
+            return action.choices[name]
+    raise KeyError(name)
 
 
 def _platforms():
@@ -163,7 +177,8 @@ def _mipro(a):
 
     try:
         params = preset(a.preset, n_particles=a.particles, rpm=a.rpm, duration=a.duration,
-                        save_every=a.save_every, seed=a.seed, normal_force=a.normal_force)
+                        save_every=a.save_every, seed=a.seed, normal_force=a.normal_force,
+                        settle_max=a.settle_max, jog_angle_deg=a.jog_angle)
         fill_block(params.n_particles, params.particle_radius, REGION, gap=params.fill_gap,
                    jitter=params.fill_jitter, footprint=params.fill_footprint, seed=params.seed)
     except (ValueError, FillError) as exc:
@@ -292,6 +307,9 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "analyze":
         return _analyze(argv[1:])
+    if argv and argv[0] == "sweep":  # its own parser: the base command's options pass through
+        from .study.sweep_cli import main as sweep_main
+        return sweep_main(argv[1:])
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)
