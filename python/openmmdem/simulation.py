@@ -1,5 +1,4 @@
 """A running DEM scene: an OpenMM Context with SI views of its state."""
-import math
 import os
 
 import numpy as np
@@ -7,7 +6,7 @@ import openmm
 from openmm import unit
 
 from .plugin import DemForce, DemIntegrator
-from .units import from_openmm, si, to_openmm
+from .units import InputTypeError, choice, count, from_openmm, quantity, thread_count, to_openmm
 
 __all__ = ["Simulation"]
 
@@ -20,6 +19,8 @@ SUPPORTED_PLATFORMS = ("Reference", "CPU")
 
 def _platform(name):
     names = [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]
+    if not isinstance(name, str):
+        raise InputTypeError(f"platform must be the name of an OpenMM platform ({', '.join(names)}), got {name!r}")
     if name not in names:
         raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
     if name not in SUPPORTED_PLATFORMS:
@@ -54,6 +55,28 @@ def _warn_about_initial_overlaps(scene, tolerance=0.01):
             RuntimeWarning, stacklevel=3)
 
 
+def _properties(properties, platform):
+    """OpenMM platform properties as str -> str, with "Threads" held to :func:`thread_count`'s
+    rule (OpenMM itself takes any string, and a huge count stalls the machine)."""
+    if properties is None:
+        return {}
+    if not isinstance(properties, dict):
+        raise InputTypeError(f"properties must be a dict of OpenMM platform properties, got {properties!r}")
+    props = {}
+    for key, value in properties.items():
+        if not isinstance(key, str) or not isinstance(value, (str, int)) or isinstance(value, bool):
+            raise InputTypeError(f"properties must map names to strings, got {key!r}: {value!r}")
+        props[key] = str(value)
+    if "Threads" in props:
+        text = props["Threads"].strip()
+        if not text.isdigit():
+            raise ValueError(f"properties['Threads'] must be a positive whole number, got {props['Threads']!r}")
+        if platform != "CPU":
+            raise ValueError(f"the Threads property applies to the CPU platform, not {platform!r}")
+        props["Threads"] = str(thread_count(int(text), "properties['Threads']"))
+    return props
+
+
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
@@ -64,14 +87,12 @@ class Simulation:
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
                  properties=None):
         self.scene = scene
-        if damping not in _DAMPING:
-            raise ValueError(f"damping must be one of {sorted(_DAMPING)}, got {damping!r}")
+        choice(damping, "damping", sorted(_DAMPING))
+        openmm_platform = _platform(platform)
         critical = scene.critical_timestep()
         if timestep is None:
-            timestep = scene.default_timestep(C)
-        timestep = float(si(timestep, "time"))
-        if not math.isfinite(timestep) or timestep <= 0:
-            raise ValueError(f"timestep must be positive and finite (s), got {timestep}")
+            timestep = scene.default_timestep(quantity(C, "C", positive=True))
+        timestep = quantity(timestep, "timestep", "time", positive=True)
         if timestep > critical:
             raise ValueError(
                 f"timestep {timestep:.4g} s exceeds the critical step 2*sqrt(m*/k) = {critical:.4g} s of the "
@@ -83,16 +104,16 @@ class Simulation:
         g = to_openmm(scene.gravity, "acceleration")
         self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())
         self.integrator.setDampingScheme(_DAMPING[damping])
-        props = dict(properties or {})
+        props = _properties(properties, platform)
         if threads is not None:
-            threads = int(threads)
-            if threads < 1:
-                raise ValueError(f"threads must be >= 1, got {threads}")
+            threads = thread_count(threads)
             if platform != "CPU":
                 raise ValueError(f"threads applies to the CPU platform, not {platform!r}")
+            if "Threads" in props and int(props["Threads"]) != threads:
+                raise ValueError(f"threads = {threads} and properties['Threads'] = {props['Threads']!r} disagree")
             props["Threads"] = str(threads)
         self.platform_name = platform
-        self.context = openmm.Context(self.system, self.integrator, _platform(platform), props)
+        self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
         self.context.setPositions(to_openmm(scene.positions, "length"))
         self.context.setVelocities(to_openmm(scene.velocities, "velocity"))
         self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())
@@ -101,17 +122,18 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def step(self, n):
-        """Advance ``n`` steps."""
-        n = int(n)
-        if n < 0:
-            raise ValueError(f"the number of steps must not be negative, got {n}")
+        """Advance ``n`` steps (an integer: ``step(2.9)`` and ``step("3")`` are refused)."""
+        n = count(n, "the number of steps", minimum=0, maximum=2**31 - 1)
         self.integrator.step(n)
 
     def steps_for(self, seconds):
-        seconds = float(si(seconds, "time"))
-        if not math.isfinite(seconds) or seconds < 0:
-            raise ValueError(f"duration must be >= 0 (s), got {seconds}")
-        return int(round(seconds / self.timestep))
+        """The whole number of steps nearest to ``seconds`` (s, or a Quantity of time)."""
+        seconds = quantity(seconds, "duration", "time", minimum=0.0)
+        steps = round(seconds / self.timestep)
+        if steps > 2**31 - 1:
+            raise ValueError(f"duration {seconds:g} s is {steps:.3g} steps of {self.timestep:.3g} s, more than "
+                             "one call can take (2^31 - 1); run it in parts")
+        return int(steps)
 
     def run(self, seconds):
         """Advance by ``seconds`` of simulated time (rounded to whole steps)."""
@@ -193,33 +215,116 @@ class Simulation:
                 "tangential_history_slots": s.tangentialHistorySlots}
 
     # ------------------------------------------------------------------ meshes
+    def _mesh(self, mesh_index):
+        n = self.dem_force.getNumMeshes()
+        index = count(mesh_index, "mesh index", minimum=None)
+        if not 0 <= index < n:
+            raise IndexError(f"mesh index {index} out of range (the scene has {n} meshes)")
+        return index
+
     def _rotating(self, mesh_index):
-        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
-            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        mesh_index = self._mesh(mesh_index)
         if not self.dem_force.getMeshIsRotating(mesh_index):
             raise ValueError(f"mesh {mesh_index} has no motion; give it motion=Rotation(...) in add_mesh")
+        return mesh_index
 
     def set_rpm(self, mesh_index, rpm):
-        """Change a rotating mesh's speed (revolutions per minute) from the next step on."""
-        self._rotating(mesh_index)
-        rpm = float(rpm)
-        if not math.isfinite(rpm):
-            raise ValueError(f"rpm must be finite, got {rpm}")
+        """Change a rotating mesh's speed (revolutions per minute, or a Quantity as for
+        :class:`Rotation`) from the next step on."""
+        mesh_index = self._rotating(mesh_index)
+        rpm = quantity(rpm, "rpm", "rpm")
         self.context.setParameter(DemForce.getMeshRpmParameterName(mesh_index), rpm)
 
     def rpm(self, mesh_index):
-        self._rotating(mesh_index)
+        """A rotating mesh's current speed in RPM."""
+        mesh_index = self._rotating(mesh_index)
         return self.context.getParameter(DemForce.getMeshRpmParameterName(mesh_index))
 
     def mesh_angle(self, mesh_index):
         """Angle (rad) a mesh has turned through, in the package's sense (0 for a static mesh)."""
-        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
-            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+        mesh_index = self._mesh(mesh_index)
         return self.integrator.getMeshAngle(mesh_index)
 
     @property
     def mesh_angles(self):
         return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
+
+    # ------------------------------------------------------------------ loads on the meshes
+    def _check_mesh(self, mesh_index):
+        if not 0 <= mesh_index < self.dem_force.getNumMeshes():
+            raise IndexError(f"mesh index {mesh_index} out of range (the scene has {self.dem_force.getNumMeshes()})")
+
+    def _mesh_loads(self):
+        """(forces (M, 3) N, torques (M, 3) N m) on the meshes, evaluated at the current state."""
+        self._state(getForces=True)   # one evaluation of the current state, as for `forces`
+        f, t = self.dem_force.getMeshLoadsFlat(self.context)
+        return (from_openmm(np.asarray(f).reshape(-1, 3), "force"),
+                from_openmm(np.asarray(t).reshape(-1, 3), "torque"))
+
+    def mesh_force(self, mesh_index):
+        """Force the particles exert on a mesh in the current state.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The force in N, world axes: minus the sum of the mesh's contact forces on the particles,
+            evaluated at the current positions and velocities (as :attr:`forces` is).
+        """
+        self._check_mesh(mesh_index)
+        return self._mesh_loads()[0][mesh_index]
+
+    def mesh_torque(self, mesh_index):
+        """Torque the particles exert on a mesh in the current state.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            The torque in N m, world axes, about the mesh's rotation origin (the world origin for a
+            static mesh): the sum over its contacts of (contact point - origin) x (force on the mesh),
+            plus the reactions of the rolling-friction couples.  For an impeller turning at angular
+            velocity w (rad/s) the power it delivers to the bed is ``-mesh_torque(i) @ w`` (W).
+        """
+        self._check_mesh(mesh_index)
+        return self._mesh_loads()[1][mesh_index]
+
+    def mean_mesh_loads(self, reset=True):
+        """Mean loads on every mesh over the steps taken since the last reset.
+
+        Each step contributes the loads of its own force evaluation, so the means are exact time
+        averages over the window (checkpoints carry the sums behind them).
+
+        Parameters
+        ----------
+        reset : bool
+            Start a new window after reading this one (the default).
+
+        Returns
+        -------
+        dict
+            ``"forces"``: ndarray (M, 3), N; ``"torques"``: ndarray (M, 3), N m, about each mesh's
+            rotation origin (the world origin for a static mesh); ``"steps"``: int, the number of steps
+            averaged.  With no step since the last reset the means are NaN and ``"steps"`` is 0.
+        """
+        f, t, steps = self.dem_force.getMeshLoadSumsFlat(self.context)
+        f = np.asarray(f, float).reshape(-1, 3)
+        t = np.asarray(t, float).reshape(-1, 3)
+        if steps > 0:
+            f, t = f / steps, t / steps
+        else:
+            f, t = np.full_like(f, np.nan), np.full_like(t, np.nan)
+        if reset:
+            self.dem_force.resetMeshLoadSums(self.context)
+        return {"forces": from_openmm(f, "force"), "torques": from_openmm(t, "torque"), "steps": int(steps)}
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path):
