@@ -155,12 +155,14 @@ def test_scheduler_and_two_workers_same_physics_and_a_killed_worker_resumes(loca
 def test_ctrl_c_leaves_every_run_consistent_and_the_next_sweep_resumes(tmp_path):
     import h5py
 
-    opts = dict(TINY, duration=0.04)
+    opts = dict(TINY, duration=0.3)
     names = ["rpm=100", "rpm=400"]
     argv = ["sweep", "--vary", "rpm=100,400", *_argv(opts), "--out", str(tmp_path), "--metrics", "max_overlap",
             "--workers", "2"]
+    # SIGINT as on a terminal, even when the tests run where it is ignored (a background job)
     proc = subprocess.Popen([sys.executable, "-m", "openmmdem", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not all((tmp_path / "runs" / n / "checkpoint.json").exists() for n in names):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
@@ -170,14 +172,26 @@ def test_ctrl_c_leaves_every_run_consistent_and_the_next_sweep_resumes(tmp_path)
     assert proc.returncode == 130, err
     for n in names:
         run = tmp_path / "runs" / n
-        assert json.loads((run / "summary.json").read_text())["status"] == "interrupted"
+        assert json.loads((run / "summary.json").read_text())["status"] == "interrupted", \
+            (n, (run / "run.log").read_text()[-2000:], err)
         done = json.loads((run / "checkpoint.json").read_text())["frames_written"]
         with h5py.File(run / "frames.h5", "r") as f:
-            assert done <= len(f["time"]) < 41 and np.all(np.isfinite(f["positions"][:]))
+            assert done <= len(f["time"]) < 301 and np.all(np.isfinite(f["positions"][:]))
     assert (tmp_path / "sweep.csv").read_text().count(",interrupted,") == 2
     again = sweep(spec(options=opts, vary={"rpm": [100, 400]}, metrics=["max_overlap"]), out=tmp_path,
                   workers=2, plots=False, log=None)
     assert again.complete and all(r["resumed_from_frame"] > 0 for r in again.rows)
+
+
+def test_runs_share_the_cores_of_a_host():
+    from distributed import Client
+
+    from openmmdem.study.sweep_run import _worker_threads
+    from openmmdem.units import usable_cores
+
+    for threads in (1, 2):
+        with Client(processes=False, n_workers=1, threads_per_worker=threads, dashboard_address=None) as c:
+            assert c.submit(_worker_threads, pure=False).result() == max(1, usable_cores() // threads)
 
 
 def test_second_writer_waits_for_the_lock_then_gives_up(tmp_path):
@@ -213,8 +227,11 @@ def test_metrics_read_the_analysis_keys_it_documents(local):
     run = local.out / "runs" / KILLED
     report = analyze_run(run, figures_too=False, n_sub=2)
     values, notes = read_metrics(run, [METRICS["packing_density"], METRICS["near_wall_velocity"],
-                                       METRICS["torque"]])
+                                       METRICS["lacey_final"]])
     assert values["packing_density"] == report.summary["mean_packing_density"] > 0
+    summary = json.loads((run / "summary.json").read_text())
+    lacey = (summary.get("mixing") or {}).get("lacey_final", report.summary["mixing_index"]["plane"]["final"])
+    assert np.array_equal(values["lacey_final"], np.nan if lacey is None else lacey, equal_nan=True)
     nw = report.summary["near_wall_tangential_velocity"]
     assert (math.isnan(values["near_wall_velocity"]) and any("near_wall" in n for n in notes)) if nw is None \
         else values["near_wall_velocity"] == nw

@@ -20,7 +20,8 @@ __all__ = ["Metric", "METRICS", "DEFAULT_METRICS", "resolve_metrics", "read_metr
 class Metric:
     """column: its name in sweep.csv; file, path: where the value is; sem: the path of its
     standard error of the mean (None: none); unit: SI unit; timing: a speed or time, which
-    differs between machines (excluded when runs are compared)."""
+    differs between machines (excluded when runs are compared); fallback: (file, path) read
+    when ``path`` is absent (the same number, written in two places)."""
     column: str
     file: str
     path: str
@@ -28,14 +29,15 @@ class Metric:
     sem: str = None
     timing: bool = False
     description: str = ""
+    fallback: tuple = None
 
 
 METRICS = {m.column: m for m in (
     Metric("near_wall_velocity", "analysis.json", "near_wall_tangential_velocity", "m/s",
            description="mean tangential velocity in the camera cell at the wall (Fig. 7)"),
-    Metric("torque", "summary.json", "impeller.torque.mean", "N m", sem="impeller.torque.sem",
-           description="impeller torque about its axis over the analysis window"),
-    Metric("power", "summary.json", "impeller.power.mean", "W", sem="impeller.power.sem",
+    Metric("torque", "summary.json", "impeller.torque_Nm.mean", "N m", sem="impeller.torque_Nm.sem",
+           description="torque the drive applies to the impeller, about its axis, over the analysis window"),
+    Metric("power", "summary.json", "impeller.power_W.mean", "W", sem="impeller.power_W.sem",
            description="impeller power draw over the analysis window"),
     Metric("packing_density", "analysis.json", "mean_packing_density", "1",
            description="mean packing density of the horizontal sections (Eq. 18)"),
@@ -84,6 +86,14 @@ def lookup(data, path):
     return node
 
 
+def _has(data, path):
+    try:
+        lookup(data, path)
+        return True
+    except KeyError:
+        return False
+
+
 def _number(value):
     if value is None:
         return math.nan
@@ -108,6 +118,9 @@ def read_metrics(run_dir, metrics):
     of strings saying what was absent and why."""
     cache, values, notes = {}, {}, []
     for m in metrics:
+        if m.fallback is not None and not _has(_load(run_dir, m.file, cache), m.path) \
+                and _has(_load(run_dir, m.fallback[0], cache), m.fallback[1]):
+            m = Metric(m.column, *m.fallback, m.unit)
         data = _load(run_dir, m.file, cache)
         for column, path in ((m.column, m.path), (m.column + "_sem", m.sem)):
             if path is None:

@@ -132,15 +132,18 @@ def _attempt(run_dir, **event):
 # ------------------------------------------------------------------------------ the Dask task
 
 def _worker_threads():
-    """The CPU threads one run gets on this worker: its cores shared by the worker's threads."""
+    """The CPU threads one run gets here: the cores of this process shared by every Dask worker
+    thread on this host (each runs one run at a time), so that runs x threads fit the cores."""
     from ..units import usable_cores
 
     try:
         from distributed import get_worker
 
         worker = get_worker()
-        n = getattr(getattr(worker, "state", None), "nthreads", None) or worker.nthreads
-    except (ImportError, ValueError, AttributeError):
+        host = worker.address.rsplit(":", 1)[0]
+        infos = worker.client.scheduler_info(n_workers=-1)["workers"].values()
+        n = sum(w["nthreads"] for w in infos if w["host"] == host.split("://")[-1]) or worker.state.nthreads
+    except Exception:  # not on a worker, or an older distributed: one run per core
         n = 1
     return max(1, usable_cores() // max(1, int(n)))
 
