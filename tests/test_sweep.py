@@ -277,6 +277,8 @@ def test_cli_options_toml_and_repeats(tmp_path, capsys):
     assert "--seed" in runs[1].argv and runs[1].argv[runs[1].argv.index("--seed") + 1] == "1"
     assert cli.main(["sweep", str(toml), "--vary", "rpm=1,2", "--particles", "x", "--out", str(tmp_path)]) == 2
     assert "particles must be an integer" in capsys.readouterr().err
+    example = Path(__file__).parent.parent / "examples" / "power_curve.toml"
+    assert [r.values["rpm"] for r in plan_runs(example)] == [100, 250, 500, 1000]   # checked by dry runs
     toml.write_text("[vary\n")
     assert cli.main(["sweep", str(toml)]) == 2
     assert "not valid TOML" in capsys.readouterr().err
