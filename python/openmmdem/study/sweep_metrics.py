@@ -41,8 +41,10 @@ METRICS = {m.column: m for m in (
            description="impeller power draw over the analysis window"),
     Metric("packing_density", "analysis.json", "mean_packing_density", "1",
            description="mean packing density of the horizontal sections (Eq. 18)"),
-    Metric("lacey_final", "summary.json", "mixing.lacey.final", "1",
-           description="Lacey mixing index at the last save point"),
+    Metric("lacey_final", "summary.json", "mixing.lacey_final", "1",
+           fallback=("analysis.json", "mixing_index.plane.final"),
+           description="Lacey mixing index at the last save point (halves split by a vertical plane "
+                       "through the axis)"),
     Metric("max_overlap", "summary.json", "max_overlap_fraction", "fraction of d",
            description="largest overlap at the saved frames, as a fraction of the diameter"),
     Metric("mean_overlap", "summary.json", "mean_overlap_fraction", "fraction of d",
