@@ -65,6 +65,7 @@ OPTION_KINDS = {
     "threads": ("threads", {}),
     "radius": ("length", {"positive": True}),
     "fill-height": ("length", {"positive": True}),
+    "blades": ("count", {"minimum": 1}),
 }
 
 
