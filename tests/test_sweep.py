@@ -221,6 +221,24 @@ def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path):
     assert again.launched == []                     # an unstable run has ended: not rerun by default
 
 
+def test_any_option_of_the_granulator_command_passes_through(tmp_path):
+    import granulator_shapes as gs
+    from distributed import Client
+
+    bowl = gs.write(tmp_path / "bowl.stl", gs.bowl("open"))
+    imps = [gs.write(tmp_path / f"impeller{n}.stl", gs.impeller(n)) for n in (2, 4)]
+    options = dict(TINY, bowl=bowl, units="mm", axis=[0, 0, 1])
+    options.pop("checkpoint-every")
+    d = {"base": "granulator", "options": options, "vary": {"impeller": imps}, "metrics": ["torque"]}
+    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:
+        result = sweep(d, client, out=tmp_path / "sweep", plots=False, log=None)
+    assert result.complete and [r["run"] for r in result.rows] == ["impeller=impeller2", "impeller=impeller4"]
+    for r, n in zip(result.rows, (2, 4)):
+        summary = json.loads((tmp_path / "sweep" / r["run_dir"] / "summary.json").read_text())
+        assert summary["geometry"]["n_blades"] == n and summary["geometry"]["source"]["units"] == "mm"
+        assert r["values"]["torque"] == summary["impeller"]["torque_Nm"]["mean"]
+
+
 def test_metrics_read_the_analysis_keys_it_documents(local):
     from openmmdem.analysis import analyze_run
 
