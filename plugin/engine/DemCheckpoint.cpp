@@ -4,6 +4,7 @@
 #include "openmm/OpenMMException.h"
 #include <cctype>
 #include <cstdint>
+#include <initializer_list>
 #include <istream>
 #include <ostream>
 #include <string>
@@ -35,8 +36,8 @@ template <class T> void readVector(std::istream& in, std::vector<T>& v) {
 template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
-// DEM4: DEM3 and the sums of the loads on the meshes.
-const std::uint32_t CheckpointMagic = 0x44454d34;  // "DEM4"
+// DEM5: DEM3, the sums of the loads on the meshes and the dissipated energies.
+const std::uint32_t CheckpointMagic = 0x44454d35;  // "DEM5"
 
 /** The four characters of a checkpoint format tag, most significant first ("DEM4"). */
 std::string formatName(std::uint32_t magic) {
@@ -86,6 +87,8 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     writeVector(out, meshForceSum);
     writeVector(out, meshTorqueSum);
     writeValue(out, meshLoadSteps);
+    for (double d : {stats.dissipatedNormalDamping, stats.dissipatedTangentialDamping, stats.dissipatedSliding, stats.dissipatedRolling})
+        writeValue(out, d);
 }
 
 void DemEngine::readCheckpoint(std::istream& in) {
@@ -119,6 +122,8 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readVector(in, meshForceSum);
     readVector(in, meshTorqueSum);
     readValue(in, meshLoadSteps);
+    for (double* d : {&stats.dissipatedNormalDamping, &stats.dissipatedTangentialDamping, &stats.dissipatedSliding, &stats.dissipatedRolling})
+        readValue(in, *d);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
     if (meshForceSum.size() != meshes.size() || meshTorqueSum.size() != meshes.size())
@@ -126,10 +131,8 @@ void DemEngine::readCheckpoint(std::istream& in) {
     if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles ||
          positionsAtBuild.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
-    if (listsBuilt) {
+    if (listsBuilt)
         setPairRows();
-        computePairDamping();
-    }
     if (wallStart.size() != (size_t) numParticles + 1 && !wallStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (wall candidates)");
     int slots = 0;
