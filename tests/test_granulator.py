@@ -15,7 +15,7 @@ from openmmdem.geometry import mipro_bowl, mipro_impeller
 from openmmdem.geometry.granulator import measure_cavity, measure_impeller, rotation_to_y
 from openmmdem.study import presets
 from openmmdem.study.fill import FillError, FillRegion, fill_block
-from openmmdem.study.granulator import GeometryError, load_geometry, mipro_geometry
+from openmmdem.study.granulator import load_geometry, mipro_geometry
 
 MM = 1e-3
 
