@@ -69,6 +69,18 @@ def load_mesh(mesh_or_path, units="m"):
     metres.  Files are read with ``process=False`` and only coincident vertices are then merged
     (STL stores each triangle's corners separately); degenerate or duplicate triangles are kept
     so that :func:`check_mesh` can report them.  A Trimesh argument is copied, never changed.
+
+    Parameters
+    ----------
+    mesh_or_path : trimesh.Trimesh or str or os.PathLike
+        The mesh, or a file trimesh reads.
+    units : {"m", "cm", "mm"}
+        Length unit of the input.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, vertices in metres.
     """
     if units not in _UNITS:
         raise ValueError(f"units must be one of {sorted(_UNITS)}, got {units!r}")
@@ -156,6 +168,22 @@ def check_mesh(mesh, name="mesh", require_closed=False, degenerate_rtol=1e-10):
     neighbours is listed as flipped).  An open mesh (edges not shared by exactly two triangles)
     gives a :class:`MeshWarning`, or a MeshError with ``require_closed=True``.  Nothing in
     ``mesh`` is modified.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The mesh, vertices in metres.
+    name : str
+        Its label in the messages.
+    require_closed : bool
+        Refuse an open mesh instead of warning.
+    degenerate_rtol : float
+        Smallest triangle area, as a fraction of the squared bounding-box diagonal.
+
+    Returns
+    -------
+    MeshReport
+        Counts, watertightness, worst aspect ratios and the other findings.
     """
     verts = np.asarray(mesh.vertices, dtype=float)
     faces = np.asarray(mesh.faces, dtype=np.int64)

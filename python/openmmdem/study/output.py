@@ -56,7 +56,19 @@ class Frame:
 
 
 def read_frame(sim, time):
-    """Take a :class:`Frame` from ``sim`` with one ``getState`` (positions, velocities, forces)."""
+    """Take a save point from a simulation with one ``getState`` (positions, velocities, forces).
+
+    Parameters
+    ----------
+    sim : openmmdem.Simulation
+        The running simulation.
+    time : float
+        The frame's time in s (counted from the start of the main run).
+
+    Returns
+    -------
+    Frame
+    """
     st = sim.context.getState(getPositions=True, getVelocities=True, getForces=True)
     pos = st.getPositions(asNumpy=True).value_in_unit(unit.nanometer)
     vel = st.getVelocities(asNumpy=True).value_in_unit(unit.nanometer / unit.picosecond)
@@ -68,7 +80,15 @@ def read_frame(sim, time):
 
 
 def write_json(path, data):
-    """Write ``data`` as JSON atomically (temporary file, then rename)."""
+    """Write JSON atomically (a temporary file, then a rename).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    data : dict
+        JSON-able, numpy scalars and arrays included.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:
@@ -254,7 +274,20 @@ def _topology(n):
 
 
 def write_topology(path, positions):
-    """Write ``topology.cif`` (PDBx/mmCIF) for ``positions`` (N, 3) m; returns the path."""
+    """Write the granules' topology as PDBx/mmCIF.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (``topology.cif``).
+    positions : array_like, shape (N, 3)
+        The first frame's centres, m.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:

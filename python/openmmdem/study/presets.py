@@ -202,7 +202,19 @@ PRESETS = {"paper": PAPER, "quick": QUICK}
 
 
 def preset(name, **overrides):
-    """The preset ``name`` ("quick" or "paper") with ``overrides`` (None: keep)."""
+    """A preset with some values changed.
+
+    Parameters
+    ----------
+    name : {"quick", "paper"}
+        The preset.
+    **overrides
+        Fields of :class:`MiproParameters` to change, in its units (None: keep the preset's).
+
+    Returns
+    -------
+    MiproParameters
+    """
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
     return PRESETS[name].replace(**overrides)
