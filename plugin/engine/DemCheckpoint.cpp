@@ -39,7 +39,7 @@ template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, 
 // DEM5: DEM3, the sums of the loads on the meshes and the dissipated energies.
 const std::uint32_t CheckpointMagic = 0x44454d35;  // "DEM5"
 
-/** The four characters of a checkpoint format tag, most significant first ("DEM4"). */
+/** The four characters of a checkpoint format tag, most significant first ("DEM5"). */
 std::string formatName(std::uint32_t magic) {
     std::string name;
     for (int shift = 24; shift >= 0; shift -= 8) {
