@@ -101,9 +101,9 @@ def impeller_loads(run, frames, omega):
     i = run.impeller_index
     lo = max(frames.start + 1, 1)            # the first save's interval began before the window
     k = np.arange(lo, frames.stop)
-    # the package's sense: a positive angle turns by -angle about the axis, omega_vec = -axis omega
+    # the right-hand rule: omega_vec = omega * axis
     axis = run.impeller.axis / np.linalg.norm(run.impeller.axis)
-    e = -axis[None, :] * np.sign(omega[k])[:, None]
+    e = axis[None, :] * np.sign(omega[k])[:, None]
     drive = -np.einsum("ij,ij->i", torques[k, i], e)
     p = power[k]
     t = run.time[k]
