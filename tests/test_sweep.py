@@ -23,8 +23,8 @@ from openmmdem.study.sweep_spec import load_spec, plan_runs
 
 TINY = {"particles": 200, "duration": 0.01, "save-every": 0.001, "settle-max": 0.01, "jog-angle": 2.0,
         "threads": 1, "checkpoint-every": 0.002, "no-analysis": True}
-# physics columns: everything the runs compute, not how fast (torque/power/lacey are NaN until present)
-PHYSICS = ("max_overlap", "mean_overlap", "torque", "power", "summary.json:final_kinetic_energy_J",
+# physics columns: everything the runs compute, not how fast
+PHYSICS = ("max_overlap", "mean_overlap", "torque", "power", "lacey_final", "summary.json:final_kinetic_energy_J",
            "summary.json:final_time_s")
 METRIC_NAMES = [*PHYSICS, "wall_time", "particle_steps_per_second"]
 KILLED = "rpm=400_particles=300"
@@ -65,7 +65,9 @@ def test_local_cluster_sweep_writes_runs_tables_and_plots(local):
         assert summary["parameters"]["n_particles"] == r["parameters"]["particles"]
         assert summary["run"]["threads"] == 1 and r["values"]["max_overlap"] == summary["max_overlap_fraction"]
         assert r["values"]["max_overlap"] > 0            # the particles touch: a real run
-        assert math.isnan(r["values"]["torque"]) == ("impeller" not in summary)
+        for col, key in (("torque", "torque_Nm"), ("power", "power_W")):   # the documented keys
+            assert r["values"][col] == summary["impeller"][key]["mean"] and math.isfinite(r["values"][col])
+            assert r["values"][col + "_sem"] == summary["impeller"][key]["sem"]
     rows = (out / "sweep.csv").read_text().splitlines()
     assert len(rows) == 5 and rows[0].startswith("run,status,rpm,particles,max_overlap")
     doc = json.loads((out / "sweep.json").read_text())
