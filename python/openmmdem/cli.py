@@ -6,10 +6,13 @@
     openmmdem analyze RUN_DIR [...]
 
 Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
-unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
+unstable (files flushed, summary.json says so), 130 interrupted by Ctrl-C and 143 by SIGTERM
+(files flushed, resume with --resume).
 """
 import argparse
 import datetime
+import os
+import shlex
 import sys
 import warnings
 from pathlib import Path
@@ -27,7 +30,8 @@ presets (every entry of the paper's Table 2 is the same in both, except the numb
 
 A run directory holds trajectory.dcd (OpenMM DCDReporter) with topology.cif (load both with
 mdtraj.load("trajectory.dcd", top="topology.cif"): nm), frames.h5 (SI, every save), summary.json,
-and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted.
+and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted
+(Ctrl-C), 143 terminated (SIGTERM, e.g. a batch job's time limit); both resume with --resume.
 """
 
 
@@ -146,10 +150,42 @@ def _platforms():
 
 
 def _check_platform(name, threads=None):
+    from .simulation import SUPPORTED_PLATFORMS
+    from .units import thread_count
+
     if name not in _platforms():
         raise _BadArguments(f"unknown OpenMM platform {name!r}; this machine has {', '.join(_platforms())}")
+    if name not in SUPPORTED_PLATFORMS:
+        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms "
+                            f"only, not {name!r}")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
+    if threads is not None:
+        try:
+            thread_count(threads, "--threads")
+        except ValueError as exc:
+            raise _BadArguments(str(exc)) from None
+
+
+def _check_out(out):
+    """--out must be a directory this process can create and write into (checked before a run)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise _BadArguments(f"--out {out} is a file, not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _BadArguments(f"--out {out} cannot be created: {exc.strerror or exc}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise _BadArguments(f"--out {out} is not writable")
+
+
+def _resume_command(a, out):
+    """The command line that continues this run: the same options, --resume, --out."""
+    argv = [x for x in getattr(a, "argv", ["mipro"]) if x not in ("--resume", "--overwrite")]
+    if a.out is None:
+        argv += ["--out", str(out)]
+    return shlex.join(["openmmdem", *argv, "--resume"])
 
 
 # ------------------------------------------------------------------------------ mipro
@@ -178,6 +214,7 @@ def _mipro(a):
     if a.dry_run:
         if (out / "frames.h5").exists() and not a.overwrite:
             raise _BadArguments(f"{out} already holds a run; a dry run would overwrite its summary.json")
+        _check_out(out)
         dry_run(params, out, options)
         print(f"resolved parameters written to {out / 'summary.json'}")
         return 0
@@ -185,20 +222,27 @@ def _mipro(a):
           f"{params.duration:g} s, dt = {params.timestep:.3g} s, on {a.platform}; run directory {out}")
     if params.trades_away:
         print("this preset trades away: " + "; ".join(params.trades_away))
+    _check_out(out)
+    resume_command = _resume_command(a, out)
     try:
-        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite)
+        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite,
+                            resume_command=resume_command)
     except ResumeError as exc:
         raise _BadArguments(str(exc)) from None
     except InstabilityError as exc:
         print(f"openmmdem mipro: {exc}", file=sys.stderr)
         print(f"openmmdem mipro: the files in {out} hold every frame saved before it", file=sys.stderr)
         return 3
-    except KeyboardInterrupt:
-        print(f"\nopenmmdem mipro: interrupted; continue with: openmmdem mipro --resume --out {out} "
-              "(and the same options)", file=sys.stderr)
-        return 130
-    print(f"done in {summary['wall_time_s']:.1f} s wall ({summary['particle_steps_per_second']:.3g} "
-          f"particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
+    except KeyboardInterrupt as exc:   # Ctrl-C, or SIGTERM (a scheduler's end of job)
+        from .study.signals import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated
+
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"\nopenmmdem mipro: {what}; the files in {out} hold every saved frame; continue with: "
+              f"{resume_command}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+    speed = summary.get("particle_steps_per_second")
+    print(f"done in {summary['wall_time_s']:.1f} s wall ("
+          f"{f'{speed:.3g}' if speed else 'n/a'} particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
           f"{100 * summary['mean_overlap_fraction']:.3g}%; {summary['particles_outside_bowl']} particles "
           "outside the bowl")
     for key in ("trajectory", "topology", "frames", "summary"):
@@ -249,6 +293,7 @@ def _drop(a):
     from .study import validation as v
 
     _check_platform(a.platform)
+    _check_out(a.out)
     kw = {} if a.restitution is None else {"restitutions": a.restitution}
     for e in kw.get("restitutions", []):
         if not 0 < e <= 1:
@@ -265,6 +310,7 @@ def _timestep(a):
     from .study import validation as v
 
     _check_platform(a.platform)
+    _check_out(a.out)
     kw = {} if a.Cs is None else {"Cs": a.Cs}
     for C in kw.get("Cs", []):
         if not C > 0:
@@ -296,6 +342,7 @@ def main(argv=None):
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)
         return exc.code if isinstance(exc.code, int) else 2
+    args.argv = argv
     try:
         if args.command == "mipro":
             return _mipro(args)

@@ -214,6 +214,31 @@ class Scene:
         k = max([self.stiffness] + [e["stiffness"] or self.stiffness for e in self.meshes])
         return contact.timestep(float(np.min(self.masses)), k, C)
 
+    def description(self):
+        """What makes this scene this scene, for refusing a checkpoint of another one: a dict with
+        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius and
+        material, the materials' parameters and the meshes' triangles; equal for equal scenes)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for arr in (self.radii, self.material_indices):
+            h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+        mats = [(m.density, m.restitution, m.friction, m.rolling_friction) for m in self.materials]
+        h.update(repr(mats).encode())
+        for entry in self.meshes:
+            h.update(np.ascontiguousarray(entry["mesh"].vertices, dtype=float).tobytes())
+            h.update(np.ascontiguousarray(entry["mesh"].faces, dtype=np.int64).tobytes())
+        r = self.radii
+        radii = (f"radius {r[0]:.6g} m" if len(r) and np.all(r == r[0]) else
+                 f"radii {r.min():.6g}-{r.max():.6g} m" if len(r) else "no radii")
+        materials = ", ".join(f"{m.name or i}: rho {m.density:g} e {m.restitution:g} mu {m.friction:g} "
+                              f"mu_r {m.rolling_friction:g}" for i, m in enumerate(self.materials))
+        meshes = ", ".join(f"{e['name']} ({len(e['mesh'].faces)} triangles)" for e in self.meshes) or "none"
+        digest = h.hexdigest()[:16]
+        return {"digest": digest,
+                "text": f"{self.num_particles} particles ({radii}), materials [{materials}], meshes [{meshes}], "
+                        f"digest {digest}"}
+
     # ------------------------------------------------------------------ OpenMM objects
     def create_system(self):
         """Return (system, dem_force, spring_force): the OpenMM objects for this scene.

@@ -1,5 +1,7 @@
 """A running DEM scene: an OpenMM Context with SI views of its state."""
+import json
 import os
+import warnings
 
 import numpy as np
 import openmm
@@ -29,30 +31,54 @@ def _platform(name):
     return openmm.Platform.getPlatformByName(name)
 
 
-def _warn_about_initial_overlaps(scene, tolerance=0.01):
-    """Warn when spheres start overlapping by more than ``tolerance`` of the smaller diameter: the
+def _check_initial_placement(scene, tolerance=0.01):
+    """Refuse coincident centres and centres inside a closed solid mesh; warn when spheres start
+    overlapping each other or a wall by more than ``tolerance`` of the (smaller) diameter: the
     springs then push them apart, releasing energy the user probably did not mean to put in."""
-    import warnings
-
     from scipy.spatial import cKDTree
 
+    from .geometry.placement import wall_placement
+
     x, r = scene.positions, scene.radii
-    if len(r) < 2:
-        return
-    pairs = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
-    if len(pairs) == 0:
-        return
-    i, j = pairs[:, 0], pairs[:, 1]
-    overlap = r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)
-    fraction = overlap / (2.0 * np.minimum(r[i], r[j]))
-    bad = fraction > tolerance
-    if np.any(bad):
-        worst = int(np.argmax(fraction))
-        warnings.warn(
-            f"{int(bad.sum())} pairs of particles overlap initially by more than {tolerance:.0%} of the smaller "
-            f"diameter; the largest, particles {int(i[worst])} and {int(j[worst])}, by {fraction[worst]:.1%}: "
-            f"their springs will push them apart (the fill functions of openmmdem.study place spheres without overlap)",
-            RuntimeWarning, stacklevel=3)
+    if len(r) >= 2:
+        tree = cKDTree(x)
+        same = tree.query_pairs(1e-9 * float(r.min()), output_type="ndarray")
+        if len(same):
+            a, b = (int(k) for k in same[0])
+            raise ValueError(f"particles {a} and {b} are at the same position {x[a].tolist()} m "
+                             f"({len(same)} coincident pairs in all): the contact between them has no "
+                             "direction; place every particle at its own position")
+        pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            overlap = r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)
+            fraction = overlap / (2.0 * np.minimum(r[i], r[j]))
+            bad = fraction > tolerance
+            if np.any(bad):
+                worst = int(np.argmax(fraction))
+                warnings.warn(
+                    f"{int(bad.sum())} pairs of particles overlap initially by more than {tolerance:.0%} of the "
+                    f"smaller diameter; the largest, particles {int(i[worst])} and {int(j[worst])}, by "
+                    f"{fraction[worst]:.1%}: their springs will push them apart (the fill functions of "
+                    "openmmdem.study place spheres without overlap)", RuntimeWarning, stacklevel=4)
+    for entry in scene.meshes:
+        found = wall_placement(x, r, entry["mesh"])
+        name = entry["name"]
+        if len(found.inside):
+            k = int(found.inside[0])
+            raise ValueError(
+                f"{len(found.inside)} particle(s) have their centre inside the closed mesh {name!r} (a solid "
+                f"body: it holds fewer than half of the particles), e.g. particle {k} at {x[k].tolist()} m; "
+                "the wall would throw them out at the first steps: move them out of the solid")
+        fraction = found.overlaps / (2.0 * r[found.particles])
+        bad = fraction > tolerance
+        if np.any(bad):
+            worst = int(np.argmax(fraction))
+            warnings.warn(
+                f"{int(bad.sum())} particle(s) overlap mesh {name!r} initially by more than {tolerance:.0%} of "
+                f"their diameter; the largest, particle {int(found.particles[worst])}, by {fraction[worst]:.1%} "
+                f"({found.overlaps[worst]:.3g} m): the wall's spring will throw it out at the first steps",
+                RuntimeWarning, stacklevel=4)
 
 
 def _properties(properties, platform):
@@ -77,6 +103,9 @@ def _properties(properties, platform):
     return props
 
 
+_CHECKPOINT_MAGIC = b"openmmdem-checkpoint scene "
+
+
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
@@ -99,7 +128,7 @@ class Simulation:
                 f"stiffest contact (Eq. 13): the integration would be unstable; use at most "
                 f"{0.1 * critical / 2:.4g} s (C = 0.1 of sqrt(m*/k)) for accurate contacts")
         self.timestep = timestep
-        _warn_about_initial_overlaps(scene)
+        _check_initial_placement(scene)
         self.system, self.dem_force, self.spring_force = scene.create_system()
         g = to_openmm(scene.gravity, "acceleration")
         self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())
@@ -119,6 +148,14 @@ class Simulation:
         self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())
         self.radii = scene.radii
         self.masses = scene.masses
+        self.description = scene.description()   # the scene as created (for checkpoints)
+
+    @property
+    def cpu_threads(self):
+        """Threads the CPU platform runs on (None on other platforms)."""
+        if self.platform_name != "CPU":
+            return None
+        return int(self.context.getPlatform().getPropertyValue(self.context, "Threads"))
 
     # ------------------------------------------------------------------ running
     def step(self, n):
@@ -253,9 +290,13 @@ class Simulation:
     def save_checkpoint(self, path):
         """Write a checkpoint (positions, velocities, spins, friction history, mesh angles, speeds).
 
-        The file is written under a temporary name and renamed, so a crash never leaves half a checkpoint.
+        The file starts with a line naming the scene (:meth:`Scene.description`), so that
+        :meth:`load_checkpoint` can refuse a checkpoint of another scene; OpenMM's own checkpoint
+        follows.  It is written under a temporary name and renamed, so a crash never leaves half a
+        checkpoint.
         """
-        data = self.context.createCheckpoint()
+        header = _CHECKPOINT_MAGIC + json.dumps(self.description).encode() + b"\n"
+        data = header + self.context.createCheckpoint()
         tmp = f"{path}.tmp"
         with open(tmp, "wb") as f:
             f.write(data)
@@ -264,6 +305,21 @@ class Simulation:
         os.replace(tmp, path)
 
     def load_checkpoint(self, path):
-        """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene."""
+        """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene.
+
+        A checkpoint of another scene (other radii, materials or meshes, even with the same number
+        of particles) raises ValueError naming both scenes.
+        """
         with open(path, "rb") as f:
-            self.context.loadCheckpoint(f.read())
+            data = f.read()
+        if data.startswith(_CHECKPOINT_MAGIC):
+            line, _, data = data[len(_CHECKPOINT_MAGIC):].partition(b"\n")
+            try:
+                theirs = json.loads(line)
+                digest, text = theirs["digest"], theirs["text"]
+            except (ValueError, KeyError, TypeError):
+                raise ValueError(f"checkpoint {path} has an unreadable scene line: {line[:80]!r}") from None
+            if digest != self.description["digest"]:
+                raise ValueError(f"checkpoint {path} is from another scene: the checkpoint holds {text}; "
+                                 f"this simulation holds {self.description['text']}")
+        self.context.loadCheckpoint(data)

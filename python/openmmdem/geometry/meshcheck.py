@@ -83,11 +83,14 @@ def load_mesh(mesh_or_path, units="m"):
         try:
             loaded = trimesh.load(path, process=False)
         except Exception as exc:   # trimesh raises many kinds for a bad file
-            raise MeshError(f"could not read mesh file {path}: {exc}") from exc
+            # (for a binary file that is not STL trimesh tries to decode it as text and may fail on
+            # an optional module, whose name would only mislead)
+            why = "" if isinstance(exc, ImportError) else f" ({type(exc).__name__}: {exc})"
+            raise MeshError(f"{path} is not a readable mesh file (STL, OBJ or PLY){why}") from exc
         if isinstance(loaded, trimesh.Scene):
             parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
             if not parts:
-                raise MeshError(f"{path} holds no triangle mesh")
+                raise MeshError(f"{path} is not a readable mesh file: it holds no triangles")
             loaded = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
         if not isinstance(loaded, trimesh.Trimesh):
             raise MeshError(f"{path} is not a triangle mesh (got {type(loaded).__name__})")

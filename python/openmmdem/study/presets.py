@@ -23,6 +23,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from ..units import choice, count, quantity
+
 __all__ = ["MiproParameters", "PAPER", "QUICK", "PRESETS", "TABLE2_KEYS", "preset"]
 
 # Every Table 2 entry and the key it has in the parameters (and in summary.json / frames.h5).
@@ -89,32 +91,38 @@ class MiproParameters:
     trades_away: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
-        positive = ("particle_radius", "particle_density", "timestep", "stiffness", "save_every",
-                    "settle_check", "gravity")
-        for key in positive:
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{key} must be positive and finite, got {v}")
-        for key in ("duration", "settle_max", "settle_speed", "friction_particle_particle",
-                    "friction_particle_geometry", "rolling_friction", "jog_angle_deg", "jog_rpm"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{key} must be >= 0 and finite, got {v}")
-        if not (isinstance(self.n_particles, int) and self.n_particles >= 1):
-            raise ValueError(f"n_particles must be a positive integer, got {self.n_particles}")
-        if not 0.0 < self.restitution <= 1.0:
-            raise ValueError(f"restitution must be in (0, 1], got {self.restitution}")
-        if not math.isfinite(self.rpm):
-            raise ValueError(f"rpm must be finite, got {self.rpm}")
-        if self.damping not in ("predicted", "half_step"):
-            raise ValueError(f"damping must be 'predicted' or 'half_step', got {self.damping!r}")
-        if self.wall_velocity not in ("reference_point", "contact_point"):
-            raise ValueError(f"wall_velocity must be 'reference_point' or 'contact_point', got {self.wall_velocity!r}")
-        if self.normal_force not in ("native", "custom"):
-            raise ValueError(f"normal_force must be 'native' or 'custom', got {self.normal_force!r}")
+        # One rule for every input (openmmdem.units): counts are integers, quantities are numbers
+        # or openmm.unit quantities; each field is stored as the plain SI value it checked.
+        def put(key, value):
+            object.__setattr__(self, key, value)
+
+        for key, kind in (("particle_radius", "length"), ("particle_density", "density"),
+                          ("timestep", "time"), ("stiffness", "stiffness"), ("save_every", "time"),
+                          ("settle_check", "time"), ("gravity", "acceleration")):
+            put(key, quantity(getattr(self, key), key, kind, positive=True))
+        for key, kind in (("duration", "time"), ("settle_max", "time"), ("settle_speed", "velocity"),
+                          ("friction_particle_particle", "dimensionless"),
+                          ("friction_particle_geometry", "dimensionless"),
+                          ("rolling_friction", "dimensionless"), ("jog_angle_deg", "dimensionless"),
+                          ("jog_rpm", "rpm")):
+            put(key, quantity(getattr(self, key), key, kind, minimum=0.0))
+        put("rpm", quantity(self.rpm, "rpm", "rpm"))
+        put("restitution", quantity(self.restitution, "restitution", minimum=0.0, exclusive_min=True,
+                                    maximum=1.0))
+        put("n_particles", count(self.n_particles, "n_particles", minimum=1))
+        put("seed", count(self.seed, "seed", minimum=0))
+        for key in ("bowl_triangles", "impeller_triangles"):
+            put(key, count(getattr(self, key), key, minimum=1))
+        choice(self.damping, "damping", ("predicted", "half_step"))
+        choice(self.wall_velocity, "wall_velocity", ("reference_point", "contact_point"))
+        choice(self.normal_force, "normal_force", ("native", "custom"))
         if self.save_every < self.timestep:
             raise ValueError(f"save_every ({self.save_every} s) is shorter than the time step "
                              f"({self.timestep} s)")
+        if self.duration > 0 and self.save_every > self.duration:
+            raise ValueError(f"save_every ({self.save_every:g} s) is longer than the main run's duration "
+                             f"({self.duration:g} s): the run would save only its first frame; save at "
+                             f"most every {self.duration:g} s")
 
     # ------------------------------------------------------------------ derived
     def steps(self, seconds):

@@ -10,6 +10,7 @@
 :func:`run_mipro` does all of it in a run directory (and resumes one); :func:`dry_run` only
 resolves and checks the parameters.  Times are s, lengths m, speeds RPM.
 """
+import json
 import math
 import time
 import warnings
@@ -30,6 +31,7 @@ from .output import (DCD, FRAMES, SUMMARY, TOPOLOGY, DcdWriter, FramesWriter, re
                      write_json, write_topology)
 from .presets import TABLE2_KEYS, MiproParameters
 from .progress import Progress
+from .signals import Terminated, terminate_as_interrupt
 
 __all__ = ["RunOptions", "SettleWarning", "build_scene", "make_simulation", "settle", "jog",
            "main_run", "run_mipro", "dry_run", "BOWL", "IMPELLER"]
@@ -244,10 +246,45 @@ def _table2(params):
     return {k: getattr(params, k) for k in TABLE2_KEYS}
 
 
-def _run_info(options):
-    return {"platform": options.platform, "threads": options.threads,
+def _run_info(options, sim=None):
+    info = {"platform": options.platform, "threads": options.threads,
             "checkpoint_every": options.checkpoint_every, "monitor_every": options.monitor_every,
             "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__}
+    if sim is not None:   # the thread count the CPU platform really uses (None elsewhere)
+        info["cpu_threads"] = sim.cpu_threads
+    return info
+
+
+class ThreadCountWarning(RuntimeWarning):
+    """A run resumed with another CPU thread count than the one that wrote its checkpoint."""
+
+
+def _resume_threads(state, sim, out):
+    """Warn when the checkpoint's CPU thread count differs from this run's: threads add forces in
+    another order, the round-off differs, and granular flow amplifies it (see docs/errors.md)."""
+    before, now = state["run"].get("cpu_threads"), sim.cpu_threads
+    if before is not None and now is not None and before != now:
+        warnings.warn(f"{out} was run with {before} CPU threads and is resumed with {now}: the run "
+                      f"continues correctly, but not bit for bit as it would have with {before} (the "
+                      "forces are summed in another order and granular flow amplifies the round-off); "
+                      f"use --threads {before} to continue it exactly", ThreadCountWarning, stacklevel=3)
+
+
+def _complete(out, state, params):
+    """The summary of a run in ``out`` that already holds all of ``params``' frames, or None.
+    A checkpoint holding more frames than ``params`` asks for is refused (a shorter duration)."""
+    n_total = params.n_saves + 1
+    if state["frames_written"] > n_total:
+        raise ResumeError(f"{out} holds {state['frames_written']} frames, more than the {n_total} of "
+                          f"duration {params.duration:g} s: a resume can extend a run, not shorten it")
+    if state["frames_written"] < n_total:
+        return None
+    try:
+        with open(out / SUMMARY) as f:
+            summary = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return summary if summary.get("status") == "complete" else None
 
 
 def dry_run(params, out, options=RunOptions()):
@@ -270,11 +307,14 @@ def dry_run(params, out, options=RunOptions()):
 
 
 def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, on_frame=None,
-              log=print):
+              log=print, resume_command=None):
     """Run the whole procedure in the run directory ``out`` and return the summary dict.
 
     resume : continue from the last checkpoint in ``out`` (the same parameters; ``duration``
-        may be longer); without a checkpoint the run starts over.
+        may be longer: the run is extended); without a checkpoint the run starts over.  A run that
+        is already complete is left unchanged and its summary returned.
+    resume_command : the command that continues this run, written into summary.json when the run
+        is interrupted (default: ``openmmdem mipro --resume --out OUT`` with the same options).
     overwrite : allow a fresh run into a directory that already holds one.
     on_frame(index, sim) : called after each saved frame (tests, live plots).
     log : where one-line messages go (None: nowhere).
@@ -291,6 +331,11 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
         if state["run"]["platform"] != options.platform:
             raise ResumeError(f"the checkpoint was written on {state['run']['platform']}, "
                               f"not {options.platform}: resume on the same platform")
+        done = _complete(out, state, params)
+        if done is not None:
+            log(f"{out} is already complete ({state['frames_written']} frames, {params.duration:g} s): "
+                "nothing to do; give a longer duration to extend it")
+            return done
     elif not resume and not overwrite and (out / FRAMES).exists():
         raise ResumeError(f"{out} already holds a run: use --resume to continue it, or another --out")
     if resume and state is None:
@@ -312,59 +357,63 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
                                rpm=max(abs(params.rpm), abs(params.jog_rpm)), tip_radius=TIP_RADIUS,
                                container=(REGION.bowl_radius, REGION.bowl_height), flush=flush)
     stepper = _Stepper(sim, monitor, flush)
-    summary = {"status": "failed", "parameters": new, "table2": _table2(params), "run": _run_info(options),
-               "resumed_from_frame": None}
+    summary = {"status": "failed", "parameters": new, "table2": _table2(params),
+               "run": _run_info(options, sim), "resumed_from_frame": None}
     status = "failed"
-    try:
-        if state is None:
-            log(f"settling {n} particles (until RMS speed < {params.settle_speed:g} m/s, at most "
-                f"{params.settle_max:g} s)")
-            phases = {"settle": settle(sim, params, stepper, options.progress)}
-            log(f"jogging the impeller +-{params.jog_angle_deg:g} deg at {params.jog_rpm:g} RPM")
-            phases["jog"] = jog(sim, params, stepper, options.progress)
-            main_start_step = sim.step_count
-            write_topology(out / TOPOLOGY, sim.positions)
-            stats, start = _Stats(), 0
-            frames = FramesWriter(out / FRAMES, sim, new)
-            dcd = DcdWriter(out / DCD, sim, params.save_steps)
-        else:
-            Checkpointer.restore(sim, out, state)
-            phases, main_start_step = state["phases"], state["main_start_step"]
-            stats, start = _Stats(state["stats"]), state["frames_written"]
-            summary["resumed_from_frame"] = start
-            log(f"resuming {out} at frame {start} (t = {(sim.step_count - main_start_step) * sim.timestep:.4g} s)")
-            frames = FramesWriter(out / FRAMES, sim, new, append=True, keep=start)
-            dcd = DcdWriter(out / DCD, sim, params.save_steps, append=True, keep=start)
-            if not (out / TOPOLOGY).exists():
+    with terminate_as_interrupt():
+        try:
+            if state is None:
+                log(f"settling {n} particles (until RMS speed < {params.settle_speed:g} m/s, at most "
+                    f"{params.settle_max:g} s)")
+                phases = {"settle": settle(sim, params, stepper, options.progress)}
+                log(f"jogging the impeller +-{params.jog_angle_deg:g} deg at {params.jog_rpm:g} RPM")
+                phases["jog"] = jog(sim, params, stepper, options.progress)
+                main_start_step = sim.step_count
                 write_topology(out / TOPOLOGY, sim.positions)
-        every = max(1, int(round(options.checkpoint_every / (params.save_steps * params.timestep))))
-        checkpointer = Checkpointer(out, every)
-        extra = {"parameters": new, "run": _run_info(options), "phases": phases}
-        log(f"main run: {params.duration:g} s at {params.rpm:g} RPM, a frame every {params.save_every:g} s")
-        t_main = time.perf_counter()
-        steps_before = stepper.steps
-        written = main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start, main_start_step,
-                           options.progress, on_frame, extra)
-        phases = dict(phases, main={"frames": written, "wall_s": time.perf_counter() - t_main,
-                                    "steps": stepper.steps - steps_before})
-        summary["phases"] = phases
-        status = "complete"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    except Exception as exc:
-        status = "unstable" if isinstance(exc, InstabilityError) else "failed"
-        summary["error"] = str(exc)
-        raise
-    finally:
-        flush()
-        summary["status"] = status
-        summary.update(_final(sim, stats, stepper, n,
-                              time.perf_counter() - t_start))
-        summary["files"] = {k: str(out / v) for k, v in
-                            (("frames", FRAMES), ("trajectory", DCD), ("topology", TOPOLOGY),
-                             ("checkpoint", CHECKPOINT_STATE), ("summary", SUMMARY))}
-        write_json(out / SUMMARY, summary)
+                stats, start = _Stats(), 0
+                frames = FramesWriter(out / FRAMES, sim, new)
+                dcd = DcdWriter(out / DCD, sim, params.save_steps)
+            else:
+                Checkpointer.restore(sim, out, state)
+                _resume_threads(state, sim, out)
+                phases, main_start_step = state["phases"], state["main_start_step"]
+                stats, start = _Stats(state["stats"]), state["frames_written"]
+                summary["resumed_from_frame"] = start
+                log(f"resuming {out} at frame {start} (t = {(sim.step_count - main_start_step) * sim.timestep:.4g} s)")
+                frames = FramesWriter(out / FRAMES, sim, new, append=True, keep=start)
+                dcd = DcdWriter(out / DCD, sim, params.save_steps, append=True, keep=start)
+                if not (out / TOPOLOGY).exists():
+                    write_topology(out / TOPOLOGY, sim.positions)
+            every = max(1, int(round(options.checkpoint_every / (params.save_steps * params.timestep))))
+            checkpointer = Checkpointer(out, every)
+            extra = {"parameters": new, "run": _run_info(options, sim), "phases": phases}
+            log(f"main run: {params.duration:g} s at {params.rpm:g} RPM, a frame every {params.save_every:g} s")
+            t_main = time.perf_counter()
+            steps_before = stepper.steps
+            written = main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start, main_start_step,
+                               options.progress, on_frame, extra)
+            phases = dict(phases, main={"frames": written, "wall_s": time.perf_counter() - t_main,
+                                        "steps": stepper.steps - steps_before})
+            summary["phases"] = phases
+            status = "complete"
+        except KeyboardInterrupt as exc:   # Ctrl-C, or SIGTERM (a Terminated)
+            status = "interrupted"
+            summary["signal"] = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+            summary["resume_command"] = resume_command or f"openmmdem mipro --resume --out {out} (same options)"
+            raise
+        except Exception as exc:
+            status = "unstable" if isinstance(exc, InstabilityError) else "failed"
+            summary["error"] = str(exc)
+            raise
+        finally:
+            flush()
+            summary["status"] = status
+            summary.update(_final(sim, stats, stepper, n,
+                                  time.perf_counter() - t_start))
+            summary["files"] = {k: str(out / v) for k, v in
+                                (("frames", FRAMES), ("trajectory", DCD), ("topology", TOPOLOGY),
+                                 ("checkpoint", CHECKPOINT_STATE), ("summary", SUMMARY))}
+            write_json(out / SUMMARY, summary)
     return summary
 
 
