@@ -58,7 +58,8 @@ def simulation(scene, platform, threads=None, angle=0.3):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # initial overlaps are intended here
-        sim = scene.simulation(timestep=5.41e-6, platform=platform, threads=threads)
+        # the particles touch the blades at ``angle``, set below: at angle 0 some are inside them
+        sim = scene.simulation(timestep=5.41e-6, platform=platform, threads=threads, check_placement=False)
     sim.integrator.setMeshAngle(1, angle)
     return sim
 

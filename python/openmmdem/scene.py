@@ -294,7 +294,7 @@ class Scene:
         return system, dem, spring
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
-                   properties=None):
+                   properties=None, check_placement=True):
         """Build the System and a Context; returns a :class:`Simulation`.
 
         timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
@@ -302,8 +302,11 @@ class Scene:
         platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
         threads : CPU threads (CPU platform).
         damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
+        check_placement : refuse coincident particles and centres inside a closed solid mesh, and
+            warn about initial overlaps (default).  False skips this, for a script that moves the
+            walls or the particles before the first step.
         """
         from .simulation import Simulation
 
         return Simulation(self, timestep=timestep, platform=platform, threads=threads, C=C, damping=damping,
-                          properties=properties)
+                          properties=properties, check_placement=check_placement)

@@ -114,7 +114,7 @@ class Simulation:
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
-                 properties=None):
+                 properties=None, check_placement=True):
         self.scene = scene
         choice(damping, "damping", sorted(_DAMPING))
         openmm_platform = _platform(platform)
@@ -128,7 +128,8 @@ class Simulation:
                 f"stiffest contact (Eq. 13): the integration would be unstable; use at most "
                 f"{0.1 * critical / 2:.4g} s (C = 0.1 of sqrt(m*/k)) for accurate contacts")
         self.timestep = timestep
-        _check_initial_placement(scene)
+        if check_placement:
+            _check_initial_placement(scene)
         self.system, self.dem_force, self.spring_force = scene.create_system()
         g = to_openmm(scene.gravity, "acceleration")
         self.integrator = DemIntegrator(to_openmm(timestep, "time"), *g.tolist())

@@ -7,7 +7,8 @@ the nearest face into the bed, or stays trapped.  Both are almost always a place
 Which side of a closed mesh is solid.  A closed mesh is either a container (the Mi-Pro bowl: the
 particles are inside it) or a solid body (the impeller: the particles are outside it); the DEM
 walls are two-sided, so the triangles' orientation does not say which.  The rule here: a closed
-mesh that holds at least half of the particles is their container; any other closed mesh is a
+mesh is a container when it holds at least half of the particles, or when the particles inside it
+fill at least 1 % of its volume (a bed, in one of several containers); any other closed mesh is a
 solid, and a particle centre inside it is an error.  Open meshes (sheets) have no inside.
 
 Cost.  Exact distances come from trimesh (``signed_distance``, rays only where a point's nearest
@@ -26,7 +27,8 @@ __all__ = ["WallPlacement", "wall_placement"]
 
 _MAX_SUBDIVIDED = 400_000   # vertices of the subdivided mesh, at most (about)
 _VOXELS = 32                # voxels along the longest side of a solid (coarse: it only picks suspects)
-_SAMPLE = 64                # particles whose containment decides container or solid
+_SAMPLE = 64                # particles whose containment shows a container at once
+_FILLED = 0.01              # fraction of a closed mesh's volume its particles fill when it holds them
 
 
 class WallPlacement:
@@ -61,28 +63,43 @@ def wall_placement(positions, radii, mesh):
     if len(radii) == 0 or len(mesh.faces) == 0:
         return WallPlacement(none, np.zeros(0), none, False, False)
     closed = bool(mesh.is_watertight)
-    oriented = _oriented(mesh) if closed else mesh
     r_max = float(radii.max())
+    lo, hi = mesh.bounds
+    # only spheres reaching into the mesh's bounding box can touch it or be inside it
+    box = np.flatnonzero(np.all((positions >= lo - r_max) & (positions <= hi + r_max), axis=1))
+    if len(box) == 0:
+        return WallPlacement(none, np.zeros(0), none, closed, False)
+    x, r = positions[box], radii[box]
+    oriented = _oriented(mesh) if closed else mesh
     h = max(r_max, float(np.sqrt(mesh.area / _MAX_SUBDIVIDED)) * 2.0)
     vertices, _ = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=h)
-    dv, _ = cKDTree(vertices).query(positions, distance_upper_bound=r_max + h)
-    near = np.flatnonzero(dv <= radii + h)
+    dv, _ = cKDTree(vertices).query(x, distance_upper_bound=r_max + h)
+    near = np.flatnonzero(dv <= r + h)
 
     container, suspects = False, near
     if closed:
-        step = max(1, len(radii) // _SAMPLE)
-        container = bool(np.mean(oriented.contains(positions[::step])) >= 0.5)
+        volume = abs(float(oriented.volume))
+        sphere = 4.0 / 3.0 * np.pi * r**3
+
+        def holds(count, filled):
+            return count >= 0.5 * len(radii) or filled >= _FILLED * volume
+
+        step = max(1, len(box) // _SAMPLE)
+        sampled = float(np.mean(oriented.contains(x[::step])))       # fraction of the box's particles
+        container = holds(sampled * len(box), sampled * float(sphere.sum()))
         if not container:
-            lo, hi = mesh.bounds
             pitch = max(float(radii.min()), float((hi - lo).max()) / _VOXELS)
-            in_box = np.flatnonzero(np.all((positions >= lo) & (positions <= hi), axis=1))
-            filled = in_box[oriented.voxelized(pitch).fill().is_filled(positions[in_box])]
+            in_box = np.flatnonzero(np.all((x >= lo) & (x <= hi), axis=1))
+            filled = in_box[oriented.voxelized(pitch).fill().is_filled(x[in_box])]
             suspects = np.union1d(near, filled)
     if len(suspects) == 0:
         return WallPlacement(none, np.zeros(0), none, closed, container)
-    sd = trimesh.proximity.signed_distance(oriented, positions[suspects])   # > 0: enclosed
+    sd = trimesh.proximity.signed_distance(oriented, x[suspects])   # > 0: enclosed
+    if closed and not container:   # the sample may miss one container among many: count exactly
+        enclosed = suspects[sd > 0]
+        container = holds(len(enclosed), float(sphere[enclosed].sum()))
     in_solid = (sd > 0) & closed & (not container)
-    overlap = radii[suspects] - np.abs(sd)
-    overlap[in_solid] = radii[suspects][in_solid] + sd[in_solid]
+    overlap = r[suspects] - np.abs(sd)
+    overlap[in_solid] = r[suspects][in_solid] + sd[in_solid]
     cut = overlap > 0
-    return WallPlacement(suspects[cut], overlap[cut], suspects[in_solid], closed, container)
+    return WallPlacement(box[suspects[cut]], overlap[cut], box[suspects[in_solid]], closed, container)
