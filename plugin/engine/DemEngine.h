@@ -52,6 +52,8 @@ public:
     DemEngine& operator=(const DemEngine&) = delete;
     ~DemEngine();
     void initialize(const OpenMM::System& system, const DemForce& force);
+    /** Take the materials' and pairs' values of `force` (DemForce::updateParametersInContext); an error names anything else that changed. */
+    void updateParameters(const OpenMM::System& system, const DemForce& force);
     /** Run on this many threads (1: serially, on the calling thread); results do not depend on the number beyond round-off. */
     void setThreadCount(int threads);
     int threadCount() const;
@@ -82,6 +84,21 @@ public:
     void setMeshAngle(int mesh, double angle);
 
     const std::vector<OpenMM::Vec3>& getTorques() const { return *lastTorques; }
+
+    // ---- loads on the meshes ----
+    /**
+     * The force (kJ/mol/nm) and torque (kJ/mol) the particles exert on each mesh in the last evaluation,
+     * world axes; the torque is about the mesh's rotation origin (the world origin for a static mesh) and
+     * includes the reaction of every rolling-friction couple.  Summed in the wall pass, per thread, and
+     * reduced in thread order.
+     */
+    const std::vector<OpenMM::Vec3>& getMeshForces() const { return meshForce; }
+    const std::vector<OpenMM::Vec3>& getMeshTorques() const { return meshTorque; }
+    /** Sums of the loads over the committed steps since the last reset (commitHistory adds each step's). */
+    const std::vector<OpenMM::Vec3>& getMeshForceSums() const { return meshForceSum; }
+    const std::vector<OpenMM::Vec3>& getMeshTorqueSums() const { return meshTorqueSum; }
+    long long getMeshLoadSteps() const { return meshLoadSteps; }
+    void resetMeshLoadSums();
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
     DemContactStatistics getStatistics() const {
@@ -124,6 +141,7 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
+        std::vector<OpenMM::Vec3> meshForce, meshTorque;  // this thread's part of the loads on each mesh
         int pairContacts, face, edge, vertex;
         long long dropped;
         double maxOverlap;
@@ -137,6 +155,7 @@ private:
         double first = -1.0;  // the first evaluation, excluded from the totals
     };
 
+    void setPairMaterials(const DemForce& force);
     // meshes (DemMeshes.cpp)
     void initializeMeshes(const DemForce& force);
     // neighbour lists: the rebuild as a whole (DemEngine.cpp), the pair list (DemPairList.cpp), the wall
@@ -229,6 +248,9 @@ private:
     std::vector<OpenMM::Vec3> ownTorques;                      // for evaluations that bring no torque array
     const std::vector<OpenMM::Vec3>* lastTorques = &ownTorques;  // the torques of the last evaluation
     DemContactStatistics stats;
+    // loads on the meshes: of the last evaluation, and summed over the committed steps since a reset
+    std::vector<OpenMM::Vec3> meshForce, meshTorque, meshForceSum, meshTorqueSum;
+    long long meshLoadSteps = 0;
     Profile profile;
 };
 

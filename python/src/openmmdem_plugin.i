@@ -104,8 +104,22 @@ public:
     bool getMeshIsRotating(int index) const;
     static std::string getMeshRpmParameterName(int index);
     DemContactStatistics getContactStatistics(OpenMM::Context& context) const;
+    void resetMeshLoadSums(OpenMM::Context& context) const;
+    void updateParametersInContext(OpenMM::Context& context);
     bool usesPeriodicBoundaryConditions() const;
     %extend {
+        /** The DemForce behind a generic Force (as System.getForce and XmlSerializer return it), as
+            OpenMM's plugins do it; an error for any other Force.  The System keeps ownership. */
+        static OpenMMDem::DemForce& cast(OpenMM::Force& force) {
+            OpenMMDem::DemForce* dem = dynamic_cast<OpenMMDem::DemForce*>(&force);
+            if (dem == NULL)
+                throw OpenMM::OpenMMException("DemForce.cast: this Force is not a DemForce");
+            return *dem;
+        }
+        /** Whether a generic Force is a DemForce. */
+        static bool isinstance(OpenMM::Force& force) {
+            return dynamic_cast<OpenMMDem::DemForce*>(&force) != NULL;
+        }
         PyObject* getMaterialParameters(int index) const {
             double e, mu, muR;
             self->getMaterialParameters(index, e, mu, muR);
@@ -155,6 +169,18 @@ public:
         /** Torques in kJ/mol of the last evaluation, flat. */
         PyObject* getTorquesFlat(OpenMM::Context& context) const {
             return flatList(self->getTorques(context));
+        }
+        /** (forces kJ/mol/nm, torques kJ/mol) on the meshes in the last evaluation, each flat. */
+        PyObject* getMeshLoadsFlat(OpenMM::Context& context) const {
+            std::vector<OpenMM::Vec3> f, t;
+            self->getMeshLoads(context, f, t);
+            return Py_BuildValue("(NN)", flatList(f), flatList(t));
+        }
+        /** (force sums, torque sums, steps) since the last reset, the sums flat. */
+        PyObject* getMeshLoadSumsFlat(OpenMM::Context& context) const {
+            std::vector<OpenMM::Vec3> f, t;
+            long long steps = self->getMeshLoadSums(context, f, t);
+            return Py_BuildValue("(NNL)", flatList(f), flatList(t), steps);
         }
     }
 };

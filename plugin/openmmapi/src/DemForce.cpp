@@ -24,7 +24,7 @@ void requirePositiveFinite(double value, const char* what) {
 
 DemForce::DemForce(double stiffness)
     : tangentialStiffness(0.0), tangentialDampingRatio(0.0), neighborListFactor(1.5),
-      rollingModel(RollingContactCircle), includeNormalSpring(false), wallVelocityAtContactPoint(false) {
+      rollingModel(RollingContactCircle), includeNormalSpring(true), wallVelocityAtContactPoint(false) {
     setStiffness(stiffness);
 }
 
@@ -218,6 +218,25 @@ std::vector<Vec3> DemForce::getTorques(Context& context) const {
     std::vector<Vec3> torques;
     impl.getKernel().getAs<CalcDemForceKernel>().getTorques(torques);
     return torques;
+}
+
+void DemForce::getMeshLoads(Context& context, std::vector<Vec3>& forces, std::vector<Vec3>& torques) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    impl.getKernel().getAs<CalcDemForceKernel>().getMeshLoads(forces, torques);
+}
+
+long long DemForce::getMeshLoadSums(Context& context, std::vector<Vec3>& forces, std::vector<Vec3>& torques) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    return impl.getKernel().getAs<CalcDemForceKernel>().getMeshLoadSums(forces, torques);
+}
+
+void DemForce::resetMeshLoadSums(Context& context) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    impl.getKernel().getAs<CalcDemForceKernel>().resetMeshLoadSums();
+}
+
+void DemForce::updateParametersInContext(Context& context) {
+    dynamic_cast<DemForceImpl&>(getImplInContext(context)).updateParametersInContext(getContextImpl(context));
 }
 
 ForceImpl* DemForce::createImpl() const {

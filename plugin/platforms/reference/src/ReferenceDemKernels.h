@@ -11,8 +11,19 @@ public:
     ReferenceCalcDemForceKernel(std::string name, const OpenMM::Platform& platform) : CalcDemForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DemForce& force);
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
+    void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force);
     DemContactStatistics getStatistics() const { return engine.getStatistics(); }
     void getTorques(std::vector<OpenMM::Vec3>& torques) const { torques = engine.getTorques(); }
+    void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces = engine.getMeshForces();
+        torques = engine.getMeshTorques();
+    }
+    long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces = engine.getMeshForceSums();
+        torques = engine.getMeshTorqueSums();
+        return engine.getMeshLoadSteps();
+    }
+    void resetMeshLoadSums() { engine.resetMeshLoadSums(); }
     DemEngine& getEngine() { return engine; }
 private:
     DemEngine engine;
