@@ -167,7 +167,7 @@ def test_checkpoint_of_another_scene_is_refused_and_thread_counts_are_recorded(t
                                          r"0.001 m\).*this simulation holds 2 particles \(radius 0.0012 m\)"):
         b.simulation().load_checkpoint(tmp_path / "a.chk")
     other_material = two_apart(density=2000.0).simulation()
-    with pytest.raises(ValueError, match=r"rho 1000 .*rho 2000"):
+    with pytest.raises(ValueError, match=r"materials \[0: 1000 kg/m\^3\].*materials \[0: 2000 kg/m\^3\]"):
         other_material.load_checkpoint(tmp_path / "a.chk")
     a.simulation().load_checkpoint(tmp_path / "a.chk")          # the same scene loads
 

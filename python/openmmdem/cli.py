@@ -173,16 +173,22 @@ def _check_platform(name, threads=None):
 
 
 def _check_out(out):
-    """--out must be a directory this process can create and write into (checked before a run)."""
+    """--out must be a directory this process can write into, or one it can create (checked
+    before a run, without creating anything)."""
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise _BadArguments(f"--out {out} is a file, not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _BadArguments(f"--out {out} cannot be created: {exc.strerror or exc}") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise _BadArguments(f"--out {out} is not writable")
+    if out.exists():
+        if not out.is_dir():
+            raise _BadArguments(f"--out {out} is a file, not a directory")
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise _BadArguments(f"--out {out} is not writable")
+        return
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _BadArguments(f"--out {out} cannot be created: {parent} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _BadArguments(f"--out {out} cannot be created: {parent} is not writable")
 
 
 def _resume_command(a, out):

@@ -216,23 +216,23 @@ class Scene:
 
     def description(self):
         """What makes this scene this scene, for refusing a checkpoint of another one: a dict with
-        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius and
-        material, the materials' parameters and the meshes' triangles; equal for equal scenes)."""
+        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
+        and mass, and of the meshes' triangles; equal for equal scenes).  The contact coefficients
+        (restitution, friction) are left out: a script may change them between steps
+        (``DemForce.updateParametersInContext``) and continue from a checkpoint."""
         import hashlib
 
         h = hashlib.sha256()
         for arr in (self.radii, self.material_indices):
             h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
-        mats = [(m.density, m.restitution, m.friction, m.rolling_friction) for m in self.materials]
-        h.update(repr(mats).encode())
+        h.update(repr([m.density for m in self.materials]).encode())
         for entry in self.meshes:
             h.update(np.ascontiguousarray(entry["mesh"].vertices, dtype=float).tobytes())
             h.update(np.ascontiguousarray(entry["mesh"].faces, dtype=np.int64).tobytes())
         r = self.radii
         radii = (f"radius {r[0]:.6g} m" if len(r) and np.all(r == r[0]) else
                  f"radii {r.min():.6g}-{r.max():.6g} m" if len(r) else "no radii")
-        materials = ", ".join(f"{m.name or i}: rho {m.density:g} e {m.restitution:g} mu {m.friction:g} "
-                              f"mu_r {m.rolling_friction:g}" for i, m in enumerate(self.materials))
+        materials = ", ".join(f"{m.name or i}: {m.density:g} kg/m^3" for i, m in enumerate(self.materials))
         meshes = ", ".join(f"{e['name']} ({len(e['mesh'].faces)} triangles)" for e in self.meshes) or "none"
         digest = h.hexdigest()[:16]
         return {"digest": digest,
