@@ -79,6 +79,9 @@ void DemEngine::resetScratch(ThreadScratch& s) const {
     s.pairContacts = s.face = s.edge = s.vertex = 0;
     s.dropped = 0;
     s.maxOverlap = 0.0;
+    for (double& d : s.dissipation)
+        d = 0.0;
+    s.lawFault = false;
     s.meshForce.assign(meshes.size(), Vec3());
     s.meshTorque.assign(meshes.size(), Vec3());
 }
@@ -99,16 +102,18 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         inverseInertia[i] = 1.0 / inertia[i];
         maxRadius = std::max(maxRadius, radius[i]);
     }
-    setPairMaterials(force);
+    // what the Context was built with, which updateParameters may not change
     stiffness = force.getStiffness();
     tangentialStiffness = force.getTangentialStiffness() > 0.0 ? force.getTangentialStiffness() : 2.0 / 7.0 * stiffness;
     tangentialDampingRatio = force.getTangentialDampingRatio();
-    neighborListFactor = force.getNeighborListFactor();
     rollingModel = force.getRollingModel();
     includeNormalSpring = force.getIncludeNormalSpring();
+    contactModel = force.getContactModel();
+    normalLawExpression = force.getNormalLaw();
+    neighborListFactor = force.getNeighborListFactor();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
-
     initializeMeshes(force);
+    initializeContactModel(system, force);
     ownTorques.assign(numParticles, Vec3());
     lastTorques = &ownTorques;
     wallCount.assign(numParticles, 0);
@@ -133,19 +138,6 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     setThreadCount(threadCount());
 }
 
-void DemEngine::setPairMaterials(const DemForce& force) {
-    pairMaterials.resize(numMaterials * numMaterials);
-    for (int a = 0; a < numMaterials; a++)
-        for (int b = 0; b < numMaterials; b++) {
-            double e, mu, muR;
-            force.getPairParameters(a, b, e, mu, muR);
-            pairMaterials[a * numMaterials + b] = {dampingRatio(e), mu, muR};
-        }
-    anyFriction = false;
-    for (const PairMaterial& p : pairMaterials)
-        anyFriction |= (p.friction > 0.0);
-}
-
 void DemEngine::updateParameters(const System& system, const DemForce& force) {
     // Only the materials' and pairs' values may change in a Context; everything the lists, the meshes
     // and the particles' constants were built from must be as it was.
@@ -167,9 +159,11 @@ void DemEngine::updateParameters(const System& system, const DemForce& force) {
     if (force.getStiffness() != stiffness || kt != tangentialStiffness ||
         force.getTangentialDampingRatio() != tangentialDampingRatio || force.getNeighborListFactor() != neighborListFactor ||
         force.getRollingModel() != rollingModel || force.getIncludeNormalSpring() != includeNormalSpring ||
-        force.getWallVelocityAtContactPoint() != wallVelocityAtContactPoint)
-        throw OpenMMException(what + "the stiffnesses, damping ratio, neighbour-list factor, rolling model and spring "
-                              "and wall-velocity choices cannot change in a Context; only the materials' and pairs' values can");
+        force.getWallVelocityAtContactPoint() != wallVelocityAtContactPoint || force.getContactModel() != contactModel ||
+        force.getNormalLaw() != normalLawExpression)
+        throw OpenMMException(what + "the stiffnesses, damping ratio, neighbour-list factor, rolling model, contact model, "
+                              "normal law and spring and wall-velocity choices cannot change in a Context; only the "
+                              "materials' and pairs' values can");
     for (int m = 0; m < (int) meshes.size(); m++) {
         std::vector<Vec3> vertices;
         std::vector<int> triangles;
@@ -180,7 +174,7 @@ void DemEngine::updateParameters(const System& system, const DemForce& force) {
             throw OpenMMException(what + "mesh " + std::to_string(m) + " has another material than in the Context");
     }
     const bool hadFriction = anyFriction;
-    setPairMaterials(force);
+    initializeContactModel(system, force);   // every pair's and wall's laws from the new values
     if (anyFriction != hadFriction) {
         // Friction turned on or off in the whole scene: the springs are kept only where friction is, so
         // their storage appears (empty: every contact starts without a spring) or goes.
@@ -195,8 +189,6 @@ void DemEngine::updateParameters(const System& system, const DemForce& force) {
         wallHistory.assign((size_t) slots * MaxWallContacts, WallHistory());
         wallHistoryTrial.assign(wallHistory.size(), WallHistory());
     }
-    if (listsBuilt)
-        computePairDamping();   // the dashpot of each list entry follows its pair's restitution
 }
 
 void DemEngine::resetMeshLoadSums() {
@@ -342,7 +334,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     double pairEnergy = 0.0, wallEnergy = 0.0;
     stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
     stats.maxOverlap = 0.0;
+    double dissipation[4] = {0.0, 0.0, 0.0, 0.0};
+    bool lawFault = false;
     for (const ThreadScratch& s : perThread) {
+        for (int k = 0; k < 4; k++)
+            dissipation[k] += s.dissipation[k];
+        lawFault |= s.lawFault;
         pairEnergy += s.energy;
         wallEnergy += s.wallEnergy;
         stats.pairContacts += s.pairContacts;
@@ -362,6 +359,16 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
                 meshForce[m] += s.meshForce[m];
                 meshTorque[m] += s.meshTorque[m];
             }
+    if (lawFault)
+        reportLawFault();
+    // Dissipation is counted from the step's own evaluation only (historyDt > 0, committed right after),
+    // never from evaluations that only look at the state.
+    if (historyDt > 0.0) {
+        stats.dissipatedNormalDamping += dissipation[0];
+        stats.dissipatedTangentialDamping += dissipation[1];
+        stats.dissipatedSliding += dissipation[2];
+        stats.dissipatedRolling += dissipation[3];
+    }
     if (timing) {
         double t4 = now();
         if (profile.first < 0.0) {
