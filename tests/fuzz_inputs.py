@@ -14,7 +14,9 @@ Every error message must name the input, and a scalar refused must be named in t
 """
 import json
 import math
+import os
 import sys
+import tempfile
 import warnings
 
 import numpy as np
@@ -116,6 +118,7 @@ def _stepped(scene):
 
 
 SI = unit.meter
+_BAD_FILES = {k: os.path.join(tempfile.gettempdir(), "openmmdem-fuzz", f"{k}.stl") for k in ("corrupt", "empty")}
 TARGETS = {
     # name: (the word its messages must hold, pool, call(value) -> the stored SI value or None)
     "Material.density": ("density", quantity_pool(1750.0, 1.75 * unit.gram / unit.centimeter**3,
@@ -128,7 +131,8 @@ TARGETS = {
     "Material.rolling_friction": ("rolling_friction", quantity_pool(0.01, 0.01 * unit.dimensionless,
                                                                     0.01 * unit.newton, zero=ACCEPT),
                                   lambda v: dem.Material(rolling_friction=v).rolling_friction),
-    "Scene.stiffness": ("stiffness", quantity_pool(1e4, 10.0 * unit.newton / unit.millimeter, 1e4 * unit.newton),
+    "Scene.stiffness": ("stiffness", quantity_pool(1e4, 10.0 * unit.newton / unit.millimeter, 1e4 * unit.newton,
+                                                   none=EITHER),
                         lambda v: _stepped(dem.Scene(stiffness=v, gravity=(0, 0, 0))).scene.stiffness),
     "Scene.tangential_stiffness": ("tangential_stiffness",
                                    quantity_pool(3e3, 3e3 * unit.newton / unit.meter, 3e3 * unit.joule, none=EITHER),
@@ -183,9 +187,58 @@ TARGETS = {
     "simulation.platform": ("platform", [(ACCEPT, "Reference"), (VALUE, "Abacus"), (VALUE, "OpenCL"),
                                          (VALUE, "reference"), (TYPE, None), (TYPE, 0)],
                             lambda v: _two().simulation(platform=v).platform_name),
+    # contact laws
+    "Material.youngs_modulus": ("youngs_modulus", quantity_pool(1e7, 10.0 * unit.megapascal, 1e7 * unit.newton,
+                                                                none=EITHER),
+                                lambda v: dem.Material(youngs_modulus=v).youngs_modulus),
+    "Material.poisson_ratio": ("poisson_ratio", quantity_pool(0.3, 0.3 * unit.dimensionless, 0.3 * SI,
+                                                              negative=ACCEPT, zero=ACCEPT, none=EITHER),
+                               lambda v: dem.Material(poisson_ratio=v).poisson_ratio),
+    "Scene.contact_model": ("contact_model", [(ACCEPT, "linear"), (ACCEPT, "hertz_mindlin"), (VALUE, "Hertz"),
+                                              (VALUE, ""), (TYPE, None), (TYPE, 1), (TYPE, ["linear"])],
+                            lambda v: dem.Scene(contact_model=v).contact_model),
+    "Scene.normal_law": ("normal_law", [(ACCEPT, "4/3*E*sqrt(R)*delta^1.5"), (EITHER, None), (VALUE, ""),
+                                        (VALUE, "   "), (VALUE, "delta^"), (VALUE, "unknown_name*delta"),
+                                        (VALUE, "(" * 200), (TYPE, 3), (TYPE, b"delta"), (TYPE, ["delta"])],
+                         lambda v: dem.Scene(contact_model="hertz_mindlin", normal_law=v).normal_law),
+    # the granulator's geometry from mesh files (every refusal is a GeometryError, a ValueError)
+    "load_geometry.axis": ("axis", [(e if e != TYPE else VALUE, v) for e, v in
+                                    array_pool(None, [0, 1.0, 0], [0, 1.0, 0] * unit.dimensionless, [0, 1, 0] * SI)
+                                    if e != ACCEPT or not unit.is_quantity(v)],
+                           lambda v: _geometry(axis=v)),
+    "load_geometry.blades": ("blades", [(e if e != TYPE else VALUE, v) for e, v in count_pool(3, none=EITHER)],
+                             lambda v: _geometry(blades=v)),
+    "load_geometry.units": ("units", [(ACCEPT, "m"), (VALUE, "inch"), (VALUE, "M"), (VALUE, None), (VALUE, 1.0)],
+                            lambda v: _geometry(units=v)),
+    "load_geometry.bowl": ("bowl", [(VALUE, "no/such/file.stl"), (VALUE, "."), (VALUE, _BAD_FILES["corrupt"]),
+                                    (VALUE, _BAD_FILES["empty"]),
+                                    (TYPE, 3), (TYPE, None)],
+                           lambda v: _geometry(bowl=v)),
 }
 # the value an accepted input must be stored as, where it is not the value given
 EXPECTED = {"properties.Threads": lambda v: int(v)}
+
+
+_MESHES = {}
+
+
+def _geometry(**kw):
+    """load_geometry with the built-in Mi-Pro meshes (from files: the bowl's may be replaced)."""
+    from openmmdem.geometry import mipro_scene_meshes
+    from openmmdem.study.granulator import load_geometry
+
+    if not _MESHES:
+        folder = tempfile.mkdtemp()
+        bowl, impeller = mipro_scene_meshes()
+        for name, mesh in (("bowl", bowl), ("impeller", impeller)):
+            mesh.export(os.path.join(folder, f"{name}.stl"))
+            _MESHES[name] = os.path.join(folder, f"{name}.stl")
+        os.makedirs(os.path.dirname(_BAD_FILES["corrupt"]), exist_ok=True)
+        with open(_BAD_FILES["corrupt"], "wb") as f:
+            f.write(np.random.default_rng(1).bytes(2000))
+        open(_BAD_FILES["empty"], "wb").close()
+    bowl = kw.pop("bowl", _MESHES["bowl"])
+    load_geometry(bowl, _MESHES["impeller"], **kw)   # nothing to compare: it works or refuses
 
 
 def _add(**kw):

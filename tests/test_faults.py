@@ -1,8 +1,6 @@
 """Bad input and faults a demanding new user finds: one test for each, asserting the error type and
 that the message names the value, the warning's text, the exit status or the files after a signal."""
 import json
-import os
-import signal
 import subprocess
 import sys
 import textwrap
@@ -10,7 +8,6 @@ import warnings
 
 import h5py
 import numpy as np
-import openmm
 import pytest
 import trimesh
 from openmm import unit

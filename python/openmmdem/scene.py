@@ -8,7 +8,7 @@ from . import contact
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
-from .units import array, choice, quantity, to_openmm, vector
+from .units import InputTypeError, array, choice, quantity, to_openmm, vector
 
 __all__ = ["Scene"]
 
@@ -135,7 +135,9 @@ class Scene:
                                              minimum=1.0, exclusive_min=True)
         self.wall_velocity = choice(wall_velocity, "wall_velocity", _WALL_VELOCITY)
         if normal_law is not None:
-            if not isinstance(normal_law, str) or not normal_law.strip():
+            if not isinstance(normal_law, str):
+                raise InputTypeError(f"normal_law must be an expression string, got {normal_law!r}")
+            if not normal_law.strip():
                 raise ValueError(f"normal_law must be a non-empty expression string, got {normal_law!r}")
             if normal_force == "custom":
                 raise ValueError(f"normal_law={normal_law!r} is the whole normal force, computed by the engine; it "

@@ -22,7 +22,7 @@ import numpy as np
 from ..geometry.granulator import (Cavity, ImpellerShape, measure_cavity, measure_impeller,
                                    place_meshes, swept_clash)
 from ..geometry.meshcheck import _UNITS, MeshError, MeshWarning, check_mesh, load_mesh
-from ..units import choice, count, vector
+from ..units import InputTypeError, choice, count, vector
 from .fill import FillError, FillRegion, fill_block, fill_capacity
 
 __all__ = ["GeometryError", "GranulatorGeometry", "load_geometry", "mipro_geometry", "fill_positions",
@@ -121,6 +121,8 @@ def _read(path, units, name, notes):
             mesh = load_mesh(path, units)
     except FileNotFoundError:
         raise GeometryError(f"{name} mesh file not found: {path}") from None
+    except TypeError:   # neither a path nor a mesh
+        raise InputTypeError(f"the {name} mesh must be a file path or a trimesh.Trimesh, got {path!r}") from None
     except (MeshError, OSError, ValueError) as exc:
         raise GeometryError(f"cannot read the {name} mesh {path}: {exc}") from None
     with warnings.catch_warnings(record=True) as caught:
