@@ -7,10 +7,20 @@ import numpy as np
 import openmm
 from openmm import unit
 
+from .motion import ROTATION_CONVENTION
 from .plugin import DemForce, DemIntegrator
 from .units import InputTypeError, choice, count, from_openmm, quantity, thread_count, to_openmm
 
-__all__ = ["Simulation"]
+__all__ = ["Simulation", "CheckpointError"]
+
+# First line of every checkpoint file: what wrote it and how its mesh angles turn the meshes.  The
+# Context's own checkpoint follows unchanged.
+_CHECKPOINT_HEADER = f"openmmdem checkpoint; rotation: {ROTATION_CONVENTION}\n".encode()
+_CHECKPOINT_MAGIC = b"openmmdem checkpoint"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file this version cannot restore (older convention, or not a checkpoint)."""
 
 _DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
 
@@ -24,7 +34,7 @@ def _platform(name):
     if not isinstance(name, str):
         raise InputTypeError(f"platform must be the name of an OpenMM platform ({', '.join(names)}), got {name!r}")
     if name not in names:
-        raise ValueError(f"unknown OpenMM platform {name!r}; this machine has {names}")
+        raise ValueError(f"unknown OpenMM platform {name!r}; the installed ones are {names}")
     if name not in SUPPORTED_PLATFORMS:
         raise ValueError(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
                          f"not {name!r} (GPU kernels are not written yet)")
@@ -112,14 +122,32 @@ def _properties(properties, platform):
     return props
 
 
-_CHECKPOINT_MAGIC = b"openmmdem-checkpoint scene "
+_SCENE_LINE = b"openmmdem scene "   # the second line of a checkpoint (Scene.description as JSON)
 
 
 class Simulation:
     """The OpenMM objects of a :class:`Scene` and SI views of their state.
 
     ``sim.context``, ``sim.system``, ``sim.integrator``, ``sim.dem_force`` and ``sim.spring_force`` are
-    the plain OpenMM objects; everything else here is in SI units.
+    the plain OpenMM objects; everything else here is in SI units.  Usually made by
+    :meth:`Scene.simulation`, whose parameters these are.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to simulate.
+    timestep : float, optional
+        Time step in s (None: Eq. 14 with ``C``).
+    platform : {"Reference", "CPU"}
+        The OpenMM platform.
+    threads : int, optional
+        CPU threads (CPU platform only).
+    C : float
+        Eq. 14's factor when ``timestep`` is None.
+    damping : {"predicted", "half_step"}
+        The velocity the dashpots are fed.
+    properties : dict, optional
+        Further OpenMM platform properties.
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
@@ -283,24 +311,55 @@ class Simulation:
         return mesh_index
 
     def set_rpm(self, mesh_index, rpm):
-        """Change a rotating mesh's speed (revolutions per minute, or a Quantity as for
-        :class:`Rotation`) from the next step on."""
+        """Change a rotating mesh's speed from the next step on.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``; it must have a :class:`Rotation`.
+        rpm : float or openmm.unit.Quantity
+            Revolutions per minute, right-handed about the rotation's axis (or a Quantity as for
+            :class:`Rotation`).
+        """
         mesh_index = self._rotating(mesh_index)
         rpm = quantity(rpm, "rpm", "rpm")
         self.context.setParameter(DemForce.getMeshRpmParameterName(mesh_index), rpm)
 
     def rpm(self, mesh_index):
-        """A rotating mesh's current speed in RPM."""
+        """A rotating mesh's current speed.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        float
+            Revolutions per minute, right-handed about the rotation's axis.
+        """
         mesh_index = self._rotating(mesh_index)
         return self.context.getParameter(DemForce.getMeshRpmParameterName(mesh_index))
 
     def mesh_angle(self, mesh_index):
-        """Angle (rad) a mesh has turned through, in the package's sense (0 for a static mesh)."""
+        """The angle a mesh has turned through.
+
+        Parameters
+        ----------
+        mesh_index : int
+            The mesh, in the order of ``Scene.add_mesh``.
+
+        Returns
+        -------
+        float
+            Radians, right-handed about the rotation's axis (0 for a static mesh).
+        """
         mesh_index = self._mesh(mesh_index)
         return self.integrator.getMeshAngle(mesh_index)
 
     @property
     def mesh_angles(self):
+        """Every mesh's :meth:`mesh_angle`, (M,) rad."""
         return np.array([self.integrator.getMeshAngle(i) for i in range(self.dem_force.getNumMeshes())])
 
     # ------------------------------------------------------------------ loads on the meshes
@@ -378,15 +437,22 @@ class Simulation:
     def save_checkpoint(self, path):
         """Write a checkpoint (positions, velocities, spins, friction history, mesh angles, speeds).
 
-        The file starts with a line naming the scene (:meth:`Scene.description`), so that
-        :meth:`load_checkpoint` can refuse a checkpoint of another scene; OpenMM's own checkpoint
-        follows.  It is written under a temporary name and renamed, so a crash never leaves half a
-        checkpoint.
+        The file is written under a temporary name and renamed, so a crash never leaves half a
+        checkpoint.  Its first line records the rotation convention (the right-hand rule), its second
+        the scene (:meth:`Scene.description`), so that :meth:`load_checkpoint` can refuse a checkpoint
+        of another scene; OpenMM's own checkpoint follows.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file to write.
         """
-        header = _CHECKPOINT_MAGIC + json.dumps(self.description).encode() + b"\n"
-        data = header + self.context.createCheckpoint()
+        scene = _SCENE_LINE + json.dumps(self.description).encode() + b"\n"
+        data = self.context.createCheckpoint()
         tmp = f"{path}.tmp"
         with open(tmp, "wb") as f:
+            f.write(_CHECKPOINT_HEADER)
+            f.write(scene)
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -395,19 +461,41 @@ class Simulation:
     def load_checkpoint(self, path):
         """Restore a checkpoint written by :meth:`save_checkpoint` for the same scene.
 
-        A checkpoint of another scene (other radii, materials or meshes, even with the same number
-        of particles) raises ValueError naming both scenes.
+        Parameters
+        ----------
+        path : str or Path
+            A file written by :meth:`save_checkpoint`.
+
+        Raises
+        ------
+        CheckpointError
+            For a file without the header (written before rotations followed the right-hand rule,
+            or not a checkpoint of openmmdem), with another rotation convention, or of another scene
+            (other radii, materials or meshes, even with the same number of particles: the message
+            names both scenes).
         """
         with open(path, "rb") as f:
             data = f.read()
-        if data.startswith(_CHECKPOINT_MAGIC):
-            line, _, data = data[len(_CHECKPOINT_MAGIC):].partition(b"\n")
+        if not data.startswith(_CHECKPOINT_HEADER):
+            line = data.split(b"\n", 1)[0][:80]
+            if data.startswith(_CHECKPOINT_MAGIC):
+                raise CheckpointError(f"{path} was written with another rotation convention "
+                                      f"({line.decode(errors='replace')!r}); this version expects "
+                                      f"{ROTATION_CONVENTION!r}")
+            raise CheckpointError(
+                f"{path} is not an openmmdem checkpoint of this version: it lacks the line recording "
+                f"the rotation convention ({ROTATION_CONVENTION}), as checkpoints written before "
+                "rotations followed the right-hand rule do; their mesh angles would turn the meshes of "
+                "a current script the other way, so restart the run rather than resume it")
+        data = data[len(_CHECKPOINT_HEADER):]
+        if data.startswith(_SCENE_LINE):
+            line, _, data = data[len(_SCENE_LINE):].partition(b"\n")
             try:
                 theirs = json.loads(line)
                 digest, text = theirs["digest"], theirs["text"]
             except (ValueError, KeyError, TypeError):
-                raise ValueError(f"checkpoint {path} has an unreadable scene line: {line[:80]!r}") from None
+                raise CheckpointError(f"checkpoint {path} has an unreadable scene line: {line[:80]!r}") from None
             if digest != self.description["digest"]:
-                raise ValueError(f"checkpoint {path} is from another scene: the checkpoint holds {text}; "
-                                 f"this simulation holds {self.description['text']}")
+                raise CheckpointError(f"checkpoint {path} is from another scene: the checkpoint holds {text}; "
+                                      f"this simulation holds {self.description['text']}")
         self.context.loadCheckpoint(data)

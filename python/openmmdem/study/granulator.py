@@ -51,6 +51,10 @@ class GranulatorGeometry:
     warnings : one-line messages the user should see (implausible size, open meshes, fixes).
     section_slabs : horizontal sections of 4.5 mm the analysis cuts (enough for the cavity).
     blades_override : the --blades count, or None.
+    impeller_axis : unit 3-vector in the package's frame about which a positive RPM turns the
+        impeller by the right-hand rule: +y for a granulator from files (a positive --rpm turns
+        right-handed about --axis), :data:`~openmmdem.geometry.MIPRO_AXIS` (-y) for the built-in
+        Mi-Pro, whose positive RPM is the paper's sense (+x towards +z).
     """
     bowl: object
     impeller: object
@@ -63,6 +67,7 @@ class GranulatorGeometry:
     warnings: list = field(default_factory=list)
     section_slabs: int = PAPER_SLABS
     blades_override: int = None
+    impeller_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
 
     def record(self):
         """The part the physics and the analysis depend on, as plain JSON (it goes into the
@@ -75,6 +80,7 @@ class GranulatorGeometry:
              "gravity_direction": [float(x) for x in self.gravity_direction],
              "n_blades": self.impeller_shape.n_blades, "blades_override": self.blades_override,
              "section_slabs": self.section_slabs,
+             "impeller_axis": [float(x) for x in self.impeller_axis],
              "frame": "package frame: the impeller's axis along +y through x = z = 0, the cavity "
                       "floor at y = 0, metres"}
         return json.loads(json.dumps(d))
@@ -246,7 +252,7 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
 def mipro_geometry(params):
     """The built-in Mi-Pro bowl and impeller at the resolutions of ``params``, with the paper's
     fill block (36 x 65 mm bowl, 18 mm blades, 5 mm shaft) and its 12 horizontal sections."""
-    from ..geometry import mipro_bowl, mipro_impeller
+    from ..geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 
     b, imp = mipro_bowl(params.bowl_triangles), mipro_impeller(params.impeller_triangles)
     reports = {n: _report(check_mesh(m, name=n), "outward") for n, m in (("bowl", b), ("impeller", imp))}
@@ -254,7 +260,8 @@ def mipro_geometry(params):
                               impeller_shape=measure_impeller(imp), fill_region=FillRegion(),
                               source={"built_in": "Mi-Pro 250 ml bowl and three-bladed impeller",
                                       "units": "m"},
-                              mesh_check=reports, section_slabs=PAPER_SLABS)
+                              mesh_check=reports, section_slabs=PAPER_SLABS,
+                              impeller_axis=np.array(MIPRO_AXIS))
 
 
 def fill_positions(params, geometry):
