@@ -439,13 +439,13 @@ class Scene:
             h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
         h.update(repr([m.density for m in self.materials]).encode())
         for entry in self.meshes:
-            h.update(np.ascontiguousarray(entry["mesh"].vertices, dtype=float).tobytes())
-            h.update(np.ascontiguousarray(entry["mesh"].faces, dtype=np.int64).tobytes())
+            h.update(np.ascontiguousarray(entry.mesh.vertices, dtype=float).tobytes())
+            h.update(np.ascontiguousarray(entry.mesh.faces, dtype=np.int64).tobytes())
         r = self.radii
         radii = (f"radius {r[0]:.6g} m" if len(r) and np.all(r == r[0]) else
                  f"radii {r.min():.6g}-{r.max():.6g} m" if len(r) else "no radii")
         materials = ", ".join(f"{m.name or i}: {m.density:g} kg/m^3" for i, m in enumerate(self.materials))
-        meshes = ", ".join(f"{e['name']} ({len(e['mesh'].faces)} triangles)" for e in self.meshes) or "none"
+        meshes = ", ".join(f"{e.name} ({len(e.mesh.faces)} triangles)" for e in self.meshes) or "none"
         digest = h.hexdigest()[:16]
         return {"digest": digest,
                 "text": f"{self.num_particles} particles ({radii}), materials [{materials}], meshes [{meshes}], "

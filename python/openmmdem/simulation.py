@@ -72,8 +72,8 @@ def _check_initial_placement(scene, tolerance=0.01):
                     f"{fraction[worst]:.1%}: their springs will push them apart (the fill functions of "
                     "openmmdem.study place spheres without overlap)", RuntimeWarning, stacklevel=4)
     for entry in scene.meshes:
-        found = wall_placement(x, r, entry["mesh"])
-        name = entry["name"]
+        found = wall_placement(x, r, entry.mesh)
+        name = entry.name
         if len(found.inside):
             k = int(found.inside[0])
             raise ValueError(
