@@ -169,7 +169,6 @@ def _platforms():
 
 
 def _check_platform(name, threads=None):
-    from .simulation import SUPPORTED_PLATFORMS
     from .units import thread_count
 
     if name not in _platforms():
