@@ -11,7 +11,7 @@ from . import contact
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
-from .units import array, choice, quantity, to_openmm, vector
+from .units import InputTypeError, array, choice, quantity, to_openmm, vector
 
 __all__ = ["Scene", "SceneMesh"]
 
@@ -162,7 +162,9 @@ class Scene:
                                              minimum=1.0, exclusive_min=True)
         self.wall_velocity = choice(wall_velocity, "wall_velocity", _WALL_VELOCITY)
         if normal_law is not None:
-            if not isinstance(normal_law, str) or not normal_law.strip():
+            if not isinstance(normal_law, str):
+                raise InputTypeError(f"normal_law must be an expression string, got {normal_law!r}")
+            if not normal_law.strip():
                 raise ValueError(f"normal_law must be a non-empty expression string, got {normal_law!r}")
             if normal_force == "custom":
                 raise ValueError(f"normal_law={normal_law!r} is the whole normal force, computed by the engine; it "
@@ -424,6 +426,31 @@ class Scene:
         k = max([self.stiffness] + [e.stiffness or self.stiffness for e in self.meshes])
         return contact.timestep(float(np.min(self.masses)), k, C)
 
+    def description(self):
+        """What makes this scene this scene, for refusing a checkpoint of another one: a dict with
+        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
+        and mass, and of the meshes' triangles; equal for equal scenes).  The contact coefficients
+        (restitution, friction) are left out: a script may change them between steps
+        (``DemForce.updateParametersInContext``) and continue from a checkpoint."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for arr in (self.radii, self.material_indices):
+            h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+        h.update(repr([m.density for m in self.materials]).encode())
+        for entry in self.meshes:
+            h.update(np.ascontiguousarray(entry.mesh.vertices, dtype=float).tobytes())
+            h.update(np.ascontiguousarray(entry.mesh.faces, dtype=np.int64).tobytes())
+        r = self.radii
+        radii = (f"radius {r[0]:.6g} m" if len(r) and np.all(r == r[0]) else
+                 f"radii {r.min():.6g}-{r.max():.6g} m" if len(r) else "no radii")
+        materials = ", ".join(f"{m.name or i}: {m.density:g} kg/m^3" for i, m in enumerate(self.materials))
+        meshes = ", ".join(f"{e.name} ({len(e.mesh.faces)} triangles)" for e in self.meshes) or "none"
+        digest = h.hexdigest()[:16]
+        return {"digest": digest,
+                "text": f"{self.num_particles} particles ({radii}), materials [{materials}], meshes [{meshes}], "
+                        f"digest {digest}"}
+
     # ------------------------------------------------------------------ OpenMM objects
     def create_system(self):
         """Build the OpenMM objects of this scene.
@@ -495,7 +522,7 @@ class Scene:
         return system, dem, spring
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
-                   properties=None, impact_speed=None):
+                   properties=None, impact_speed=None, check_placement=True):
         """Build the System and a Context; returns a :class:`Simulation`.
 
         timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
@@ -505,8 +532,11 @@ class Scene:
         damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
         impact_speed : m/s, the largest impact speed the Hertz-Mindlin stability guard assumes (default:
             :meth:`expected_impact_speed`).
+        check_placement : refuse coincident particles and centres inside a closed solid mesh, and
+            warn about initial overlaps (default).  False skips this, for a script that moves the
+            walls or the particles before the first step.
         """
         from .simulation import Simulation
 
         return Simulation(self, timestep=timestep, platform=platform, threads=threads, C=C, damping=damping,
-                          properties=properties, impact_speed=impact_speed)
+                          properties=properties, impact_speed=impact_speed, check_placement=check_placement)
