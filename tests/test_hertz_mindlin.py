@@ -80,6 +80,19 @@ def test_oblique_impacts_match_an_independent_solution_and_the_sliding_limit():
     assert len(ratios) >= 5 and all(b > a for a, b in zip(ratios, ratios[1:])) and ratios[-1] > 0.95
 
 
+def test_oblique_impact_near_the_stick_slip_change_needs_small_steps():
+    """Near 10 degrees the contact passes from slip to stick late, and the rebound is sensitive to when: at
+    1000 steps per contact the engine is 7 % (v_t) and 11 % (spin) from the ODE, at 10,000 within 1 %."""
+    ode_vt, ode_w, _ = hb.oblique_ode(SPEED, 10, 0.5, FRICTION)
+    coarse = hb.sphere_plane_impact(SPEED, 10, 0.5, FRICTION, steps_per_contact=1000)
+    fine = hb.sphere_plane_impact(SPEED, 10, 0.5, FRICTION, steps_per_contact=10000)
+    print(f"\n10 deg: ODE vt {ode_vt:.5f} w {ode_w:.4f}; 1000 steps {coarse[1]:.5f} {coarse[2]:.4f}; "
+          f"10000 steps {fine[1]:.5f} {fine[2]:.4f}")
+    assert abs(fine[1] - ode_vt) < abs(coarse[1] - ode_vt)
+    assert fine[1] == pytest.approx(ode_vt, rel=0.01)
+    assert fine[2] == pytest.approx(ode_w, rel=0.01)
+
+
 # ---------------------------------------------------------------------------------- inputs
 
 def test_hertz_scene_needs_elastic_materials_and_refuses_stiffness():
