@@ -204,3 +204,20 @@ def test_the_custom_path_carries_the_hertz_spring_the_engine_limits_with():
     assert np.abs(w1).max() > 1.0                 # the contact slid and spun the spheres
     assert np.allclose(v2, v1, rtol=1e-9, atol=1e-9 * np.abs(v1).max())
     assert np.allclose(w2, w1, rtol=1e-9, atol=1e-9 * np.abs(w1).max())
+
+
+def test_the_contact_model_survives_xml_serialization():
+    """contact model, normal law and every material's E and nu are written and read back by XmlSerializer."""
+    import openmm
+
+    mat = dem.Material(density=2700.0, youngs_modulus=hb.E, poisson_ratio=hb.NU, name="al")
+    scene = dem.Scene(contact_model="hertz_mindlin", normal_law="4/3*E*sqrt(R)*delta^1.5")
+    scene.add_particles([[0, 0, 0], [0.3, 0, 0]], 0.1, mat)
+    system, force, _ = scene.create_system()
+    force.addMaterial(0.5, 0.1, 0.0)   # one without E and nu stays without them
+    copy = openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(force))
+    back = dem.DemForce.cast(copy)
+    assert back.getContactModel() == dem.DemForce.ContactHertzMindlin
+    assert back.getNormalLaw() == force.getNormalLaw() != ""
+    assert back.getMaterialElasticity(0) == force.getMaterialElasticity(0)
+    assert back.getMaterialHasElasticity(0) and not back.getMaterialHasElasticity(1)
