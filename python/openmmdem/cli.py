@@ -10,10 +10,13 @@
     openmmdem movie RUN_DIR [--every K] [--out FILE]
 
 Exit status: 0 done, 2 bad arguments (one line on stderr, no traceback), 3 the run became
-unstable (files flushed, summary.json says so), 130 interrupted (resume with --resume).
+unstable (files flushed, summary.json says so), 130 interrupted by Ctrl-C and 143 by SIGTERM
+(files flushed, resume with --resume).
 """
 import argparse
 import datetime
+import os
+import shlex
 import sys
 import warnings
 from pathlib import Path
@@ -35,7 +38,8 @@ presets (every entry of the paper's Table 2 is the same in both, except the numb
 
 A run directory holds trajectory.dcd (OpenMM DCDReporter) with topology.cif (load both with
 mdtraj.load("trajectory.dcd", top="topology.cif"): nm), frames.h5 (SI, every save), summary.json,
-and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted.
+and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted
+(Ctrl-C), 143 terminated (SIGTERM, e.g. a batch job's time limit); both resume with --resume.
 """
 
 
@@ -180,6 +184,8 @@ def _platforms():
 
 
 def _check_platform(name, threads=None):
+    from .units import thread_count
+
     if name not in _platforms():
         raise _BadArguments(f"unknown OpenMM platform {name!r}; openmmdem runs on {' and '.join(SUPPORTED_PLATFORMS)}")
     if name not in SUPPORTED_PLATFORMS:
@@ -187,6 +193,38 @@ def _check_platform(name, threads=None):
                             f"not {name}")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
+    if threads is not None:
+        try:
+            thread_count(threads, "--threads")
+        except ValueError as exc:
+            raise _BadArguments(str(exc)) from None
+
+
+def _check_out(out):
+    """--out must be a directory this process can write into, or one it can create (checked
+    before a run, without creating anything)."""
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise _BadArguments(f"--out {out} is a file, not a directory")
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise _BadArguments(f"--out {out} is not writable")
+        return
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _BadArguments(f"--out {out} cannot be created: {parent} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _BadArguments(f"--out {out} cannot be created: {parent} is not writable")
+
+
+def _resume_command(a, out):
+    """The command line that continues this run: the same options, --resume, --out."""
+    argv = [x for x in getattr(a, "argv", ["mipro"]) if x not in ("--resume", "--overwrite")]
+    if a.out is None:
+        argv += ["--out", str(out)]
+    return shlex.join(["openmmdem", *argv, "--resume"])
 
 
 # ------------------------------------------------------------------------------ mipro
@@ -223,6 +261,7 @@ def _mipro(a):
     out = Path(a.out or f"runs/{a.command}-{params.name}-{stamp}")
     options = RunOptions(platform=a.platform, threads=a.threads, checkpoint_every=a.checkpoint_every,
                          progress=False if a.quiet else None, **_output_options(a))
+    _check_out(out)
     disk = _disk_check(params, options, out, a)
     if a.dry_run:
         if (out / "frames.h5").exists() and not a.overwrite:
@@ -236,20 +275,26 @@ def _mipro(a):
     if params.trades_away:
         print("against the paper's run this trades away: " + "; ".join(params.trades_away))
     print(disk)
+    resume_command = _resume_command(a, out)
     try:
-        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite, geometry=geometry)
+        summary = run_mipro(params, out, options, resume=a.resume, overwrite=a.overwrite, geometry=geometry,
+                            resume_command=resume_command)
     except ResumeError as exc:
         raise _BadArguments(str(exc)) from None
     except InstabilityError as exc:
         print(f"openmmdem {a.command}: {exc}", file=sys.stderr)
         print(f"openmmdem {a.command}: the files in {out} hold every frame saved before it", file=sys.stderr)
         return 3
-    except KeyboardInterrupt:
-        print(f"\nopenmmdem {a.command}: interrupted; continue with: openmmdem {a.command} --resume --out {out} "
-              "(and the same options)", file=sys.stderr)
-        return 130
-    print(f"done in {summary['wall_time_s']:.1f} s wall ({summary['particle_steps_per_second']:.3g} "
-          f"particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
+    except KeyboardInterrupt as exc:   # Ctrl-C, or SIGTERM (a scheduler's end of job)
+        from .study.signals import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated
+
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"\nopenmmdem {a.command}: {what}; the files in {out} hold every saved frame; continue with: "
+              f"{resume_command}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+    speed = summary.get("particle_steps_per_second")
+    print(f"done in {summary['wall_time_s']:.1f} s wall ("
+          f"{f'{speed:.3g}' if speed else 'n/a'} particle-steps/s); max overlap {100 * summary['max_overlap_fraction']:.3g}% of d, mean "
           f"{100 * summary['mean_overlap_fraction']:.3g}%; {summary['particles_outside_bowl']} particles "
           "outside the bowl" + (f", {summary['particles_left_through_open_top']} left through its open top"
                                 if geometry.cavity.open_top else ""))
@@ -338,6 +383,7 @@ def _drop(a):
     from .study import validation as v
 
     _check_platform(a.platform)
+    _check_out(a.out)
     kw = {} if a.restitution is None else {"restitutions": a.restitution}
     for e in kw.get("restitutions", []):
         if not 0 < e <= 1:
@@ -354,6 +400,7 @@ def _timestep(a):
     from .study import validation as v
 
     _check_platform(a.platform)
+    _check_out(a.out)
     kw = {} if a.Cs is None else {"Cs": a.Cs}
     for C in kw.get("Cs", []):
         if not C > 0:
@@ -411,6 +458,7 @@ def _main(argv):
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, message already printed)
         return exc.code if isinstance(exc.code, int) else 2
+    args.argv = argv
     try:
         if args.command in ("mipro", "granulator"):
             return _mipro(args)
