@@ -80,6 +80,19 @@ def test_oblique_impacts_match_an_independent_solution_and_the_sliding_limit():
     assert len(ratios) >= 5 and all(b > a for a, b in zip(ratios, ratios[1:])) and ratios[-1] > 0.95
 
 
+def test_oblique_impact_near_the_stick_slip_change_needs_small_steps():
+    """Near 10 degrees the contact passes from slip to stick late, and the rebound is sensitive to when: at
+    1000 steps per contact the engine is 7 % (v_t) and 11 % (spin) from the ODE, at 10,000 within 1 %."""
+    ode_vt, ode_w, _ = hb.oblique_ode(SPEED, 10, 0.5, FRICTION)
+    coarse = hb.sphere_plane_impact(SPEED, 10, 0.5, FRICTION, steps_per_contact=1000)
+    fine = hb.sphere_plane_impact(SPEED, 10, 0.5, FRICTION, steps_per_contact=10000)
+    print(f"\n10 deg: ODE vt {ode_vt:.5f} w {ode_w:.4f}; 1000 steps {coarse[1]:.5f} {coarse[2]:.4f}; "
+          f"10000 steps {fine[1]:.5f} {fine[2]:.4f}")
+    assert abs(fine[1] - ode_vt) < abs(coarse[1] - ode_vt)
+    assert fine[1] == pytest.approx(ode_vt, rel=0.01)
+    assert fine[2] == pytest.approx(ode_w, rel=0.01)
+
+
 # ---------------------------------------------------------------------------------- inputs
 
 def test_hertz_scene_needs_elastic_materials_and_refuses_stiffness():
@@ -191,3 +204,20 @@ def test_the_custom_path_carries_the_hertz_spring_the_engine_limits_with():
     assert np.abs(w1).max() > 1.0                 # the contact slid and spun the spheres
     assert np.allclose(v2, v1, rtol=1e-9, atol=1e-9 * np.abs(v1).max())
     assert np.allclose(w2, w1, rtol=1e-9, atol=1e-9 * np.abs(w1).max())
+
+
+def test_the_contact_model_survives_xml_serialization():
+    """contact model, normal law and every material's E and nu are written and read back by XmlSerializer."""
+    import openmm
+
+    mat = dem.Material(density=2700.0, youngs_modulus=hb.E, poisson_ratio=hb.NU, name="al")
+    scene = dem.Scene(contact_model="hertz_mindlin", normal_law="4/3*E*sqrt(R)*delta^1.5")
+    scene.add_particles([[0, 0, 0], [0.3, 0, 0]], 0.1, mat)
+    system, force, _ = scene.create_system()
+    force.addMaterial(0.5, 0.1, 0.0)   # one without E and nu stays without them
+    copy = openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(force))
+    back = dem.DemForce.cast(copy)
+    assert back.getContactModel() == dem.DemForce.ContactHertzMindlin
+    assert back.getNormalLaw() == force.getNormalLaw() != ""
+    assert back.getMaterialElasticity(0) == force.getMaterialElasticity(0)
+    assert back.getMaterialHasElasticity(0) and not back.getMaterialHasElasticity(1)
