@@ -307,6 +307,11 @@ def _install_test_kill(run_dir, argv, parent):
                 on_frame(index, sim)
             if index == int(frame):
                 _attempt(run_dir, event="test kill", frame=index)
+                # The parent's death sends this process SIGTERM (see _die_with_parent), which would
+                # flush and end the run cleanly before the SIGKILL below: ignore it (process-wide;
+                # a thread's mask would not do, the engine's threads would still take it) so the
+                # run dies as a killed worker's run does.
+                signal.signal(signal.SIGTERM, signal.SIG_IGN)
                 os.kill(parent, signal.SIGKILL)
                 os.kill(os.getpid(), signal.SIGKILL)
         return original(*args, on_frame=hook, **kw)
