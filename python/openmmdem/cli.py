@@ -15,6 +15,7 @@ unstable (files flushed, summary.json says so), 130 interrupted by Ctrl-C and 14
 """
 import argparse
 import datetime
+import math
 import os
 import shlex
 import sys
@@ -60,7 +61,7 @@ def _positive(kind):
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not v > 0:
+        if not (v > 0 and math.isfinite(v)):
             raise argparse.ArgumentTypeError(f"must be positive, got {text}")
         return v
     return parse

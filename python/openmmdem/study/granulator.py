@@ -22,6 +22,7 @@ import numpy as np
 from ..geometry.granulator import (Cavity, ImpellerShape, measure_cavity, measure_impeller,
                                    place_meshes, swept_clash)
 from ..geometry.meshcheck import _UNITS, MeshError, MeshWarning, check_mesh, load_mesh
+from ..cli import _positive
 from ..units import InputTypeError, choice, count, vector
 from .fill import FillError, FillRegion, fill_block, fill_capacity
 
@@ -299,18 +300,6 @@ def _triple(text):
     if len(v) != 3 or not all(math.isfinite(x) for x in v):
         raise argparse.ArgumentTypeError(f"need three finite numbers X,Y,Z, got {text!r}")
     return v
-
-
-def _positive(kind):
-    def parse(text):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-        return v
-    return parse
 
 
 def add_geometry_arguments(p):
