@@ -236,3 +236,43 @@ def test_save_every_longer_than_the_run_is_refused(capsys, tmp_path):
                      "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "longer than the main run's duration" in err
+
+
+# 10 ----------------------------------------------------------------- a damaged checkpoint
+
+def test_resume_from_a_damaged_checkpoint_is_one_line_exit_2_and_touches_nothing(tmp_path, monkeypatch,
+                                                                                  capsys):
+    monkeypatch.setitem(presets.PRESETS, "quick", presets.QUICK.replace(n_particles=30, settle_max=0.002,
+                                                                        jog_angle_deg=1.0))
+    out = tmp_path / "run"
+    argv = ["mipro", "--save-every", "0.001", "--checkpoint-every", "0.001", "--platform", "Reference",
+            "--out", str(out), "--no-analysis", "--quiet"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli.main(argv + ["--duration", "0.003"]) == 0
+    state_path = out / "checkpoint.json"
+    good = json.loads(state_path.read_text())
+    chk = out / good["file"]
+    chk_bytes = chk.read_bytes()
+    damage = {   # what is damaged -> the words the one-line message must hold
+        "truncated json": (lambda: state_path.write_text(state_path.read_text()[:40]), "is unreadable"),
+        "a list": (lambda: state_path.write_text("[1, 2]"), "not a checkpoint record"),
+        "no file": (lambda: state_path.write_text(json.dumps({k: v for k, v in good.items() if k != "file"})),
+                    "no valid 'file'"),
+        "frames as text": (lambda: state_path.write_text(json.dumps(dict(good, frames_written="3"))),
+                           "no valid 'frames_written'"),
+        "truncated chk": (lambda: chk.write_bytes(chk_bytes[:len(chk_bytes) // 2]), "cannot be loaded"),
+    }
+    capsys.readouterr()
+    for what, (spoil, words) in damage.items():
+        state_path.write_text(json.dumps(good))
+        chk.write_bytes(chk_bytes)
+        spoil()
+        before = {p.name: p.read_bytes() for p in out.iterdir()}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            assert cli.main(argv + ["--duration", "0.005", "--resume"]) == 2, what
+        captured = capsys.readouterr()
+        err = captured.err.strip()
+        assert len(err.splitlines()) == 1 and words in err and "Traceback" not in err, (what, err)
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before, what   # nothing half-written

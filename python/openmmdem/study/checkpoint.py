@@ -39,14 +39,47 @@ def _read(path):
         return None
 
 
+# The keys a resume reads, and their JSON types: a hand-edited or truncated checkpoint.json is a
+# ResumeError naming what is wrong, not a KeyError deep inside the resume.
+_STATE_KEYS = {"file": str, "frames_written": int, "parameters": dict, "run": dict, "phases": dict,
+               "stats": dict, "main_start_step": int}
+
+
 def load_state(run_dir):
-    """The ``checkpoint.json`` of ``run_dir`` as a dict, or None when there is none."""
+    """Read the ``checkpoint.json`` of a run directory.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+
+    Returns
+    -------
+    dict or None
+        The checkpoint's record (the ``.chk`` file's name, the frames written then, the run's
+        parameters and running statistics), or None when the directory holds no checkpoint.
+
+    Raises
+    ------
+    ResumeError
+        When ``checkpoint.json`` is unreadable (truncated, not JSON, edited so that a key a resume
+        needs is missing or of the wrong type) or names a ``.chk`` file that is missing.
+    """
     path = Path(run_dir) / CHECKPOINT_STATE
     if not path.is_file():
         return None
-    with open(path) as f:
-        state = json.load(f)
-    if not (Path(run_dir) / state["file"]).is_file():
+    try:
+        with open(path) as f:
+            state = json.load(f)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ResumeError(f"{path} is unreadable ({exc}); start the run again, or restore the file") from None
+    if not isinstance(state, dict):
+        raise ResumeError(f"{path} is not a checkpoint record (a JSON object); start the run again")
+    for key, kind in _STATE_KEYS.items():
+        if not isinstance(state.get(key), kind) or (kind is int and isinstance(state[key], bool)):
+            raise ResumeError(f"{path} has no valid {key!r} (a JSON {kind.__name__} is expected); "
+                              "the file is damaged: start the run again")
+    if Path(state["file"]).name != state["file"] or not (Path(run_dir) / state["file"]).is_file():
         raise ResumeError(f"{path} names {state['file']}, which is missing")
     return state
 
@@ -87,7 +120,11 @@ class Checkpointer:
             raise ResumeError(f"{Path(run_dir) / CHECKPOINT_STATE} was written before rotations followed the "
                               f"{ROTATION_CONVENTION} (or with another convention): its impeller angles would "
                               "turn the other way; start the run again instead of resuming it")
+        path = Path(run_dir) / state["file"]
         try:
-            sim.load_checkpoint(str(Path(run_dir) / state["file"]))
+            sim.load_checkpoint(str(path))
         except CheckpointError as exc:
             raise ResumeError(str(exc)) from None
+        except Exception as exc:   # OpenMM's own reader on a truncated or damaged file
+            raise ResumeError(f"{path} cannot be loaded ({str(exc).strip() or type(exc).__name__}): the "
+                              "checkpoint is damaged; start the run again") from None

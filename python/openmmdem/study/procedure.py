@@ -378,8 +378,8 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
     state = load_state(out) if resume else None
     if state is not None:
         _resume_check(state["parameters"], new)
-        if state["run"]["platform"] != options.platform:
-            raise ResumeError(f"the checkpoint was written on {state['run']['platform']}, "
+        if state["run"].get("platform") != options.platform:
+            raise ResumeError(f"the checkpoint was written on {state['run'].get('platform')}, "
                               f"not {options.platform}: resume on the same platform")
         done = _complete(out, state, params)
         if done is not None:
@@ -394,6 +394,8 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
 
     t_start = time.perf_counter()
     sim = make_simulation(params, options, geometry)
+    if state is not None:   # a damaged checkpoint is refused before any file in out is touched
+        Checkpointer.restore(sim, out, state)
     n = params.n_particles
     frames = dcd = None
     watch = CavityWatch(geometry.cavity, n)
@@ -426,7 +428,6 @@ def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, 
                                   float32=options.float32)
             dcd = DcdWriter(out / DCD, sim, params.save_steps)
         else:
-            Checkpointer.restore(sim, out, state)
             _resume_threads(state, sim, out)
             phases, main_start_step = state["phases"], state["main_start_step"]
             stats, start = _Stats(watch, state["stats"]), state["frames_written"]
