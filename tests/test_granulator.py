@@ -272,3 +272,18 @@ def test_bad_input_is_one_line_and_exit_2(files, tmp_path, capsys):
     assert "above the blade tops" in _refused(base + ["--fill-height", "0.005"], out, capsys)
     # the bowl upside down: seen from half-way up there is no floor below on the axis
     assert "floor" in _refused(base[:-1] + ["0,0,-1"], out, capsys)
+    a_dir = base.copy()
+    a_dir[2] = str(tmp_path)
+    assert "is a directory, not a mesh file" in _refused(a_dir, out, capsys)
+    low = gs.impeller(2)
+    low.apply_translation([0.0, 0.0, -3.0])     # its blades 2 mm below the floor
+    sunk = base.copy()
+    sunk[4] = gs.write(tmp_path / "sunk.stl", low)
+    assert "below the bowl's floor" in _refused(sunk, out, capsys)
+    # a run directory without frames: the analysis, the movie and ParaView's file refuse it alike
+    (tmp_path / "no_frames").mkdir()
+    for command in ("analyze", "movie", "paraview"):
+        assert cli.main([command, str(tmp_path / "no_frames")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and "frames.h5 not found" in err, (command, err)
+    assert not any((tmp_path / "no_frames").iterdir())

@@ -90,6 +90,8 @@ def load_mesh(mesh_or_path, units="m"):
                                process=False)
     elif isinstance(mesh_or_path, (str, os.PathLike)):
         path = os.fspath(mesh_or_path)
+        if os.path.isdir(path):
+            raise MeshError(f"{path} is a directory, not a mesh file")
         if not os.path.isfile(path):
             raise FileNotFoundError(f"mesh file not found: {path}")
         try:
