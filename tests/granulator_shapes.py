@@ -2,7 +2,8 @@
 (as CAD files usually are): a flat-bottomed bowl of radius 25 mm and height 40 mm (an open
 single surface, a lidded closed surface, or a thick-walled open-top solid) and a two- or
 four-bladed impeller (a shaft of radius 4 mm up to 30 mm, flat blades 1 to 10 mm above the
-floor reaching 21 mm from the axis)."""
+floor reaching 21 mm from the axis); and a conical open bowl whose wall widens from 22 mm at
+the floor to 30 mm at its 40 mm rim, for the analysis of a wall that is not a cylinder."""
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ import trimesh
 R_BOWL, H_BOWL = 25.0, 40.0          # mm
 SHAFT, TIP, BLADE_BOTTOM, BLADE_TOP, BLADE_THICK, SHAFT_TOP = 4.0, 21.0, 1.0, 10.0, 3.0, 30.0
 WALL = 3.0                            # mm, the thick-walled bowl's wall and bottom
+CONE_BOTTOM, CONE_TOP = 22.0, 30.0    # mm, the conical bowl's radius at the floor and at the rim
 
 
 def _z_cylinder(radius, z0, z1, sections=48):
@@ -21,8 +23,12 @@ def _z_cylinder(radius, z0, z1, sections=48):
 
 def bowl(kind="open", radius=R_BOWL, height=H_BOWL):
     """The bowl (mm, z up): "open" (side and floor, no lid), "lidded" (closed surface),
-    "holed" (lidded, with holes for a shaft in the floor and the lid) or "solid" (a
-    thick-walled open-top solid: its cavity has radius ``radius``, floor at z = 0)."""
+    "holed" (lidded, with holes for a shaft in the floor and the lid), "solid" (a
+    thick-walled open-top solid: its cavity has radius ``radius``, floor at z = 0) or
+    "conical" (open top, radius CONE_BOTTOM at the floor to CONE_TOP at the rim)."""
+    if kind == "conical":   # the floor and the wall: a profile (r, z) turned about the z axis
+        return trimesh.creation.revolve(np.array([[0.0, 0.0], [CONE_BOTTOM, 0.0], [CONE_TOP, height]]),
+                                        sections=48)
     if kind == "solid":   # the wall's cross-section (r, z) turned about the z axis
         outer = radius + WALL
         profile = [[0.0, -WALL], [outer, -WALL], [outer, height], [radius, height], [radius, 0.0],

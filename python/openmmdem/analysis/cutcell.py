@@ -1,11 +1,12 @@
 """Free volume of cells cut by the bowl wall or the impeller (the V_c of Eq. 18).
 
-A particle centre can only be inside the bowl (r <= R, 0 <= y <= H: analytic cylinder) and
-outside the impeller (its triangle mesh, at the blade-frame reference angle, so the impeller
+A particle centre can only be inside the bowl (r <= R(y), 0 <= y <= H, with R(y) the bowl
+wall's own radius against height, :func:`openmmdem.geometry.granulator.wall_profile`: analytic,
+a cylinder for the Mi-Pro) and outside the impeller (its triangle mesh, at the blade-frame reference angle, so the impeller
 stands still for the whole average).  Cells wholly inside the bowl and clear of the
 impeller's bounding box keep their full volume; cells wholly outside get 0; every other
 cell is measured by stratified (jittered) sampling: n_sub^3 sub-cells of edge h = L/n_sub,
-one uniform random point in each, tested with the analytic cylinder and, for the impeller,
+one uniform random point in each, tested with the analytic wall and, for the impeller,
 an exact point-in-solid test on each watertight body (trimesh splits the mesh into bodies,
 so overlapping bodies do not cancel): the parity of a vertical ray's crossings, with the
 triangles binned in x-z (:class:`VerticalRayTester`; it agrees with ``trimesh``'s
@@ -21,6 +22,10 @@ plane section of a cube) this is
     sigma_V <= 0.78 / n_sub^2 * V_cell     (1.2 % of the cell at n_sub = 8, 0.3 % at 16)
 
 per cutting surface; a cell cut by k faces of the impeller is within sqrt(k) times that.
+
+The wedge cells of the vertical sections are annular sectors, so the bowl cuts them exactly: their
+free volume (bowl only) is the integral over height of the annulus inside R(y), piecewise
+quadratic in y and integrated exactly; only cells the impeller may touch are sampled.
 """
 from __future__ import annotations
 
@@ -39,15 +44,30 @@ SIGMA_COEFFICIENT = 0.78  # sigma_V <= SIGMA_COEFFICIENT / n_sub**2 * V_cell per
 
 
 class ExcludedRegion:
-    """Where no particle centre can be: outside the bowl cylinder, or inside the impeller.
+    """Where no particle centre can be: outside the bowl's wall, or inside the impeller.
 
-    impeller_vertices (V, 3) m already placed at the blade-frame reference angle;
-    impeller_triangles (T, 3).  Either may be None (no impeller)."""
+    Parameters
+    ----------
+    bowl_radius : float
+        The bowl's radius (m): the wall when ``wall`` is None (a cylinder).
+    bowl_height : float
+        The cavity's height above the floor at y = 0 (m).
+    impeller_vertices : (V, 3) array_like or None
+        The impeller's vertices (m), already placed at the blade-frame reference angle; None
+        for no impeller.
+    impeller_triangles : (T, 3) array_like or None
+        Its triangles (vertex indices).
+    wall : WallProfile or None
+        The wall's radius against height (:func:`openmmdem.geometry.granulator.wall_profile`);
+        None, or a profile that is a cylinder, for the cylinder of ``bowl_radius``.
+    """
 
     def __init__(self, bowl_radius=BOWL_RADIUS, bowl_height=BOWL_HEIGHT,
-                 impeller_vertices=None, impeller_triangles=None):
+                 impeller_vertices=None, impeller_triangles=None, wall=None):
         self.bowl_radius = float(bowl_radius)
         self.bowl_height = float(bowl_height)
+        # A cylinder keeps the analytic radius itself (the same numbers as before profiles).
+        self.wall = None if wall is None or wall.cylinder else wall
         self.bodies = []
         self.lo = self.hi = None
         if impeller_vertices is not None and len(impeller_triangles):
@@ -63,8 +83,54 @@ class ExcludedRegion:
             self.lo, self.hi = mesh.bounds
             self.r_max = float(np.max(np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 2])))
 
+    def wall_radius(self, y):
+        """The wall's radius at heights ``y``.
+
+        Parameters
+        ----------
+        y : array_like
+            Heights above the floor (m).
+
+        Returns
+        -------
+        numpy.ndarray or float
+            Radius (m): ``bowl_radius`` for a cylinder, else the profile's.
+        """
+        return self.bowl_radius if self.wall is None else self.wall.radius_at(y)
+
+    def wall_range(self, y0, y1):
+        """The smallest and largest wall radius over height intervals.
+
+        Parameters
+        ----------
+        y0, y1 : array_like
+            Lower and upper ends (m) of the intervals (clipped to the cavity).
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            Smallest and largest radius (m) over each interval.
+        """
+        y0 = np.clip(y0, 0.0, self.bowl_height)
+        y1 = np.clip(y1, 0.0, self.bowl_height)
+        if self.wall is None:
+            r = np.full(np.shape(y0), self.bowl_radius)
+            return r, r
+        return self.wall.range(y0, y1)
+
     def in_impeller(self, points):
-        """(P,) bool: inside any impeller body."""
+        """Which points lie inside the impeller.
+
+        Parameters
+        ----------
+        points : (P, 3) array_like
+            Points (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (P,) bool: inside any impeller body.
+        """
         p = np.asarray(points, float).reshape(-1, 3)
         out = np.zeros(len(p), bool)
         for body in self.bodies:
@@ -79,9 +145,20 @@ class ExcludedRegion:
         return out
 
     def excluded(self, points):
-        """(P,) bool: outside the bowl or inside the impeller."""
+        """Which points no particle centre can reach.
+
+        Parameters
+        ----------
+        points : (P, 3) array_like
+            Points (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (P,) bool: outside the bowl or inside the impeller.
+        """
         p = np.asarray(points, float).reshape(-1, 3)
-        out = ((np.hypot(p[:, 0], p[:, 2]) > self.bowl_radius) | (p[:, 1] < 0.0)
+        out = ((np.hypot(p[:, 0], p[:, 2]) > self.wall_radius(p[:, 1])) | (p[:, 1] < 0.0)
                | (p[:, 1] > self.bowl_height))
         if self.bodies:
             inner = ~out
@@ -89,7 +166,18 @@ class ExcludedRegion:
         return out
 
     def may_touch_impeller(self, lo, hi):
-        """(C,) bool: boxes lo..hi (C, 3) overlapping the impeller's bounding box."""
+        """Which boxes overlap the impeller's bounding box.
+
+        Parameters
+        ----------
+        lo, hi : (C, 3) array_like
+            Lower and upper corners of the boxes (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (C,) bool (all False without an impeller).
+        """
         if self.lo is None:
             return np.zeros(len(lo), bool)
         return np.all((hi >= self.lo) & (lo <= self.hi), axis=1)
@@ -169,6 +257,32 @@ def _winding_number(points, tri):
     return out
 
 
+def _annulus_fraction(region, r0, r1, y0, y1):
+    """Fraction of each annular cell r0..r1 x y0..y1 (m, arrays) inside the wall r <= R(y) and
+    0 <= y <= H, exactly: split at the profile's heights and where R(y) crosses r0 or r1, the
+    area min(max(R, r0), r1)^2 - r0^2 is a quadratic in y on every piece (Simpson's rule is exact)."""
+    h, rw = np.asarray(region.wall.heights), np.asarray(region.wall.radii)
+    out = np.zeros(len(r0))
+    for i in range(len(r0)):
+        a, b = max(y0[i], 0.0), min(y1[i], region.bowl_height)
+        if b <= a:
+            continue
+        cuts = [a, b, *h[(h > a) & (h < b)]]
+        for c in (r0[i], r1[i]):   # where the linear pieces of R(y) cross c
+            d0, d1 = rw[:-1] - c, rw[1:] - c
+            k = np.flatnonzero(d0 * d1 < 0.0)
+            y = h[k] + d0[k] / (d0[k] - d1[k]) * (h[k + 1] - h[k])
+            cuts.extend(y[(y > a) & (y < b)])
+        ys = np.unique(cuts)
+        mids = 0.5 * (ys[1:] + ys[:-1])
+
+        def area(y):
+            return np.clip(region.wall.radius_at(y), r0[i], r1[i]) ** 2 - r0[i] ** 2
+
+        out[i] = np.sum((ys[1:] - ys[:-1]) * (area(ys[:-1]) + 4.0 * area(mids) + area(ys[1:])) / 6.0)
+    return out / ((r1 ** 2 - r0 ** 2) * (y1 - y0))
+
+
 @dataclass
 class CutCellVolumes:
     """volume: geometric cell volume (m^3); free: volume open to particle centres (m^3);
@@ -215,8 +329,9 @@ def box_free_volumes(lo, hi, region, n_sub=8, seed=0, chunk=128):
     r_far = np.hypot(np.maximum(abs(lo[:, 0]), abs(hi[:, 0])), np.maximum(abs(lo[:, 2]), abs(hi[:, 2])))
     y_in = (lo[:, 1] >= 0.0) & (hi[:, 1] <= region.bowl_height)
     y_out = (hi[:, 1] <= 0.0) | (lo[:, 1] >= region.bowl_height)
-    inside = (r_far <= region.bowl_radius) & y_in & ~region.may_touch_impeller(lo, hi)
-    outside = (r_near >= region.bowl_radius) | y_out
+    r_min, r_max = region.wall_range(lo[:, 1], hi[:, 1])   # the wall over each box's heights
+    inside = (r_far <= r_min) & y_in & ~region.may_touch_impeller(lo, hi)
+    outside = (r_near >= r_max) | y_out
     free = np.where(inside, vol, 0.0)
     todo = np.flatnonzero(~inside & ~outside)
     rng = np.random.default_rng(seed)
@@ -244,6 +359,8 @@ def wedge_free_volumes(grid, region, n_sub=8, seed=0, chunk=128):
     clip = np.clip((y_hi - y_lo) / (y1 - y0), 0.0, 1.0) * np.clip(
         (np.minimum(r1, region.bowl_radius) ** 2 - np.minimum(r0, region.bowl_radius) ** 2)
         / (r1 ** 2 - r0 ** 2), 0.0, 1.0)
+    if region.wall is not None:   # a wall that is not a cylinder: the integral over height
+        clip = _annulus_fraction(region, r0, r1, y0, y1)
     exact = clip * vol  # the bowl cuts wedge cells along their own edges: analytic
     touch = np.zeros(len(vol), bool)
     if region.lo is not None:

@@ -12,9 +12,34 @@ import numpy as np
 from .cylindrical import radial_distance, tangential_component
 from .grids import BOWL_RADIUS
 
-__all__ = ["TangentialProfile", "ProfileAccumulator", "PAPER_HEIGHTS"]
+__all__ = ["TangentialProfile", "ProfileAccumulator", "PAPER_HEIGHTS", "profile_heights"]
 
 PAPER_HEIGHTS = (0.006, 0.018, 0.030, 0.042, 0.054)  # m, the heights of Fig. 11
+PAPER_BLADE_TOP = 0.018   # m, the Mi-Pro blades' top: the paper's heights are 1/3, 1, 5/3, 7/3, 3 of it
+
+
+def profile_heights(blade_top, cavity_height):
+    """The heights of the tangential-velocity profiles for a granulator (Fig. 11's, scaled).
+
+    The paper's heights on the Mi-Pro, 6, 18, 30, 42 and 54 mm, are 1/3, 1, 5/3, 7/3 and 3 times
+    its 18 mm blade top: one band half-way up the blades, one at their top and three above,
+    evenly spaced.  Another granulator gets the same fractions of its own blade top, rounded to
+    0.1 mm (so the Mi-Pro's are the paper's exactly), leaving out those at or above the cavity's top.
+
+    Parameters
+    ----------
+    blade_top : float
+        Height of the blades' highest point above the floor (m).
+    cavity_height : float
+        Height of the cavity, floor to lid or rim (m).
+
+    Returns
+    -------
+    tuple of float
+        Band centres (m), increasing.
+    """
+    heights = (round((2 * k + 1) * float(blade_top) / 3.0, 4) for k in range(len(PAPER_HEIGHTS)))
+    return tuple(h for h in heights if 0.0 < h < cavity_height)
 
 
 @dataclass

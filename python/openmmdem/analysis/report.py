@@ -24,7 +24,7 @@ from .observations import bed_height, paper_observations
 from .nearwall import (PAPER_NEAR_WALL_MEASURED, PAPER_NEAR_WALL_SIMULATED, NearWallAccumulator,
                        NearWallWindow)
 from .packing import packing_density
-from .profiles import PAPER_HEIGHTS, ProfileAccumulator
+from .profiles import PAPER_HEIGHTS, ProfileAccumulator, profile_heights
 from .sections import SectionAccumulator
 
 __all__ = ["AnalysisReport", "RunGeometry", "analyze_run", "run_geometry", "main", "STEADY_STATE_T_MIN", "PAPER_SNAPSHOT_TIMES"]
@@ -77,7 +77,8 @@ class RunGeometry:
     where the camera cell looks, the impeller's ``n_blades``, ``tip_radius`` and
     ``blade_top`` (the blades' highest point above the floor), and the
     number of horizontal sections ``n_slabs`` (the run's record, else enough for the cavity;
-    older runs without a record keep the paper's 12)."""
+    older runs without a record keep the paper's 12); ``wall`` the bowl wall's radius against
+    height (:class:`~openmmdem.geometry.granulator.WallProfile`, None without a bowl mesh)."""
     radius: float
     height: float
     near_wall_radius: float
@@ -86,6 +87,7 @@ class RunGeometry:
     blade_top: float
     n_slabs: int
     source: str
+    wall: object = None
 
 
 def _trimesh(m):
@@ -97,7 +99,7 @@ def run_geometry(run, slab_height=4.5e-3, window=None):
     """The :class:`RunGeometry` of ``run``: measured on its bowl and impeller meshes with
     :mod:`openmmdem.geometry.granulator`, a blade count the run was given (``--blades``)
     taking the place of the one detected; Mi-Pro values when the run has no meshes."""
-    from ..geometry.granulator import measure_cavity, measure_impeller
+    from ..geometry.granulator import measure_cavity, measure_impeller, wall_profile
 
     record = run.parameters.get("geometry") or {}
     window = window or NearWallWindow()
@@ -117,7 +119,7 @@ def run_geometry(run, slab_height=4.5e-3, window=None):
     if slabs is None:
         slabs = 12 if not record else max(1, int(math.ceil(cavity.height / slab_height - 1e-9)))
     return RunGeometry(cavity.radius, cavity.top, near, int(n_blades), float(tip), float(blade_top), int(slabs),
-                       "the run's meshes")
+                       "the run's meshes", wall_profile(cavity))
 
 
 def _snapshot_frames(run, times, frames):
@@ -132,7 +134,7 @@ def _snapshot_frames(run, times, frames):
 
 def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, slab_height=4.5e-3,
                 n_slabs=None, wedge_deg=None, fold_deg=None, vertical_cell=4.5e-3,
-                heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, profile_min_samples=10,
+                heights=None, band=4.5e-3, dr=2e-3, profile_min_samples=10,
                 section_min_samples=1, window=None, n_sub=8, snapshot_times=None, chunk_size=100,
                 source="auto", dcd=None, topology=None, figures_too=True,
                 mixing_cell=DEFAULT_CELL_SIZE, mixing_n_min=DEFAULT_N_MIN, mixing_points=500):
@@ -179,6 +181,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
     vgrid = VerticalGrid(wedge_deg, fold_deg, vertical_cell, vertical_cell, bowl_r, bowl_h, blade, sense)
     hacc = SectionAccumulator(hgrid, run.radii, section_min_samples)
     vacc = SectionAccumulator(vgrid, run.radii, section_min_samples)
+    heights = profile_heights(geo.blade_top, bowl_h) if heights is None else heights
     pacc = ProfileAccumulator(heights, band, dr, bowl_r, profile_min_samples, sense)
     window = window or NearWallWindow(bowl_radius=geo.near_wall_radius)
     nacc = NearWallAccumulator(run.n_particles, window, sense)
@@ -190,7 +193,7 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
         nacc.add(chunk.time, chunk.positions, chunk.velocities)
     hsec, vsec, prof, near = hacc.result(), vacc.result(), pacc.result(), nacc.result()
 
-    region = ExcludedRegion(bowl_r, bowl_h, imp_v, imp_t)
+    region = ExcludedRegion(bowl_r, bowl_h, imp_v, imp_t, geo.wall)
     hvol = box_free_volumes(*hgrid.cell_bounds(), region, n_sub=n_sub)
     vvol = wedge_free_volumes(vgrid, region, n_sub=n_sub)
     hpd, vpd = packing_density(hsec, hvol), packing_density(vsec, vvol)

@@ -25,12 +25,13 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["Cavity", "ImpellerShape", "measure_cavity", "measure_impeller", "rotation_to_y",
-           "place_meshes", "swept_clash"]
+__all__ = ["Cavity", "ImpellerShape", "WallProfile", "measure_cavity", "measure_impeller", "rotation_to_y",
+           "place_meshes", "swept_clash", "wall_profile"]
 
 _N_HEIGHTS = 24      # heights at which the wall is measured
 _N_RAYS = 48         # horizontal rays per height
 _BLADE_R = 0.6       # faces reaching beyond this fraction of the tip radius belong to blades
+CYLINDER_TOLERANCE = 1e-6   # a wall whose radius varies by less than this fraction is a cylinder
 
 
 def rotation_to_y(axis):
@@ -343,3 +344,102 @@ def swept_clash(cavity, impeller, tolerance=0.0):
         return (f"turning, the impeller (radius {1e3 * r[i]:.4g} mm at height {1e3 * y[i]:.4g} mm) "
                 f"cuts the bowl wall (closest point {1e3 * cavity.clearance_at(y[i]):.4g} mm from the axis)")
     return None
+
+
+@dataclass(frozen=True)
+class WallProfile:
+    """The bowl wall's radius against height, read as a surface of revolution.
+
+    Parameters
+    ----------
+    heights : tuple of float
+        Increasing heights (m, package frame) from the cavity floor to its top.
+    radii : tuple of float
+        The wall's radius (m) at each height (:func:`wall_profile`); linear in between.
+    cylinder : bool
+        True when the radius varies by less than ``CYLINDER_TOLERANCE`` of itself over the
+        height: the wall is then the cylinder of the bowl's radius (:attr:`Cavity.radius`).
+    """
+    heights: tuple
+    radii: tuple
+    cylinder: bool
+
+    def radius_at(self, y):
+        """The wall's radius at heights ``y``.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Heights (m); beyond the ends the end radii hold.
+
+        Returns
+        -------
+        numpy.ndarray or float
+            Radius (m), the shape of ``y``.
+        """
+        return np.interp(y, self.heights, self.radii)
+
+    def range(self, y0, y1):
+        """The smallest and largest wall radius over each height interval.
+
+        Parameters
+        ----------
+        y0, y1 : array_like
+            Lower and upper ends (m) of the intervals, the same shape.
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            Smallest and largest radius (m) over each ``[y0, y1]`` (the profile is linear between
+            its heights, so its extremes are at the ends or at a height inside).
+        """
+        y0, y1 = np.asarray(y0, float), np.asarray(y1, float)
+        h, r = np.asarray(self.heights), np.asarray(self.radii)
+        ends = np.stack([self.radius_at(y0), self.radius_at(y1)], -1)
+        inner = (h > y0[..., None]) & (h < y1[..., None])
+        lo = np.minimum(ends.min(-1), np.where(inner, r, np.inf).min(-1))
+        hi = np.maximum(ends.max(-1), np.where(inner, r, -np.inf).max(-1))
+        return lo, hi
+
+    def to_dict(self):
+        """The profile as plain JSON (heights and radii in m)."""
+        return {"heights": list(self.heights), "radii": list(self.radii), "cylinder": self.cylinder,
+                "units": "m"}
+
+
+def wall_profile(cavity):
+    """The bowl wall's radius against height, from the corners of the wall's triangles.
+
+    At each height where wall triangles have corners (:attr:`Cavity.corner_y`), the wall's
+    radius is the farthest of those corners from the axis; in between it is linear.  This is the
+    surface of revolution through the mesh's corners (a polygon's corners lie on the circle it
+    stands for, as for :attr:`Cavity.radius`), exact for a wall of straight pieces meshed as rings
+    (a cylinder, a cone, a cone on a cylinder) and within the mesh's own faceting for a curved one.
+    A bowl that is not a surface of revolution is read as the one through its farthest corners.
+
+    Parameters
+    ----------
+    cavity : Cavity
+        The cavity of the placed bowl (:func:`measure_cavity`).
+
+    Returns
+    -------
+    WallProfile
+        The profile (heights and radii in m), from the floor to the top.
+    """
+    floor, top = cavity.floor, cavity.top
+    y = np.clip(np.asarray(cavity.corner_y, float), floor, top)
+    r = np.asarray(cavity.corner_r, float)
+    if len(y) == 0:        # no corners recorded: the measured wall radii at their heights
+        y, r = np.asarray(cavity.heights, float), np.asarray(cavity.wall_radius, float)
+    heights, inverse = np.unique(y, return_inverse=True)
+    radii = np.full(len(heights), -np.inf)
+    np.maximum.at(radii, inverse, r)
+    if heights[0] > floor:
+        heights, radii = np.concatenate([[floor], heights]), np.concatenate([radii[:1], radii])
+    if heights[-1] < top:
+        heights, radii = np.concatenate([heights, [top]]), np.concatenate([radii, radii[-1:]])
+    cylinder = bool(np.ptp(radii) <= CYLINDER_TOLERANCE * np.max(radii))
+    if cylinder or len(heights) < 2:
+        heights, radii = np.array([floor, top]), np.full(2, cavity.radius)
+    return WallProfile(tuple(float(h) for h in heights), tuple(float(x) for x in radii), cylinder)
