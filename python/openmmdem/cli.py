@@ -171,7 +171,18 @@ def _parser():
 
 
 def command_parser(name):
-    """The argparse parser of the subcommand ``name`` (a sweep reads its base command's options)."""
+    """The argparse parser of one subcommand (a sweep reads its base command's options).
+
+    Parameters
+    ----------
+    name : str
+        The subcommand ("mipro", "granulator", "drop", ...).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its parser.
+    """
     for action in _parser()._subparsers._group_actions:
         if isinstance(action, argparse._SubParsersAction) and name in action.choices:
             return action.choices[name]
@@ -446,7 +457,19 @@ def _one_line_warnings(prog):
 
 
 def main(argv=None):
-    """Run the command line ``argv`` (default sys.argv[1:]); returns the exit status."""
+    """Run the ``openmmdem`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted (Ctrl-C), 143
+        terminated (SIGTERM).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     previous = warnings.formatwarning
     warnings.formatwarning = _one_line_warnings("openmmdem" + (f" {argv[0]}" if argv and not argv[0].startswith("-") else ""))

@@ -238,7 +238,18 @@ def timestep(mass, stiffness, C=0.1):
 # ---------------------------------------------------------------------------------- Hertz-Mindlin
 
 def effective_radius(r1, r2=None):
-    """R* = r1 r2/(r1 + r2) (m); ``r2=None`` means a wall (R* = r1)."""
+    """The contact's effective radius R* = r1 r2/(r1 + r2).
+
+    Parameters
+    ----------
+    r1, r2 : float or array_like
+        The two radii (m); ``r2=None`` means a wall (R* = r1).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        R* (m).
+    """
     if r2 is None:
         return _positive("radius", r1)
     r = _positive("radius", r1) * _positive("radius", r2) / (np.asarray(r1) + np.asarray(r2))
@@ -246,7 +257,18 @@ def effective_radius(r1, r2=None):
 
 
 def beta(restitution):
-    """beta = ln e / sqrt(ln^2 e + pi^2) (negative for e < 1; the Hertz-Mindlin dashpot's factor)."""
+    """The Hertz-Mindlin dashpot's factor beta = ln e / sqrt(ln^2 e + pi^2).
+
+    Parameters
+    ----------
+    restitution : float or array_like
+        e in (0, 1].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        beta (dimensionless; negative for e < 1).
+    """
     return -damping_ratio(restitution)
 
 
@@ -259,7 +281,20 @@ def _moduli(youngs_modulus, poisson_ratio):
 
 
 def effective_youngs_modulus(E1, nu1, E2, nu2):
-    """E* = 1/((1 - nu1^2)/E1 + (1 - nu2^2)/E2) in Pa (EDEM, LIGGGHTS); a wall enters with its own E, nu."""
+    """The contact's effective Young's modulus E* = 1/((1 - nu1^2)/E1 + (1 - nu2^2)/E2) (EDEM, LIGGGHTS).
+
+    Parameters
+    ----------
+    E1, E2 : float or array_like
+        Young's moduli of the two bodies (Pa); a wall enters with its own.
+    nu1, nu2 : float or array_like
+        Their Poisson ratios (dimensionless).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        E* (Pa).
+    """
     E1, nu1 = _moduli(E1, nu1)
     E2, nu2 = _moduli(E2, nu2)
     e = 1.0 / ((1.0 - nu1**2) / E1 + (1.0 - nu2**2) / E2)
@@ -267,7 +302,20 @@ def effective_youngs_modulus(E1, nu1, E2, nu2):
 
 
 def effective_shear_modulus(E1, nu1, E2, nu2):
-    """G* = 1/(2 (2 - nu1)(1 + nu1)/E1 + 2 (2 - nu2)(1 + nu2)/E2) in Pa (EDEM, LIGGGHTS)."""
+    """The contact's effective shear modulus G* = 1/(2 (2 - nu1)(1 + nu1)/E1 + 2 (2 - nu2)(1 + nu2)/E2).
+
+    Parameters
+    ----------
+    E1, E2 : float or array_like
+        Young's moduli of the two bodies (Pa); a wall enters with its own.
+    nu1, nu2 : float or array_like
+        Their Poisson ratios (dimensionless).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        G* (Pa).
+    """
     E1, nu1 = _moduli(E1, nu1)
     E2, nu2 = _moduli(E2, nu2)
     g = 1.0 / (2.0 * (2.0 - nu1) * (1.0 + nu1) / E1 + 2.0 * (2.0 - nu2) * (1.0 + nu2) / E2)
@@ -275,9 +323,27 @@ def effective_shear_modulus(E1, nu1, E2, nu2):
 
 
 def rayleigh_timestep(radius, density, youngs_modulus, poisson_ratio):
-    """The Rayleigh time step dt_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766) in s, G = E/(2(1 + nu)): the
-    time a Rayleigh surface wave takes to cross a particle.  EDEM advises 20-40 % of it; a Hertz-Mindlin
-    scene uses 0.2 of it by default."""
+    """The Rayleigh time step: the time a Rayleigh surface wave takes to cross a particle.
+
+    dt_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766), G = E/(2(1 + nu)).  EDEM advises 20-40 % of it; a
+    Hertz-Mindlin scene uses 0.2 of it by default.
+
+    Parameters
+    ----------
+    radius : float or array_like
+        Particle radius (m).
+    density : float or array_like
+        Particle density (kg/m^3).
+    youngs_modulus : float or array_like
+        Young's modulus E (Pa).
+    poisson_ratio : float or array_like
+        Poisson ratio nu (dimensionless).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        dt_R (s).
+    """
     r = _positive("radius", radius)
     rho = _positive("density", density)
     E, nu = _moduli(youngs_modulus, poisson_ratio)
@@ -287,8 +353,24 @@ def rayleigh_timestep(radius, density, youngs_modulus, poisson_ratio):
 
 
 def hertz_contact_time(mass, radius, youngs_modulus, speed):
-    """Duration (s) of an elastic Hertz impact at normal speed ``speed`` (m/s): 2.868 (m*^2/(R* E*^2 v))^(1/5)
-    with the effective mass, radius and modulus (Chung & Ooi 2011, after Timoshenko)."""
+    """Duration of an elastic Hertz impact: 2.868 (m*^2/(R* E*^2 v))^(1/5) (Chung & Ooi 2011, after Timoshenko).
+
+    Parameters
+    ----------
+    mass : float or array_like
+        The contact's effective mass m* (kg; :func:`effective_mass`).
+    radius : float or array_like
+        The effective radius R* (m; :func:`effective_radius`).
+    youngs_modulus : float or array_like
+        The effective Young's modulus E* (Pa; :func:`effective_youngs_modulus`).
+    speed : float or array_like
+        The normal impact speed v (m/s).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The contact time (s).
+    """
     m, R, E, v = (_positive(n, x) for n, x in (("mass", mass), ("radius", radius), ("youngs_modulus", youngs_modulus),
                                                  ("speed", speed)))
     t = 2.868 * (m**2 / (R * E**2 * v)) ** 0.2
@@ -296,7 +378,24 @@ def hertz_contact_time(mass, radius, youngs_modulus, speed):
 
 
 def hertz_max_overlap(mass, radius, youngs_modulus, speed):
-    """Largest overlap (m) of an elastic Hertz impact: (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)."""
+    """Largest overlap of an elastic Hertz impact: (15 m* v^2 / (16 E* sqrt(R*)))^(2/5).
+
+    Parameters
+    ----------
+    mass : float or array_like
+        The contact's effective mass m* (kg; :func:`effective_mass`).
+    radius : float or array_like
+        The effective radius R* (m; :func:`effective_radius`).
+    youngs_modulus : float or array_like
+        The effective Young's modulus E* (Pa; :func:`effective_youngs_modulus`).
+    speed : float or array_like
+        The normal impact speed v (m/s).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        delta_max (m).
+    """
     m, R, E, v = (_positive(n, x) for n, x in (("mass", mass), ("radius", radius), ("youngs_modulus", youngs_modulus),
                                                  ("speed", speed)))
     d = (15.0 * m * v**2 / (16.0 * E * np.sqrt(R))) ** 0.4
@@ -304,15 +403,51 @@ def hertz_max_overlap(mass, radius, youngs_modulus, speed):
 
 
 def hertz_max_force(mass, radius, youngs_modulus, speed):
-    """Largest normal force (N) of an elastic Hertz impact: 4/3 E* sqrt(R*) delta_max^(3/2)."""
+    """Largest normal force of an elastic Hertz impact: 4/3 E* sqrt(R*) delta_max^(3/2).
+
+    Parameters
+    ----------
+    mass : float or array_like
+        The contact's effective mass m* (kg; :func:`effective_mass`).
+    radius : float or array_like
+        The effective radius R* (m; :func:`effective_radius`).
+    youngs_modulus : float or array_like
+        The effective Young's modulus E* (Pa; :func:`effective_youngs_modulus`).
+    speed : float or array_like
+        The normal impact speed v (m/s).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The force (N).
+    """
     d = hertz_max_overlap(mass, radius, youngs_modulus, speed)
     f = 4.0 / 3.0 * youngs_modulus * np.sqrt(radius) * np.power(d, 1.5)
     return f if np.ndim(f) else float(f)
 
 
 def hertz_critical_timestep(mass, radius, youngs_modulus, speed):
-    """Eq. 13 for a Hertz contact: 2 sqrt(m*/S) with S = 2 E* sqrt(R* delta_max) the contact's stiffness at the
-    largest overlap of an impact at ``speed`` (m/s), the stiffest the contact gets."""
+    """Eq. 13 for a Hertz contact: 2 sqrt(m*/S), S = 2 E* sqrt(R* delta_max).
+
+    S is the contact's stiffness at the largest overlap of an impact at ``speed``, the stiffest the
+    contact gets.
+
+    Parameters
+    ----------
+    mass : float or array_like
+        The contact's effective mass m* (kg; :func:`effective_mass`).
+    radius : float or array_like
+        The effective radius R* (m; :func:`effective_radius`).
+    youngs_modulus : float or array_like
+        The effective Young's modulus E* (Pa; :func:`effective_youngs_modulus`).
+    speed : float or array_like
+        The normal impact speed v (m/s).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The critical time step (s).
+    """
     d = hertz_max_overlap(mass, radius, youngs_modulus, speed)
     s = 2.0 * youngs_modulus * np.sqrt(radius * d)
     dt = 2.0 * np.sqrt(mass / s)

@@ -148,6 +148,12 @@ class Simulation:
         The velocity the dashpots are fed.
     properties : dict, optional
         Further OpenMM platform properties.
+    impact_speed : float, optional
+        The largest normal impact speed (m/s) the Hertz-Mindlin stability guard assumes
+        (default :meth:`Scene.expected_impact_speed`).
+    check_placement : bool
+        Check the initial placement: coincident centres and centres inside a closed solid mesh
+        are refused, spheres overlapping by more than 1 % of the diameter are a warning.
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",

@@ -105,9 +105,26 @@ def _si_unit(kind):
 def si(value, kind, name=None):
     """Return ``value`` as a plain SI float or array; an openmm.unit Quantity is converted.
 
-    ``kind`` is a key of ``UNIT_TEXT`` ("length", "density", "rpm", ...).  A Quantity of another
-    dimension raises :class:`InputTypeError` naming ``name`` (default: the kind) and both
-    dimensions.  Plain values are returned unchanged (see :func:`quantity` for the checks).
+    Plain values are returned unchanged (see :func:`quantity` for the checks).
+
+    Parameters
+    ----------
+    value : float, array_like or openmm.unit.Quantity
+        The input; plain numbers are already SI.
+    kind : str
+        A key of ``UNIT_TEXT`` ("length", "density", "rpm", ...): the SI unit (``UNIT_TEXT[kind]``).
+    name : str, optional
+        The input's name in messages (default: the kind).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The value in ``kind``'s SI unit (RPM for "rpm").
+
+    Raises
+    ------
+    InputTypeError
+        For a Quantity of another dimension (the message names both dimensions).
     """
     if _unit is None or not _unit.is_quantity(value):
         return value
@@ -152,7 +169,20 @@ def _dimension(u):
 
 
 def to_openmm(value, kind):
-    """SI (or a Quantity) to OpenMM's units, as float or ndarray."""
+    """Convert SI (or a Quantity) to OpenMM's units (nm, ps, Da, kJ/mol, ...).
+
+    Parameters
+    ----------
+    value : float, array_like or openmm.unit.Quantity
+        In ``kind``'s SI unit.
+    kind : str
+        A key of ``FACTORS`` ("length", "time", "mass", ...).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The value in OpenMM's unit of that kind.
+    """
     value = si(value, kind)
     if np.isscalar(value):
         return float(value) * FACTORS[kind]
@@ -160,7 +190,20 @@ def to_openmm(value, kind):
 
 
 def from_openmm(value, kind):
-    """OpenMM's units to SI, as float or ndarray."""
+    """Convert OpenMM's units (nm, ps, Da, kJ/mol, ...) to SI.
+
+    Parameters
+    ----------
+    value : float or array_like
+        In OpenMM's unit of ``kind``.
+    kind : str
+        A key of ``FACTORS`` ("length", "time", "mass", ...).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The value in ``kind``'s SI unit.
+    """
     if np.isscalar(value):
         return float(value) / FACTORS[kind]
     return np.asarray(value, dtype=float) / FACTORS[kind]
@@ -169,8 +212,11 @@ def from_openmm(value, kind):
 # ------------------------------------------------------------------------------ validation
 
 class InputTypeError(TypeError, ValueError):
-    """An input of the wrong type or dimension.  Both a TypeError (what it is) and a ValueError
-    (so that code turning bad input into a one-line message catches it with the other refusals)."""
+    """An input of the wrong type or dimension.
+
+    Both a TypeError (what it is) and a ValueError (so that code turning bad input into a one-line
+    message catches it with the other refusals).
+    """
 
 
 def _show(value, limit=80):
@@ -187,9 +233,29 @@ def count(value, name, minimum=0, maximum=None):
     """Return ``value`` as an int: a number of things (steps, particles, threads, ...).
 
     Accepts Python and numpy integers (and 0-d integer arrays).  Refuses ``bool``, floats (even
-    integral ones: ``3.0`` may be the result of a computation that meant something else),
-    strings and anything else with :class:`InputTypeError`; a value below ``minimum`` or above
-    ``maximum`` (both inclusive, None for no bound) with ValueError.
+    integral ones: ``3.0`` may be the result of a computation that meant something else), strings
+    and anything else.
+
+    Parameters
+    ----------
+    value : int or numpy integer
+        The input.
+    name : str
+        The input's name, used in messages.
+    minimum, maximum : int, optional
+        Inclusive bounds (None for no bound).
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    InputTypeError
+        For anything but an integer.
+    ValueError
+        Below ``minimum`` or above ``maximum``.
     """
     if _is_bool(value) or isinstance(value, (str, bytes)):
         raise InputTypeError(f"{name} must be an integer, got {_show(value)}")
@@ -236,8 +302,22 @@ def quantity(value, name, kind="dimensionless", *, positive=False, minimum=None,
         Shorthand for ``minimum=0, exclusive_min=True``.
     minimum, maximum : float, optional
         Bounds in SI; inclusive unless ``exclusive_min`` / ``exclusive_max``.
+    exclusive_min, exclusive_max : bool
+        Make the bounds exclusive.
     finite : bool
         Refuse NaN and inf (default).  With False, inf passes (NaN never does).
+
+    Returns
+    -------
+    float
+        The value in ``kind``'s SI unit.
+
+    Raises
+    ------
+    InputTypeError
+        For a non-number or a Quantity of another dimension.
+    ValueError
+        For a value out of bounds or not finite.
     """
     x = _real(value, name, kind)
     text = UNIT_TEXT.get(kind, "")
@@ -258,12 +338,37 @@ def quantity(value, name, kind="dimensionless", *, positive=False, minimum=None,
 
 
 def array(value, name, kind="dimensionless", shape=(None, 3), finite=True, row="row"):
-    """Return an SI float ndarray of ``shape`` (ints, or None for any length) from an input.
+    """Return an SI float ndarray of a given shape from an input.
 
     Accepts nested sequences, numpy arrays and openmm.unit Quantities of them (right dimension).
-    Refuses strings, booleans and ragged or non-numeric data (:class:`InputTypeError`), another
-    shape and non-finite entries (ValueError naming the first bad ``row``, e.g. "particle":
-    "positions of particle 3 is not finite: [nan, 0.0, 0.0]").
+
+    Parameters
+    ----------
+    value : array_like or openmm.unit.Quantity
+        The input; plain numbers are SI.
+    name : str
+        The input's name, used in messages.
+    kind : str
+        A key of ``UNIT_TEXT``: the SI unit of the entries.
+    shape : tuple
+        The shape required (ints, or None for any length).
+    finite : bool
+        Refuse NaN and inf entries.
+    row : str
+        What one row is, for messages (e.g. "particle": "positions of particle 3 is not finite:
+        [nan, 0.0, 0.0]").
+
+    Returns
+    -------
+    numpy.ndarray
+        float, in ``kind``'s SI unit.
+
+    Raises
+    ------
+    InputTypeError
+        For strings, booleans and ragged or non-numeric data.
+    ValueError
+        For another shape or non-finite entries (naming the first bad row).
     """
     raw = si(value, kind, name)
     if isinstance(raw, (str, bytes)) or raw is None:
@@ -290,8 +395,28 @@ def array(value, name, kind="dimensionless", shape=(None, 3), finite=True, row="
 
 
 def vector(value, name, kind="dimensionless", size=3, finite=True, nonzero=False):
-    """Return an SI float ndarray of shape (``size``,); see :func:`array`.  ``nonzero`` refuses
-    the zero vector (an axis, a direction)."""
+    """Return an SI float vector of ``size`` entries; see :func:`array`.
+
+    Parameters
+    ----------
+    value : array_like or openmm.unit.Quantity
+        The input; plain numbers are SI.
+    name : str
+        The input's name, used in messages.
+    kind : str
+        A key of ``UNIT_TEXT``: the SI unit of the entries.
+    size : int
+        The number of entries.
+    finite : bool
+        Refuse NaN and inf entries.
+    nonzero : bool
+        Refuse the zero vector (an axis, a direction).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (``size``,), in ``kind``'s SI unit.
+    """
     v = array(value, name, kind, shape=(size,), finite=finite, row="component")
     if nonzero and not np.any(v):
         raise ValueError(f"{name} must not be the zero vector, got {v.tolist()}")
@@ -299,7 +424,29 @@ def vector(value, name, kind="dimensionless", size=3, finite=True, nonzero=False
 
 
 def choice(value, name, options):
-    """Return ``value`` if it is one of the strings ``options``; a clear error otherwise."""
+    """Return ``value`` if it is one of the strings ``options``; a clear error otherwise.
+
+    Parameters
+    ----------
+    value : str
+        The input.
+    name : str
+        The input's name, used in messages.
+    options : sequence of str
+        The accepted values.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    InputTypeError
+        For a non-string.
+    ValueError
+        For a string not among ``options`` (the message lists them).
+    """
     if not isinstance(value, str):
         raise InputTypeError(f"{name} must be one of {', '.join(map(repr, options))}, got {_show(value)} "
                              f"({type(value).__name__})")
@@ -314,8 +461,13 @@ THREADS_PER_CORE_LIMIT = 4
 
 
 def usable_cores():
-    """The number of cores this process may run on (its CPU affinity; os.cpu_count() where the
-    platform has no affinity)."""
+    """The number of cores this process may run on.
+
+    Returns
+    -------
+    int
+        Its CPU affinity's size (``os.cpu_count()`` where the platform has no affinity); at least 1.
+    """
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - macOS, Windows
@@ -323,9 +475,24 @@ def usable_cores():
 
 
 def thread_count(value, name="threads"):
-    """Return a CPU thread count: a :func:`count` >= 1, at most ``THREADS_PER_CORE_LIMIT`` (4)
-    times :func:`usable_cores` (an error: tens of thousands of threads stall the machine), with a
-    RuntimeWarning above the cores (threads then share cores and each step waits for the slowest)."""
+    """Return a CPU thread count.
+
+    A :func:`count` >= 1, at most ``THREADS_PER_CORE_LIMIT`` (4) times :func:`usable_cores` (an error:
+    tens of thousands of threads stall the machine), with a RuntimeWarning above the cores (threads
+    then share cores and each step waits for the slowest).
+
+    Parameters
+    ----------
+    value : int
+        The thread count asked for.
+    name : str, optional
+        The input's name, used in messages.
+
+    Returns
+    -------
+    int
+        The thread count.
+    """
     n = count(value, name, minimum=1)
     cores = usable_cores()
     limit = THREADS_PER_CORE_LIMIT * cores

@@ -184,11 +184,23 @@ class ExcludedRegion:
 
 
 class VerticalRayTester:
-    """Inside test for one closed triangle surface ``tri`` (T, 3, 3): a point is inside when
-    a ray from it towards +y crosses the surface an odd number of times.  Triangles are
-    binned by their x-z bounding boxes on a grid of ``bin_size`` m so each point meets only
-    the few triangles above or below it.  A ray through an edge or vertex exactly is
-    ambiguous; jittered sample points meet that with probability zero."""
+    """Inside test for one closed triangle surface by the parity of a vertical ray's crossings.
+
+    A point is inside when a ray from it towards +y crosses the surface an odd number of times.
+    Triangles are binned by their x-z bounding boxes so that each point meets only the few
+    triangles above or below it.  A ray through an edge or vertex exactly is ambiguous; jittered
+    sample points meet that with probability zero.  Call it on points (P, 3) in m; it returns (P,)
+    bool, True inside.
+
+    Parameters
+    ----------
+    tri : (T, 3, 3) array_like
+        The surface's triangles (corner coordinates in m).
+    bin_size : float, optional
+        Side of the x-z bins (m); default 1/64 of the surface's larger horizontal extent.
+    max_pairs : int, optional
+        Most (point, triangle) pairs tested at once (bounds the memory, ~100 bytes a pair).
+    """
 
     def __init__(self, tri, bin_size=None, max_pairs=4_000_000):
         tri = np.asarray(tri, float)
@@ -285,9 +297,19 @@ def _annulus_fraction(region, r0, r1, y0, y1):
 
 @dataclass
 class CutCellVolumes:
-    """volume: geometric cell volume (m^3); free: volume open to particle centres (m^3);
-    sigma: the stated one-sigma sampling bound of ``free`` (m^3; 0 where exact, not sampled);
-    sampled: bool, cells measured by sampling.  All of the grid's shape."""
+    """The free volumes of a grid's cells (all arrays of the grid's shape).
+
+    Parameters
+    ----------
+    volume : numpy.ndarray
+        Geometric volume of each cell (m^3).
+    free : numpy.ndarray
+        Volume open to particle centres (m^3): inside the bowl's wall, outside the impeller.
+    sigma : numpy.ndarray
+        The stated one-sigma sampling bound of ``free`` (m^3; 0 where exact, not sampled).
+    sampled : numpy.ndarray
+        bool: the cells measured by sampling.
+    """
     volume: np.ndarray
     free: np.ndarray
     sigma: np.ndarray
@@ -295,6 +317,7 @@ class CutCellVolumes:
 
     @property
     def free_fraction(self):
+        """Free volume over cell volume (dimensionless, NaN for an empty cell)."""
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.free / self.volume
 
@@ -317,7 +340,29 @@ def _sample(region, todo, make_points, n_sub, rng, chunk):
 
 
 def box_free_volumes(lo, hi, region, n_sub=8, seed=0, chunk=128):
-    """Free volumes of axis-aligned boxes lo..hi (..., 3) m in ``region`` (an ExcludedRegion)."""
+    """Free volumes of axis-aligned boxes (the horizontal sections' cells).
+
+    Boxes wholly inside the wall over their heights and clear of the impeller's bounding box keep
+    their volume, boxes wholly outside get 0, and the rest are sampled (the module's text).
+
+    Parameters
+    ----------
+    lo, hi : (..., 3) array_like
+        Lower and upper corners of the boxes (m).
+    region : ExcludedRegion
+        The bowl's wall and the impeller.
+    n_sub : int, optional
+        Sub-cells per edge of a sampled box (``n_sub**3`` sample points).
+    seed : int, optional
+        Seed of the jitter (the volumes are reproducible).
+    chunk : int, optional
+        Boxes sampled at once (memory).
+
+    Returns
+    -------
+    CutCellVolumes
+        Of the boxes' shape (``lo.shape[:-1]``), volumes in m^3.
+    """
     shape = np.shape(lo)[:-1]
     lo = np.asarray(lo, float).reshape(-1, 3)
     hi = np.asarray(hi, float).reshape(-1, 3)
@@ -346,8 +391,29 @@ def box_free_volumes(lo, hi, region, n_sub=8, seed=0, chunk=128):
 
 
 def wedge_free_volumes(grid, region, n_sub=8, seed=0, chunk=128):
-    """Free volumes (grid.shape) of a VerticalGrid's folded cells, each summed over its
-    ``grid.n_copies`` symmetric copies."""
+    """Free volumes of a VerticalGrid's folded cells, each summed over its symmetric copies.
+
+    The bowl's wall cuts these annular cells exactly (an integral over height); only cells the
+    impeller may touch are sampled.
+
+    Parameters
+    ----------
+    grid : VerticalGrid
+        The wedge sections (their ``n_copies`` symmetric copies are pooled).
+    region : ExcludedRegion
+        The bowl's wall and the impeller (at the blade-frame reference angle).
+    n_sub : int, optional
+        Sub-cells per edge of a sampled cell (``n_sub**3`` points in each copy).
+    seed : int, optional
+        Seed of the jitter.
+    chunk : int, optional
+        Cells sampled at once (memory).
+
+    Returns
+    -------
+    CutCellVolumes
+        Of ``grid.shape``, volumes in m^3.
+    """
     w, nr, ny = grid.shape
     dpsi, fold = math.radians(grid.wedge_deg), math.radians(grid.fold_deg)
     iw, ir, iy = (a.ravel() for a in np.meshgrid(np.arange(w), np.arange(nr), np.arange(ny), indexing="ij"))

@@ -55,8 +55,26 @@ def _bowl_circle(ax, radius):
 
 def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036, sense=1.0):
     """Fig. 9: blade-relative (v_x, v_z) vectors in every horizontal slab, coloured by speed.
-    impeller: (vertices, triangles) in the blade frame, its section at mid-slab outlined;
-    sense: the impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense` (for the title)."""
+
+    Parameters
+    ----------
+    avg : SectionAverages
+        The horizontal sections (:class:`~openmmdem.analysis.sections.SectionAccumulator` on a
+        :class:`~openmmdem.analysis.grids.HorizontalGrid`), velocities in m/s.
+    path : str or Path
+        The PNG file to write.
+    impeller : (vertices, triangles), optional
+        The impeller in the blade frame (vertices in m); its section at mid-slab is outlined.
+    bowl_radius : float, optional
+        The bowl's radius (m): the circle drawn and the extent of the axes.
+    sense : float, optional
+        The impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense` (+1 or -1, for the title).
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     g = avg.grid
     fig, axes = _grid_axes(g.n_slabs)
     X, Z = np.meshgrid(g.x_centres * MM, g.z_centres * MM, indexing="ij")
@@ -82,7 +100,20 @@ def plot_horizontal_sections(avg, path, impeller=None, bowl_radius=0.036, sense=
 
 
 def plot_vertical_sections(avg, path):
-    """Fig. 10: (v_r, v_y) vectors in every folded wedge, coloured by their magnitude."""
+    """Fig. 10: (v_r, v_y) vectors in every folded wedge, coloured by their magnitude.
+
+    Parameters
+    ----------
+    avg : SectionAverages
+        The vertical sections (on a :class:`~openmmdem.analysis.grids.VerticalGrid`), m/s.
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     g = avg.grid
     fig, axes = _grid_axes(g.n_wedges, size=2.8, aspect_equal=True)
     R, Yc = np.meshgrid(g.r_centres * MM, g.y_centres * MM, indexing="ij")
@@ -105,7 +136,26 @@ def plot_vertical_sections(avg, path):
 
 
 def plot_packing_horizontal(pd, grid, path, impeller=None, bowl_radius=0.036):
-    """Fig. 12: Eq. 18 packing density in every horizontal slab."""
+    """Fig. 12: Eq. 18 packing density in every horizontal slab.
+
+    Parameters
+    ----------
+    pd : PackingDensity
+        The horizontal sections' packing density (dimensionless).
+    grid : HorizontalGrid
+        Their grid (cell edges in m).
+    path : str or Path
+        The PNG file to write.
+    impeller : (vertices, triangles), optional
+        The impeller in the blade frame (m), outlined at mid-slab.
+    bowl_radius : float, optional
+        The bowl's radius (m).
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig, axes = _grid_axes(grid.n_slabs)
     for s, ax in enumerate(axes):
         m = ax.pcolormesh(grid.x_edges * MM, grid.z_edges * MM, pd.density[s].T, vmin=0, vmax=0.75,
@@ -121,7 +171,22 @@ def plot_packing_horizontal(pd, grid, path, impeller=None, bowl_radius=0.036):
 
 
 def plot_packing_vertical(pd, grid, path):
-    """Fig. 13: Eq. 18 packing density in every folded wedge."""
+    """Fig. 13: Eq. 18 packing density in every folded wedge.
+
+    Parameters
+    ----------
+    pd : PackingDensity
+        The vertical sections' packing density (dimensionless).
+    grid : VerticalGrid
+        Their grid (radii and heights in m, wedges in degrees).
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig, axes = _grid_axes(grid.n_wedges, size=2.8)
     e = grid.wedge_edges_deg
     for k, ax in enumerate(axes):
@@ -136,8 +201,24 @@ def plot_packing_vertical(pd, grid, path):
 
 
 def plot_tangential_profile(profile, path, omega=None, tip_radius=0.033):
-    """Fig. 11: mean tangential velocity (Eq. 17) against radius at each height; with
-    ``omega`` (rad/s) the impeller's own speed omega*r up to the tip is drawn for scale."""
+    """Fig. 11: mean tangential velocity (Eq. 17) against radius at each height.
+
+    Parameters
+    ----------
+    profile : TangentialProfile
+        The profiles (m, m/s).
+    path : str or Path
+        The PNG file to write.
+    omega : float, optional
+        The impeller's angular speed (rad/s): its own speed omega * r up to the tip is drawn for scale.
+    tip_radius : float, optional
+        The blades' tip radius (m), the end of that line.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig = Figure(figsize=(6.5, 4.5), layout="constrained")
     ax = fig.subplots()
     for k, h in enumerate(profile.heights):
@@ -153,8 +234,22 @@ def plot_tangential_profile(profile, path, omega=None, tip_radius=0.033):
 
 
 def plot_near_wall(nw, path):
-    """Fig. 7 companion: the camera cell's mean tangential velocity per save point, its
-    time-window means, and the paper's simulated and measured values."""
+    """Fig. 7 companion: the camera cell's mean tangential velocity per save point.
+
+    Its time-window means and the paper's simulated and measured values are drawn with it.
+
+    Parameters
+    ----------
+    nw : NearWallVelocity
+        The camera cell's result (m/s).
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig = Figure(figsize=(6.5, 4.0), layout="constrained")
     ax = fig.subplots()
     ax.plot(nw.time, nw.frame_mean, lw=0.8, color="0.5", label="window mean per save point")
@@ -181,7 +276,9 @@ def draw_snapshot(side, top, positions, velocities, impeller_mesh=None, angle=0.
     positions, velocities : ndarray, shape (N, 3)
         Particle centres (m) and velocities (m/s).
     impeller_mesh : openmmdem.analysis.io.Mesh, optional
-        Drawn turned by ``angle`` (rad) as a wire frame.
+        Drawn turned by ``angle`` as a wire frame.
+    angle : float, optional
+        The impeller's angle (rad) at this save point.
     vmax : float
         Speed (m/s) at the top of the colour scale.
     bowl_radius, bowl_height : float
@@ -222,8 +319,23 @@ def draw_snapshot(side, top, positions, velocities, impeller_mesh=None, angle=0.
 def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_height=0.065):
     """Fig. 8: particles coloured by speed, side (x-y) and top (x-z) projections.
 
-    snapshots: list of (time s, positions (N, 3) m, velocities (N, 3) m/s, impeller angle
-    rad); impeller_mesh: a :class:`~openmmdem.analysis.io.Mesh`, drawn at each angle."""
+    Parameters
+    ----------
+    snapshots : list of (float, ndarray, ndarray, float)
+        Per picture: time (s), positions (N, 3) in m, velocities (N, 3) in m/s and the impeller's
+        angle (rad).
+    path : str or Path
+        The PNG file to write.
+    impeller_mesh : openmmdem.analysis.io.Mesh, optional
+        Drawn at each angle.
+    bowl_radius, bowl_height : float, optional
+        Extent of the views (m).
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     n = len(snapshots)
     fig = Figure(figsize=(3.2 * n + 1.0, 6.4))
     fig.subplots_adjust(left=0.06, right=0.86, bottom=0.08, top=0.93, wspace=0.35, hspace=0.3)
@@ -237,8 +349,21 @@ def plot_snapshots(snapshots, path, impeller_mesh=None, bowl_radius=0.036, bowl_
 
 
 def plot_mixing(mixing, path):
-    """The Lacey mixing index against time for each labelling of ``mixing`` (the dict of
-    :func:`~openmmdem.analysis.mixing.mixing_over_time`), with the random bed's +-2 sd band."""
+    """The Lacey mixing index against time, with the random bed's +-2 sd band.
+
+    Parameters
+    ----------
+    mixing : dict
+        The result of :func:`~openmmdem.analysis.mixing.mixing_over_time` (times in s, indices
+        dimensionless); one curve per labelling.
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig = Figure(figsize=(6.5, 4.0), layout="constrained")
     ax = fig.subplots()
     t = np.asarray(mixing["time"], float)
@@ -258,9 +383,23 @@ def plot_mixing(mixing, path):
 
 
 def plot_impeller_torque(loads, path):
-    """The impeller's drive torque and power per save (each the mean since the previous save)
-    against time, with the window's mean and its +-2 SEM band (the dict of
-    :func:`~openmmdem.analysis.loads.impeller_loads`)."""
+    """The impeller's drive torque and power per save against time.
+
+    Each point is the mean since the previous save; the window's mean and its +-2 SEM band are drawn.
+
+    Parameters
+    ----------
+    loads : dict
+        The result of :func:`~openmmdem.analysis.loads.impeller_loads` with its ``series`` (time s,
+        torque N m, power W).
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    str or Path
+        ``path``, the PNG written.
+    """
     fig = Figure(figsize=(7.0, 5.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     t = np.asarray(loads["series"]["time"], float)

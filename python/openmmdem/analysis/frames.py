@@ -24,9 +24,23 @@ __all__ = ["ImpellerMotion", "BladeFrames", "impeller_motion", "to_blade_frame",
 
 @dataclass
 class ImpellerMotion:
-    """Impeller angle (F,) rad (unwrapped) and angular speed omega (F,) rad/s at every save
-    point of a run, turning by the right-hand rule about ``axis`` (unit vector) through ``origin``
-    (m); ``source`` says where omega came from ("mesh_angles" or "rpm parameter")."""
+    """How the impeller turned at every save point of a run (the right-hand rule about ``axis``).
+
+    Parameters
+    ----------
+    time : (F,) numpy.ndarray
+        Save-point times (s).
+    angle : (F,) numpy.ndarray
+        Impeller angle (rad, unwrapped), right-handed about ``axis``.
+    omega : (F,) numpy.ndarray
+        Angular speed (rad/s), signed the same way.
+    axis : (3,) numpy.ndarray
+        Unit vector of the rotation axis.
+    origin : (3,) numpy.ndarray
+        A point on the axis (m).
+    source : str
+        Where omega came from: "mesh_angles" or "rpm parameter".
+    """
     time: np.ndarray
     angle: np.ndarray
     omega: np.ndarray
@@ -84,11 +98,24 @@ def impeller_motion(run):
 
 @dataclass
 class BladeFrames:
-    """Save points seen from the impeller at ``reference_angle`` (rad).
+    """Save points seen from the impeller at ``reference_angle`` (the blade frame).
 
-    positions (F, N, 3) m and velocities (F, N, 3) m/s turned into the blade frame;
-    relative_velocities (F, N, 3) m/s = velocities - omega x r; omega (F,) rad/s; sense the
-    impeller's :attr:`ImpellerMotion.sense`.
+    Parameters
+    ----------
+    time : (F,) numpy.ndarray
+        Save-point times (s).
+    positions : (F, N, 3) numpy.ndarray
+        Particle centres turned into the blade frame (m).
+    velocities : (F, N, 3) numpy.ndarray
+        Velocities turned the same way (m/s).
+    relative_velocities : (F, N, 3) numpy.ndarray
+        Velocities relative to the turning blades, ``velocities - omega x r`` (m/s).
+    omega : (F,) numpy.ndarray
+        The impeller's angular speed (rad/s).
+    reference_angle : float
+        The impeller angle (rad) the frame stands still at.
+    sense : float
+        The impeller's :attr:`ImpellerMotion.sense` (+1 or -1).
     """
     time: np.ndarray
     positions: np.ndarray
@@ -132,10 +159,26 @@ def to_blade_frame(frames: Frames, motion: ImpellerMotion, reference_angle: floa
 
 
 def blade_centre_angle(vertices, triangles, n_blades=3):
-    """Polar angle (rad) of a blade of an ``n_blades``-fold impeller mesh, at its vertices'
-    position: the triangle-area weighted circular mean of n_blades * angle of the triangle
-    centroids, divided by n_blades.  An axisymmetric hub adds nothing to that mean, so this
-    is the angle of the blades' surface "centre of area", in (-pi/n, pi/n]."""
+    """Polar angle of a blade of an ``n_blades``-fold impeller mesh.
+
+    The triangle-area weighted circular mean of ``n_blades * angle`` of the triangle centroids,
+    divided by ``n_blades``.  An axisymmetric hub adds nothing to that mean, so this is the angle of
+    the blades' surface "centre of area".
+
+    Parameters
+    ----------
+    vertices : (V, 3) array_like
+        The impeller's vertices at the angle wanted (m).
+    triangles : (T, 3) array_like
+        Its triangles (vertex indices).
+    n_blades : int, optional
+        The number of blades.
+
+    Returns
+    -------
+    float
+        The angle (rad, polar angle atan2(z, x)), in (-pi/n, pi/n]; 0 for a mesh without blades.
+    """
     v = np.asarray(vertices, float)[np.asarray(triangles)]
     area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
     c = v.mean(axis=1)

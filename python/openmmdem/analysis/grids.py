@@ -24,9 +24,21 @@ def _n_cells(length, size):
 
 @dataclass(frozen=True)
 class HorizontalGrid:
-    """``n_slabs`` slabs of ``slab_height`` m from the floor (y = 0), each cut into square
-    x-z cells of ``cell_size`` m covering the bowl (|x|, |z| <= ``radius``, centred on the
-    axis).  Paper: 12 slabs of 4.5 mm, 4.5 mm cells (3 and 6 mm were also tried)."""
+    """Horizontal slabs of square x-z cells covering the bowl (Figs. 9 and 12).
+
+    Paper: 12 slabs of 4.5 mm, 4.5 mm cells (3 and 6 mm were also tried).
+
+    Parameters
+    ----------
+    cell_size : float
+        Side of the square cells (m).
+    slab_height : float
+        Height of each slab (m), from the floor at y = 0.
+    n_slabs : int
+        Number of slabs.
+    radius : float
+        The cells cover ``|x|, |z| <= radius`` (m), centred on the axis.
+    """
     cell_size: float = 4.5e-3
     slab_height: float = 4.5e-3
     n_slabs: int = 12
@@ -84,15 +96,30 @@ class HorizontalGrid:
 
 @dataclass(frozen=True)
 class VerticalGrid:
-    """Wedge sections of ``wedge_deg`` degrees, each a grid of (radius, height) cells.
+    """Wedge sections, each a grid of (radius, height) cells (Figs. 10 and 13).
 
     The paper cuts the bowl into 36 wedges of 10 degrees and, by the impeller's three-fold
-    symmetry, shows one third of them.  Here the blade-frame angle is folded modulo
-    ``fold_deg`` (120 by default), so each of the ``fold_deg / wedge_deg`` wedges pools its
-    three symmetric copies; ``fold_deg=360`` keeps all 36 apart.  Wedge k holds centres
-    between ``k*wedge_deg`` and ``(k+1)*wedge_deg`` degrees *behind* the blade at blade-frame
-    angle ``blade_angle`` (rad; behind = against the rotation, as the paper's "0-10 degrees
-    behind one of the impeller's blades")."""
+    symmetry, shows one third of them.  Here the blade-frame angle is folded modulo ``fold_deg``,
+    so each of the ``fold_deg / wedge_deg`` wedges pools its symmetric copies; ``fold_deg=360``
+    keeps all of them apart.  Wedge k holds centres between ``k*wedge_deg`` and
+    ``(k+1)*wedge_deg`` degrees *behind* the blade (against the rotation, as the paper's "0-10
+    degrees behind one of the impeller's blades").
+
+    Parameters
+    ----------
+    wedge_deg : float
+        Angle of each wedge (degrees).
+    fold_deg : float
+        The angle folded over (degrees; one blade pitch, 360 / blades).
+    radial_size, height_size : float
+        Radial and vertical size of the cells (m).
+    radius, height : float
+        The bowl's radius and height the cells cover (m).
+    blade_angle : float
+        Blade-frame polar angle (rad) of the blade the wedges are measured from.
+    sense : float
+        The impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense`: which side is "behind".
+    """
     wedge_deg: float = 10.0
     fold_deg: float = 120.0
     radial_size: float = 4.5e-3

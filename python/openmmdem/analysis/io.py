@@ -38,8 +38,20 @@ class AnalysisError(ValueError):
 class Mesh:
     """One triangle mesh of the scene, at its reference (angle 0) position.
 
-    vertices (V, 3) m; triangles (T, 3) int; axis (3,) unit vector and origin (3,) m of the
-    rotation (the right-hand rule); ``rotating`` is True for the impeller.
+    Parameters
+    ----------
+    name : str
+        The mesh's name ("bowl", "impeller", ...).
+    vertices : (V, 3) numpy.ndarray
+        Vertices (m).
+    triangles : (T, 3) numpy.ndarray
+        Triangles (vertex indices).
+    axis : (3,) numpy.ndarray
+        Unit vector of its rotation axis (the right-hand rule).
+    origin : (3,) numpy.ndarray
+        A point on that axis (m).
+    rotating : bool
+        True for the impeller.
     """
     name: str
     vertices: np.ndarray
@@ -57,8 +69,16 @@ class Mesh:
 class Frames:
     """A chunk of consecutive save points.
 
-    index (F,) save-point numbers in the run; time (F,) s; positions, velocities (F, N, 3)
-    in m and m/s; mesh_angles (F, M) rad (one column per mesh of :attr:`Run.meshes`).
+    Parameters
+    ----------
+    index : (F,) numpy.ndarray
+        Save-point numbers in the run.
+    time : (F,) numpy.ndarray
+        Times (s).
+    positions, velocities : (F, N, 3) numpy.ndarray
+        Particle centres (m) and velocities (m/s).
+    mesh_angles : (F, M) numpy.ndarray
+        Mesh angles (rad), one column per mesh of :attr:`Run.meshes`.
     """
     index: np.ndarray
     time: np.ndarray
@@ -72,11 +92,30 @@ class Frames:
 
 @dataclass
 class Run:
-    """The static part of a run and a reader for its save points.
+    """The static part of a run and a reader for its save points (:func:`load_run` makes it).
 
-    time (F,) s and mesh_angles (F, M) rad cover every save point; radii, masses (N,) in m
-    and kg; materials (N,) int; meshes a list of :class:`Mesh`; parameters the run's JSON
-    parameters as a dict; ``source`` is "h5" or "dcd" (where positions come from).
+    Parameters
+    ----------
+    path : Path
+        The run directory.
+    time : (F,) numpy.ndarray
+        Every save point's time (s).
+    mesh_angles : (F, M) numpy.ndarray
+        Every save point's mesh angles (rad).
+    radii, masses : (N,) numpy.ndarray
+        Particle radii (m) and masses (kg).
+    materials : (N,) numpy.ndarray
+        Material index of each particle.
+    meshes : list of Mesh
+        The scene's meshes.
+    parameters : dict
+        The run's parameters (JSON, SI units).
+    source : str
+        Where positions come from: "h5" or "dcd".
+    h5_path, dcd_path, topology_path : Path or None
+        The files read.
+    velocities_from_h5 : bool
+        False when velocities are finite differences of DCD positions.
     """
     path: Path
     time: np.ndarray

@@ -38,12 +38,22 @@ def _autocorrelation(x):
 
 
 def mean_and_sem(x, dt=None):
-    """Mean, standard error of the mean and the correlation behind it, for a series of
-    correlated samples ``x`` (1-D; NaN samples are dropped) taken ``dt`` s apart.
+    """Mean and standard error of the mean of a series of correlated samples.
 
-    Returns a dict: mean, sem, std, n, tau_int (samples; 1 for independent samples),
-    tau_int_s (s, when ``dt`` is given), n_effective = n / tau_int, reliable (n >= 50 tau_int),
-    method."""
+    Parameters
+    ----------
+    x : array_like
+        1-D samples (NaN samples are dropped), in any unit.
+    dt : float, optional
+        Time between samples (s), to state the correlation time in seconds.
+
+    Returns
+    -------
+    dict
+        mean and std (the unit of ``x``), sem (its standard error), n, tau_int (the integrated
+        correlation time in samples; 1 for independent samples), tau_int_s (s, with ``dt``),
+        n_effective = n / tau_int, reliable (n >= 50 tau_int) and method.
+    """
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     n = len(x)
@@ -83,15 +93,28 @@ def _read(run):
 
 
 def impeller_loads(run, frames, omega):
-    """The impeller's drive torque and power over the save points ``frames`` (a range of a
-    :class:`~openmmdem.analysis.io.Run`), omega (F,) rad/s its signed speed at every save point
-    (:func:`~openmmdem.analysis.frames.impeller_motion`).  A save's sample is the mean since the
-    previous save, so only saves whose whole interval lies in the window are used.
+    """The impeller's drive torque and power over a window of save points.
 
-    Returns None when the run has no load datasets (a file of an older version), else a dict
-    for analysis.json / summary.json: torque_Nm, power_W (:func:`mean_and_sem` each), window,
-    mean_torque_vector_Nm, mean_force_on_impeller_N, and the per-save series (time, torque,
-    power) under "series"."""
+    A save's sample is the mean since the previous save, so only saves whose whole interval lies
+    in the window are used.
+
+    Parameters
+    ----------
+    run : Run
+        The run (:func:`~openmmdem.analysis.io.load_run`).
+    frames : range
+        The save points of the window (:meth:`Run.window`).
+    omega : (F,) array_like
+        The impeller's signed angular speed (rad/s) at every save point of the run
+        (:func:`~openmmdem.analysis.frames.impeller_motion`).
+
+    Returns
+    -------
+    dict or None
+        None when the run has no load datasets (a file of an older version); else torque_Nm (N m)
+        and power_W (W) (:func:`mean_and_sem` each), window (s), mean_torque_vector_Nm,
+        mean_force_on_impeller_N and the per-save ``series`` (time s, torque_Nm, power_W).
+    """
     if run.impeller is None:
         raise AnalysisError("the run has no impeller")
     data = _read(run)

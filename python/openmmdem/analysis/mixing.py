@@ -40,11 +40,25 @@ SPLITS = ("plane", "height")
 
 
 def label_particles(positions, split="plane", plane_angle=0.0, axis_origin=(0.0, 0.0, 0.0)):
-    """Labels (N,) bool (True = kind 1) of particle centres ``positions`` (N, 3) m.
+    """Label particle centres as kind 1 or kind 0 for the mixing index.
 
-    split "plane": the side x' > 0 of the vertical plane through the axis (the y axis through
-    ``axis_origin``) at ``plane_angle`` rad (x' the coordinate along the plane's normal,
-    cos(a) x - sin(a) z, so 0 is the plane x = 0); "height": centres above the median height.
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Particle centres (m).
+    split : {"plane", "height"}
+        "plane": the side x' > 0 of the vertical plane through the axis at ``plane_angle`` (x' the
+        coordinate along the plane's normal, cos(a) x - sin(a) z, so 0 is the plane x = 0);
+        "height": centres above the median height.
+    plane_angle : float, optional
+        Angle of the plane (rad).
+    axis_origin : (3,) array_like, optional
+        A point of the vertical axis the plane goes through (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) bool, True for kind 1.
     """
     p = np.asarray(positions, float) - np.asarray(axis_origin, float)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -58,10 +72,26 @@ def label_particles(positions, split="plane", plane_angle=0.0, axis_origin=(0.0,
 
 @dataclass
 class MixingIndex:
-    """One Lacey index: M (NaN when no cell holds n_min particles), sigma2, sigma0_2, sigmaR_2
-    (dimensionless variances), p, n_cells (cells counted), n_bar (particles per counted cell),
-    n_counted (particles in counted cells), random_sd (the standard deviation of M for a random
-    bed with these cells, sqrt(2 / n_cells) / (n_bar - 1))."""
+    """One Lacey index and what it is made of.
+
+    Parameters
+    ----------
+    M : float
+        The Lacey index (0 segregated, 1 random; NaN when no cell holds ``n_min`` particles).
+    sigma2, sigma0_2, sigmaR_2 : float
+        The variance of the kind-1 fraction over cells, and its fully segregated and random values
+        (dimensionless).
+    p : float
+        The kind-1 fraction of all particles.
+    n_cells : int
+        Cells counted.
+    n_bar : float
+        Mean particles per counted cell.
+    n_counted : int
+        Particles in counted cells.
+    random_sd : float
+        The standard deviation of M for a random bed with these cells, sqrt(2 / n_cells) / (n_bar - 1).
+    """
     M: float
     sigma2: float
     sigma0_2: float
@@ -75,9 +105,26 @@ class MixingIndex:
 
 def lacey_index(positions, labels, cell_size=DEFAULT_CELL_SIZE, n_min=DEFAULT_N_MIN,
                 origin=(0.0, 0.0, 0.0)):
-    """The :class:`MixingIndex` of particle centres ``positions`` (N, 3) m with ``labels`` (N,)
-    bool, on cubic cells of ``cell_size`` m whose edges lie at whole multiples of the cell size
-    from ``origin`` (m)."""
+    """The Lacey mixing index of labelled particle centres on cubic cells.
+
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Particle centres (m).
+    labels : (N,) array_like
+        bool, True for kind 1 (:func:`label_particles`).
+    cell_size : float, optional
+        Edge of the cubic cells (m).
+    n_min : int, optional
+        Least particles for a cell to count.
+    origin : (3,) array_like, optional
+        Cell edges lie at whole multiples of the cell size from this point (m).
+
+    Returns
+    -------
+    MixingIndex
+        The index and its parts.
+    """
     pos = np.asarray(positions, float)
     lab = np.asarray(labels, bool)
     if pos.shape != (len(lab), 3):
@@ -110,10 +157,31 @@ def lacey_index(positions, labels, cell_size=DEFAULT_CELL_SIZE, n_min=DEFAULT_N_
 
 def mixing_over_time(run, splits=SPLITS, cell_size=DEFAULT_CELL_SIZE, n_min=DEFAULT_N_MIN,
                      max_points=500, plane_angle=0.0):
-    """The Lacey index of each split in ``splits`` at up to ``max_points`` evenly spread save
-    points of a :class:`~openmmdem.analysis.io.Run` (always the first and the last), labels from
-    the first save point.  Returns a dict for analysis.json: time (s), one list of M per split,
-    the random-bed standard deviation and counted cells per split, and the settings."""
+    """The Lacey index of each split at evenly spread save points of a run.
+
+    Labels come from the first save point; the first and the last save points are always used.
+
+    Parameters
+    ----------
+    run : Run
+        The run (:func:`~openmmdem.analysis.io.load_run`).
+    splits : tuple of str, optional
+        Labellings (:func:`label_particles`).
+    cell_size : float, optional
+        Edge of the cubic cells (m).
+    n_min : int, optional
+        Least particles for a cell to count.
+    max_points : int, optional
+        Most save points used.
+    plane_angle : float, optional
+        Angle of the "plane" split (rad).
+
+    Returns
+    -------
+    dict
+        For analysis.json: time (s), one list of M per split (dimensionless), the random-bed
+        standard deviation and counted cells per split, and the settings.
+    """
     if run.n_frames == 0:
         raise AnalysisError("the run has no save points")
     origin = run.impeller.origin if run.impeller is not None else np.zeros(3)

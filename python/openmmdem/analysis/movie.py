@@ -36,7 +36,18 @@ def _writer(path, fps):
 
 
 def default_movie_path(run_dir):
-    """``RUN_DIR/movie.mp4`` where ffmpeg is installed, else ``RUN_DIR/movie.gif``."""
+    """The movie file a run directory gets when ``--out`` is not given.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+
+    Returns
+    -------
+    Path
+        ``RUN_DIR/movie.mp4`` where ffmpeg is installed, else ``RUN_DIR/movie.gif``.
+    """
     from matplotlib import animation
 
     return Path(run_dir) / ("movie.mp4" if animation.writers.is_available("ffmpeg") else "movie.gif")
@@ -122,7 +133,18 @@ def make_movie(run_dir, out=None, every=1, fps=20, progress=None):
 
 
 def main(argv=None):
-    """``openmmdem movie RUN_DIR [--every K] [--out FILE] [--fps F]``; returns the exit status."""
+    """``openmmdem movie RUN_DIR [--every K] [--out FILE] [--fps F]``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``movie`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 done, 2 bad input (one line on stderr).
+    """
     from ..cli import _Parser   # one-line errors, exit status 2
 
     ap = _Parser(prog="openmmdem movie",

@@ -36,7 +36,23 @@ PAPER_NEAR_WALL_MEASURED = 0.432   # m/s
 
 @dataclass(frozen=True)
 class NearWallWindow:
-    """The camera cell, in metres and radians (lab frame)."""
+    """The camera cell (lab frame): an arc of the wall, a height band and a depth.
+
+    Parameters
+    ----------
+    centre_angle : float
+        Polar angle of the window's centre (rad).
+    centre_height : float
+        Height of its centre above the floor (m).
+    width : float
+        Arc length of the window along the wall (m).
+    height : float
+        Its height (m).
+    depth : float
+        Centres within this distance of the wall are seen (m).
+    bowl_radius : float
+        The wall's radius where the window is (m).
+    """
     centre_angle: float = 0.0
     centre_height: float = 0.010
     width: float = 0.020
@@ -55,8 +71,25 @@ class NearWallWindow:
 
 @dataclass
 class NearWallVelocity:
-    """mean, crossing_mean: m/s (NaN when nothing entered the window); std of the samples;
-    n_samples, n_crossings; time (F,) s and frame_mean (F,) m/s (NaN for empty save points)."""
+    """The camera cell's tangential velocity (Eq. 16/17 averaged, m/s).
+
+    Parameters
+    ----------
+    window : NearWallWindow
+        The window used.
+    mean : float
+        Mean over every (particle, save point) sample in the window (m/s; NaN when none).
+    crossing_mean : float
+        Mean over crossings, the camera's measure: each visit's mean, averaged (m/s).
+    std : float
+        Standard deviation of the samples (m/s).
+    n_samples, n_crossings : int
+        Samples and crossings counted.
+    time : (F,) numpy.ndarray
+        Save-point times (s).
+    frame_mean : (F,) numpy.ndarray
+        Mean per save point (m/s; NaN for a save point with nobody in the window).
+    """
     window: NearWallWindow
     mean: float
     crossing_mean: float
@@ -68,7 +101,18 @@ class NearWallVelocity:
 
 
 class NearWallAccumulator:
-    """Streams consecutive lab-frame chunks; crossings may span chunks."""
+    """Streams consecutive lab-frame chunks into the camera cell; crossings may span chunks.
+
+    Parameters
+    ----------
+    n_particles : int
+        Particles in the run.
+    window : NearWallWindow, optional
+        The camera cell.
+    sense : float, optional
+        The impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense`: tangential velocities are
+        positive in its direction of turning.
+    """
 
     def __init__(self, n_particles, window=NearWallWindow(), sense=1.0):
         self.window = window

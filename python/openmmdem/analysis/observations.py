@@ -42,7 +42,22 @@ MIN_SLAB_FRACTION = 0.01     # a slab "holds particles" with >= 1% of the fulles
 
 
 def bed_height(positions, radii, quantile=0.95):
-    """Height (m) below which ``quantile`` of the particles' tops (y + r) lie."""
+    """The bed's height: below which a fraction ``quantile`` of the particles' tops lie.
+
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Particle centres (m), floor at y = 0.
+    radii : (N,) array_like
+        Particle radii (m).
+    quantile : float, optional
+        The fraction of particle tops (y + r) below the height.
+
+    Returns
+    -------
+    float
+        The height (m).
+    """
     p = np.asarray(positions, float)
     return float(np.quantile(p[:, 1] + np.asarray(radii, float), quantile))
 
@@ -462,12 +477,30 @@ _STATEMENTS = (_peak_at_blade_top, _rises_with_radius, _upper_outer_only, _drop_
 
 
 def paper_observations(profile, vsec, vpd, *, omega, bowl_radius, bed_height, blade_top=BLADE_TOP):
-    """One entry per statement of section 4 (dicts: id, figure, statement, measured, threshold,
-    holds (True, False or None), status).
+    """One entry per statement of section 4, measured on a run's results.
 
-    profile: :class:`~.profiles.TangentialProfile`; vsec, vpd: the vertical wedge
-    :class:`~.sections.SectionAverages` and :class:`~.packing.PackingDensity`; omega: the
-    impeller's mean angular speed (rad/s); bowl_radius, bed_height, blade_top in m.
+    Parameters
+    ----------
+    profile : TangentialProfile
+        The tangential-velocity profiles (m, m/s).
+    vsec : SectionAverages
+        The vertical wedge sections (m/s).
+    vpd : PackingDensity
+        Their packing density.
+    omega : float
+        The impeller's mean angular speed (rad/s).
+    bowl_radius : float
+        The bowl's radius (m).
+    bed_height : float
+        The bed's height at the start of the main run (m, :func:`bed_height`).
+    blade_top : float, optional
+        The blades' top above the floor (m).
+
+    Returns
+    -------
+    list of dict
+        id, figure, statement, measured, threshold, holds (True, False or None) and status
+        ("holds", "does not hold", "not applicable at this fill" or "too few samples").
     """
     if not omega > 0:
         return [{"id": "all", "statement": "section 4", "measured": {"omega": float(omega)},
@@ -478,7 +511,18 @@ def paper_observations(profile, vsec, vpd, *, omega, bowl_radius, bed_height, bl
 
 
 def observations_table(entries):
-    """Counts of each status over ``entries``."""
+    """Count the statuses of the observation entries.
+
+    Parameters
+    ----------
+    entries : list of dict
+        The result of :func:`paper_observations`.
+
+    Returns
+    -------
+    dict
+        status -> number of entries.
+    """
     out = {}
     for e in entries:
         out[e["status"]] = out.get(e["status"], 0) + 1

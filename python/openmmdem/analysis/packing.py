@@ -20,10 +20,21 @@ __all__ = ["PackingDensity", "packing_density"]
 
 @dataclass
 class PackingDensity:
-    """density: time-averaged Eq. 18 per cell (dimensionless), NaN where the free volume is
-    below ``min_free_fraction`` of the cell; volumes: the CutCellVolumes used; mean: the
-    free-volume weighted mean over cells with at least ``min_samples`` samples (the cells
-    whose velocities are shown), i.e. mean particle volume / free volume of the bed."""
+    """The time-averaged packing density of Eq. 18 on a grid.
+
+    Parameters
+    ----------
+    density : numpy.ndarray
+        Eq. 18 per cell (dimensionless), NaN where the free volume is below ``min_free_fraction``
+        of the cell.
+    volumes : CutCellVolumes
+        The free volumes used (m^3).
+    mean : float
+        The free-volume weighted mean over the cells with samples: the bed's particle volume over
+        its free volume (dimensionless).
+    min_free_fraction : float
+        The least free fraction of a cell given a density.
+    """
     density: np.ndarray
     volumes: CutCellVolumes
     mean: float
@@ -31,7 +42,27 @@ class PackingDensity:
 
 
 def packing_density(sections: SectionAverages, volumes: CutCellVolumes, min_free_fraction=0.05):
-    """Eq. 18 on the cells of ``sections`` with the free volumes ``volumes`` (same shape)."""
+    """Eq. 18 on the cells of ``sections`` with the free volumes ``volumes``.
+
+    Parameters
+    ----------
+    sections : SectionAverages
+        Accumulated sections (their ``volume_sum`` in m^3).
+    volumes : CutCellVolumes
+        The free volumes of the same grid (m^3).
+    min_free_fraction : float, optional
+        Cells with less free volume than this fraction of the cell get NaN (too little to average).
+
+    Returns
+    -------
+    PackingDensity
+        Per cell and the bed's mean (dimensionless).
+
+    Raises
+    ------
+    ValueError
+        For grids of other shapes, or no save point accumulated.
+    """
     if sections.count.shape != volumes.free.shape:
         raise ValueError("sections and cut-cell volumes are on different grids")
     if sections.n_frames == 0:

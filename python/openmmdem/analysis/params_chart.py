@@ -17,7 +17,25 @@ __all__ = ["SpringConstantChart", "spring_constant_chart", "plot_spring_constant
 
 @dataclass
 class SpringConstantChart:
-    """rpm (S,); tip_speed (S,) m/s; overlaps (O,) as fractions of d; k (O, S) N/m."""
+    """The arrays of Fig. 3: the spring constant that keeps the overlap at a fraction of d.
+
+    Parameters
+    ----------
+    rpm : (S,) numpy.ndarray
+        Impeller speeds (revolutions per minute).
+    tip_speed : (S,) numpy.ndarray
+        The blade tip's speed at each (m/s).
+    overlaps : (O,) numpy.ndarray
+        Overlaps as fractions of the particle diameter.
+    k : (O, S) numpy.ndarray
+        Spring constant (N/m) for each overlap and speed.
+    radius : float
+        Particle radius (m).
+    density : float
+        Particle density (kg/m^3).
+    impeller_radius : float
+        Tip radius (m).
+    """
     rpm: np.ndarray
     tip_speed: np.ndarray
     overlaps: np.ndarray
@@ -29,7 +47,26 @@ class SpringConstantChart:
 
 def spring_constant_chart(rpm=np.linspace(50, 1000, 96), overlaps=(0.001, 0.005, 0.01, 0.05),
                           radius=1e-3, density=641.0, impeller_radius=0.033):
-    """The arrays of Fig. 3 (SI)."""
+    """Compute the arrays of Fig. 3 (the linear spring that stops a particle hit at tip speed).
+
+    Parameters
+    ----------
+    rpm : array_like, optional
+        Impeller speeds (revolutions per minute).
+    overlaps : array_like, optional
+        Allowed overlaps as fractions of the particle diameter.
+    radius : float, optional
+        Particle radius (m).
+    density : float, optional
+        Particle density (kg/m^3).
+    impeller_radius : float, optional
+        Tip radius (m).
+
+    Returns
+    -------
+    SpringConstantChart
+        The chart's arrays (SI).
+    """
     rpm = np.asarray(rpm, float)
     m = sphere_mass(radius, density)
     v0 = np.array([tip_speed(s, impeller_radius) for s in rpm])
@@ -39,7 +76,24 @@ def spring_constant_chart(rpm=np.linspace(50, 1000, 96), overlaps=(0.001, 0.005,
 
 
 def plot_spring_constant_chart(path, chart=None, chosen_k=1e4, chosen_rpm=250.0):
-    """Write Fig. 3 to ``path``; returns the path."""
+    """Write Fig. 3 (spring constant against impeller speed) as a PNG.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG file to write.
+    chart : SpringConstantChart, optional
+        Default :func:`spring_constant_chart` with its defaults.
+    chosen_k : float, optional
+        The spring constant chosen (N/m), marked.
+    chosen_rpm : float, optional
+        The speed it was chosen for (revolutions per minute).
+
+    Returns
+    -------
+    str or Path
+        ``path``.
+    """
     chart = chart or spring_constant_chart()
     fig = Figure(figsize=(6.5, 4.5), layout="constrained")
     ax = fig.subplots()

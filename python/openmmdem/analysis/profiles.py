@@ -44,9 +44,27 @@ def profile_heights(blade_top, cavity_height):
 
 @dataclass
 class TangentialProfile:
-    """heights (H,) m, band m (each height is [h - band/2, h + band/2)); r_edges (R+1,) and
-    r_centres (R,) m; count (H, R) samples; v_t (H, R) mean tangential velocity m/s and
-    mean_radius (H, R) m of those samples, both NaN where count < min_samples."""
+    """Mean tangential velocity against radius at chosen heights (Fig. 11).
+
+    Parameters
+    ----------
+    heights : (H,) numpy.ndarray
+        Band centres (m); each band is ``[h - band/2, h + band/2)``.
+    band : float
+        Band height (m).
+    r_edges : (R+1,) numpy.ndarray
+        Radial bin edges (m).
+    r_centres : (R,) numpy.ndarray
+        Radial bin centres (m).
+    count : (H, R) numpy.ndarray
+        Samples (particle x save point) per bin.
+    v_t : (H, R) numpy.ndarray
+        Mean tangential velocity (m/s, positive in the impeller's sense), NaN where count < min_samples.
+    mean_radius : (H, R) numpy.ndarray
+        Mean radius of those samples (m), NaN likewise.
+    min_samples : int
+        Least samples for a bin to be given.
+    """
     heights: np.ndarray
     band: float
     r_edges: np.ndarray
@@ -60,10 +78,21 @@ class TangentialProfile:
 class ProfileAccumulator:
     """Streams absolute (lab or blade frame) positions and velocities into radial bins.
 
-    heights: band centres (m); band: band height (m, default one cell, 4.5 mm); dr: radial
-    bin width (m, default 2 mm, one particle diameter); min_samples: bins with fewer samples
-    (particle x save point) are left NaN, as the paper leaves out radii "where either no or
-    too few particles were located".
+    Parameters
+    ----------
+    heights : array_like, optional
+        Band centres (m); default the paper's (:func:`profile_heights` scales them to other blades).
+    band : float, optional
+        Band height (m, default one cell, 4.5 mm).
+    dr : float, optional
+        Radial bin width (m, default 2 mm, one particle diameter).
+    radius : float, optional
+        The bowl's radius (m): the bins cover 0 to it.
+    min_samples : int, optional
+        Bins with fewer samples (particle x save point) are left NaN, as the paper leaves out radii
+        "where either no or too few particles were located".
+    sense : float, optional
+        The impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense` (v_t positive its way).
     """
 
     def __init__(self, heights=PAPER_HEIGHTS, band=4.5e-3, dr=2e-3, radius=BOWL_RADIUS,

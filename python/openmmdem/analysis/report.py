@@ -44,8 +44,19 @@ PAPER_REFERENCE = {
 
 @dataclass
 class AnalysisReport:
-    """out: the folder written; files: name -> path of every array file and figure;
-    summary: the content of analysis.json; results: the result objects themselves."""
+    """What :func:`analyze_run` wrote and found.
+
+    Parameters
+    ----------
+    out : Path
+        The folder written.
+    files : dict
+        Name -> path of every array file (.npz), figure (.png) and analysis.json.
+    summary : dict
+        The content of analysis.json (SI units).
+    results : dict
+        The result objects themselves (sections, profile, near wall, packing, motion).
+    """
     out: Path
     files: dict
     summary: dict
@@ -72,13 +83,31 @@ def _json_safe(x):
 
 @dataclass
 class RunGeometry:
-    """What the analysis takes from the run's meshes (m): the bowl's ``radius`` (its wall's
-    corners) and cavity ``height`` above the floor, the wall's radius ``near_wall_radius``
-    where the camera cell looks, the impeller's ``n_blades``, ``tip_radius`` and
-    ``blade_top`` (the blades' highest point above the floor), and the
-    number of horizontal sections ``n_slabs`` (the run's record, else enough for the cavity;
-    older runs without a record keep the paper's 12); ``wall`` the bowl wall's radius against
-    height (:class:`~openmmdem.geometry.granulator.WallProfile`, None without a bowl mesh)."""
+    """What the analysis takes from the run's meshes (lengths in m).
+
+    Parameters
+    ----------
+    radius : float
+        The bowl's radius (its wall's corners, m).
+    height : float
+        The cavity's height above the floor (m).
+    near_wall_radius : float
+        The wall's radius where the camera cell looks (m).
+    n_blades : int
+        The impeller's blade count (or the run's ``--blades``).
+    tip_radius : float
+        The blades' tip radius (m).
+    blade_top : float
+        The blades' highest point above the floor (m).
+    n_slabs : int
+        Horizontal sections (the run's record, else enough for the cavity; older runs without a
+        record keep the paper's 12).
+    source : str
+        Where these came from.
+    wall : WallProfile or None
+        The bowl wall's radius against height (:func:`~openmmdem.geometry.granulator.wall_profile`),
+        None without a bowl mesh.
+    """
     radius: float
     height: float
     near_wall_radius: float
@@ -96,9 +125,25 @@ def _trimesh(m):
 
 
 def run_geometry(run, slab_height=4.5e-3, window=None):
-    """The :class:`RunGeometry` of ``run``: measured on its bowl and impeller meshes with
-    :mod:`openmmdem.geometry.granulator`, a blade count the run was given (``--blades``)
-    taking the place of the one detected; Mi-Pro values when the run has no meshes."""
+    """Measure a run's bowl and impeller with :mod:`openmmdem.geometry.granulator`.
+
+    A blade count the run was given (``--blades``) takes the place of the one detected; a run
+    without meshes gets the Mi-Pro's values.
+
+    Parameters
+    ----------
+    run : Run
+        The run (:func:`~openmmdem.analysis.io.load_run`).
+    slab_height : float, optional
+        Height of the horizontal sections (m), for their count.
+    window : NearWallWindow, optional
+        The camera cell, whose heights give the near-wall radius.
+
+    Returns
+    -------
+    RunGeometry
+        Lengths in m.
+    """
     from ..geometry.granulator import measure_cavity, measure_impeller, wall_profile
 
     record = run.parameters.get("geometry") or {}
@@ -138,18 +183,73 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
                 section_min_samples=1, window=None, n_sub=8, snapshot_times=None, chunk_size=100,
                 source="auto", dcd=None, topology=None, figures_too=True,
                 mixing_cell=DEFAULT_CELL_SIZE, mixing_n_min=DEFAULT_N_MIN, mixing_points=500):
-    """Analyse ``run_dir`` and write into ``out`` (default: the run directory).
+    """Analyse a run directory: every result of sections 3.7 and 4.
 
-    t_min, t_max: the time window (s); t_min defaults to the paper's 5 s steady state, or to
-    the first save point (with a warning) for runs that end before 5 s.  The other keywords
-    are the cells and bands of each analysis (SI); mixing_cell (m), mixing_n_min and
-    mixing_points are the Lacey index's sampling cells, least particles per cell and most save
-    points (:mod:`.mixing`).  The bowl's radius and height, the blade count and the wall the
-    camera cell sits on come from the run's meshes (:func:`run_geometry`): ``n_slabs``
-    defaults to the run's own count, ``fold_deg`` to one blade pitch (360 / blades) and
-    ``wedge_deg`` to the whole number of wedges in it nearest 10 degrees.  Returns an
-    :class:`AnalysisReport`.
-    Raises :class:`AnalysisError` for bad input.
+    The bowl's radius, wall and height, the blade count and the wall the camera cell sits on come
+    from the run's meshes (:func:`run_geometry`).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+    t_min, t_max : float, optional
+        The time window (s); t_min defaults to the paper's 5 s steady state, or to the first save
+        point (with a warning) for runs that end before 5 s.
+    out : str or Path, optional
+        Output folder (default: the run directory).
+    cell_size : float, optional
+        Side of the horizontal sections' cells (m).
+    slab_height : float, optional
+        Height of the horizontal slabs (m).
+    n_slabs : int, optional
+        Number of slabs (default the run's own count).
+    wedge_deg : float, optional
+        Angle of each wedge (degrees; default the whole number of wedges nearest 10 degrees in a
+        blade pitch).
+    fold_deg : float, optional
+        Angle folded over (degrees; default one blade pitch, 360 / blades).
+    vertical_cell : float, optional
+        Radial and vertical size of the wedge cells (m).
+    heights : sequence of float, optional
+        Heights of the tangential-velocity profiles (m; default
+        :func:`~openmmdem.analysis.profiles.profile_heights` of the blade top: the paper's 6 to
+        54 mm on the Mi-Pro).
+    band : float, optional
+        Height of each profile's band (m).
+    dr : float, optional
+        Radial bin width of the profiles (m).
+    profile_min_samples, section_min_samples : int, optional
+        Least samples (particle x save point) of a profile bin or section cell.
+    window : NearWallWindow, optional
+        The camera cell (default 20 mm x 20 mm on the bowl's own wall).
+    n_sub : int, optional
+        Cut-cell sub-cells per edge (:mod:`.cutcell`).
+    snapshot_times : sequence of float, optional
+        Times (s) of the Fig. 8 snapshots (default the paper's, else four spread over the window).
+    chunk_size : int, optional
+        Save points read at once.
+    source : {"auto", "h5", "dcd"}, optional
+        Where positions come from (:func:`~openmmdem.analysis.io.load_run`).
+    dcd, topology : str or Path, optional
+        The DCD and its topology (default in the run directory).
+    figures_too : bool, optional
+        Draw the figures (False: arrays and analysis.json only).
+    mixing_cell : float, optional
+        The Lacey index's cubic cells (m).
+    mixing_n_min : int, optional
+        Least particles per mixing cell.
+    mixing_points : int, optional
+        Most save points of the mixing index.
+
+    Returns
+    -------
+    AnalysisReport
+        The files written and the summary.
+
+    Raises
+    ------
+    AnalysisError
+        For bad input.
     """
     run = load_run(run_dir, source=source, dcd=dcd, topology=topology)
     out = Path(out) if out is not None else run.path
@@ -306,7 +406,18 @@ def analyze_run(run_dir, t_min=None, t_max=None, out=None, *, cell_size=4.5e-3, 
 
 
 def main(argv=None):
-    """Command line: analyse RUN_DIR; returns the exit status (0 ok, 2 bad input)."""
+    """``openmmdem analyze RUN_DIR [options]``: analyse a run directory from the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``analyze`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 done, 2 bad input (one line on stderr).
+    """
     ap = argparse.ArgumentParser(prog="openmmdem analyze",
                                  description="Analyse a run directory (paper sections 3.7 and 4).")
     ap.add_argument("run_dir")

@@ -24,11 +24,22 @@ COMPONENTS = ("v_x", "v_y", "v_z", "v_t", "v_r")
 
 @dataclass
 class SectionAverages:
-    """Per-cell results on ``grid`` (a HorizontalGrid or VerticalGrid), arrays of grid.shape.
+    """Per-cell results on a grid (arrays of ``grid.shape``).
 
-    count: samples (particle x save point) per cell; mean: dict of COMPONENTS -> mean
-    blade-relative velocity (m/s), NaN where count < min_samples; volume_sum: particle
-    volume summed over samples (m^3); n_frames: save points accumulated.
+    Parameters
+    ----------
+    grid : HorizontalGrid or VerticalGrid
+        The cells.
+    count : numpy.ndarray
+        Samples (particle x save point) per cell.
+    mean : dict
+        Component name -> mean blade-relative velocity (m/s), NaN where count < min_samples.
+    volume_sum : numpy.ndarray
+        Particle volume summed over samples (m^3).
+    n_frames : int
+        Save points accumulated.
+    min_samples : int
+        Least samples for a cell's mean.
     """
     grid: object
     count: np.ndarray
@@ -43,7 +54,17 @@ class SectionAverages:
 
 
 class SectionAccumulator:
-    """Streams blade-frame chunks into per-cell sums on ``grid``."""
+    """Streams blade-frame chunks into per-cell sums on a grid.
+
+    Parameters
+    ----------
+    grid : HorizontalGrid or VerticalGrid
+        The cells.
+    radii : (N,) array_like
+        Particle radii (m), for the particle volume of each sample.
+    min_samples : int, optional
+        Least samples for a cell's mean velocity.
+    """
 
     def __init__(self, grid, radii, min_samples=1):
         self.grid = grid

@@ -35,8 +35,23 @@ CYLINDER_TOLERANCE = 1e-6   # a wall whose radius varies by less than this fract
 
 
 def rotation_to_y(axis):
-    """3x3 rotation taking the unit vector of ``axis`` to +y (the smallest turn; a half turn
-    about x for -y).  Raises ValueError for a zero-length or non-finite axis."""
+    """The rotation that takes ``axis`` to +y (the smallest turn; a half turn about x for -y).
+
+    Parameters
+    ----------
+    axis : (3,) array_like
+        The direction to turn up (any length but zero).
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+
+    Raises
+    ------
+    ValueError
+        For a zero-length or non-finite axis.
+    """
     a = np.asarray(axis, dtype=float).reshape(-1)
     n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
     if a.shape != (3,) or not math.isfinite(n) or n == 0.0:
@@ -54,10 +69,29 @@ def rotation_to_y(axis):
 
 
 def place_meshes(bowl, impeller, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0)):
-    """Turn and shift ``bowl`` and ``impeller`` (trimesh, metres; copies are changed, not the
-    arguments) so that ``axis`` points along +y, the line through ``origin`` along it becomes
-    the y axis, and the cavity floor is y = 0.  Returns (bowl, impeller, rotation (3, 3),
-    shift (3,) m): a point p of the files goes to ``rotation @ p + shift``."""
+    """Turn and shift a bowl and an impeller into the package's frame.
+
+    ``axis`` comes to point along +y, the line through ``origin`` along it becomes the y axis, and
+    the cavity floor comes to y = 0.  Copies are changed, not the arguments.
+
+    Parameters
+    ----------
+    bowl, impeller : trimesh.Trimesh
+        The meshes (m).
+    axis : (3,) array_like, optional
+        The impeller's axis, pointing up (any length but zero).
+    origin : (3,) array_like, optional
+        A point on that axis (m).
+
+    Returns
+    -------
+    bowl, impeller : trimesh.Trimesh
+        The placed copies (m).
+    rotation : (3, 3) numpy.ndarray
+        The turn applied.
+    shift : (3,) numpy.ndarray
+        The shift applied (m): a point p of the files goes to ``rotation @ p + shift``.
+    """
     rot = rotation_to_y(axis)
     o = np.asarray(origin, dtype=float).reshape(3)
     if not np.all(np.isfinite(o)):
@@ -133,12 +167,27 @@ def _axis_hits(mesh):
 
 @dataclass(frozen=True)
 class Cavity:
-    """The space the particles fill, in the package's frame (m): the floor at y = ``floor``,
-    the top at ``top`` (the lid, or the rim when ``open_top``), the wall's radius
-    ``wall_radius`` (its polygon corners) and closest distance ``wall_clearance`` from the
-    axis at each of ``heights``; ``corner_y``, ``corner_r``: height and distance from the axis
-    of every corner of the wall's triangles.  ``kind``: "closed container", "closed solid" or
-    "open surface" (see the module's text)."""
+    """The space the particles fill, in the package's frame (lengths in m).
+
+    Parameters
+    ----------
+    floor : float
+        Height of the cavity's floor (m).
+    top : float
+        Height of its top: the lid, or the rim when ``open_top`` (m).
+    open_top : bool
+        True when nothing lies above the cavity on the axis.
+    kind : str
+        "closed container", "closed solid" or "open surface" (see the module's text).
+    heights : tuple of float
+        Heights (m) at which the wall was measured.
+    wall_radius : tuple of float
+        The wall's radius at each (its polygon corners, m).
+    wall_clearance : tuple of float
+        The wall's closest distance from the axis at each (m).
+    corner_y, corner_r : tuple of float
+        Height and distance from the axis (m) of every corner of the wall's triangles.
+    """
     floor: float
     top: float
     open_top: bool
@@ -200,8 +249,23 @@ class Cavity:
 
 
 def measure_cavity(bowl):
-    """The :class:`Cavity` of a placed bowl mesh.  Raises ValueError when the axis does not run
-    through a cavity (no floor below, or no wall around it)."""
+    """Measure the cavity of a placed bowl mesh (see the module's text for how).
+
+    Parameters
+    ----------
+    bowl : trimesh.Trimesh
+        The bowl in the package's frame (:func:`place_meshes`).
+
+    Returns
+    -------
+    Cavity
+        Floor, top and wall (m).
+
+    Raises
+    ------
+    ValueError
+        When the axis does not run through a cavity (no floor below, or no wall around it).
+    """
     floor, lid = _axis_hits(bowl)
     open_top = lid is None
     top = float(np.asarray(bowl.bounds)[1, 1]) if open_top else lid
@@ -252,10 +316,21 @@ def measure_cavity(bowl):
 
 @dataclass(frozen=True)
 class ImpellerShape:
-    """The impeller's dimensions in the package's frame (m): ``tip_radius`` (farthest vertex
-    from the axis), ``blade_top`` and ``blade_bottom`` (the blades' highest and lowest points),
-    ``shaft_radius`` (the widest part above the blades; 0 if nothing is there), ``n_blades``
-    and whether it was detected from the mesh or given (``blades_source``)."""
+    """The impeller's dimensions in the package's frame.
+
+    Parameters
+    ----------
+    tip_radius : float
+        The farthest vertex from the axis (m).
+    blade_top, blade_bottom : float
+        The blades' highest and lowest points (m).
+    shaft_radius : float
+        The widest part above the blades (m; 0 if nothing is there).
+    n_blades : int
+        The number of blades.
+    blades_source : str
+        Whether ``n_blades`` was detected from the mesh or given.
+    """
     tip_radius: float
     blade_top: float
     blade_bottom: float
@@ -290,9 +365,23 @@ def _blade_groups(mesh, tip):
 
 
 def measure_impeller(impeller, n_blades=None):
-    """The :class:`ImpellerShape` of a placed impeller mesh; ``n_blades`` overrides the count
-    detected (the groups of triangles beyond 60 % of the tip radius, each at least a tenth
-    of the largest by area)."""
+    """Measure a placed impeller mesh.
+
+    Blades are the groups of triangles beyond 60 % of the tip radius, each at least a tenth of the
+    largest by area.
+
+    Parameters
+    ----------
+    impeller : trimesh.Trimesh
+        The impeller in the package's frame (m).
+    n_blades : int, optional
+        A blade count that overrides the one detected.
+
+    Returns
+    -------
+    ImpellerShape
+        Its dimensions (m) and blade count.
+    """
     v = np.asarray(impeller.vertices)
     r = np.hypot(v[:, 0], v[:, 2])
     tip = float(r.max())
@@ -323,8 +412,23 @@ def measure_impeller(impeller, n_blades=None):
 
 
 def swept_clash(cavity, impeller, tolerance=0.0):
-    """Why the turning impeller would cut the bowl, or None: a vertex whose circle about the
-    axis reaches the wall's closest point at its height, lies below the floor, or above a lid."""
+    """Check that the turning impeller stays inside the cavity.
+
+    Parameters
+    ----------
+    cavity : Cavity
+        The bowl's cavity.
+    impeller : trimesh.Trimesh
+        The placed impeller (m).
+    tolerance : float, optional
+        Clearance the swept impeller may lack before it counts (m).
+
+    Returns
+    -------
+    str or None
+        Why the turning impeller would cut the bowl (a vertex whose circle about the axis reaches
+        the wall's closest point at its height, lies below the floor, or above a lid), or None.
+    """
     v = np.asarray(impeller.vertices)
     r = np.hypot(v[:, 0], v[:, 2])
     y = v[:, 1]

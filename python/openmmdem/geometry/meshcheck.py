@@ -27,11 +27,27 @@ class MeshWarning(UserWarning):
 
 @dataclass
 class MeshReport:
-    """What :func:`check_mesh` found.  Lengths in metres, area m^2, volume m^3.
+    """What :func:`check_mesh` found.
 
-    ``worst_aspect`` lists the (triangle index, aspect ratio) of the five worst triangles; the
-    aspect ratio is longest edge / (2 sqrt(3) inradius), 1 for an equilateral triangle.
-    ``volume`` is the enclosed volume when the mesh is closed (positive: normals outward).
+    Parameters
+    ----------
+    name : str
+        The mesh's name.
+    n_triangles, n_vertices : int
+        Its size.
+    closed : bool
+        True when watertight.
+    area : float
+        Surface area (m^2).
+    volume : float or None
+        Enclosed volume when closed (m^3; positive: normals outward).
+    max_aspect, mean_aspect : float
+        Worst and mean aspect ratio, longest edge / (2 sqrt(3) inradius), 1 for an equilateral
+        triangle.
+    worst_aspect : list of (int, float)
+        (triangle index, aspect ratio) of the five worst triangles.
+    min_edge, max_edge : float
+        Shortest and longest edge (m).
     """
     name: str
     n_triangles: int

@@ -347,20 +347,40 @@ def mipro_impeller(triangles=868, hub_radius=0.005, tip_radius=0.033, blade_top=
                    shaft_top=0.060, root_half_angle_deg=33.0):
     """The three-bladed Mi-Pro impeller at angle 0 (one blade centred on +x), metres.
 
-    A hub/shaft cylinder (``hub_radius``) from ``floor_clearance`` to ``shaft_top``, and three
-    flat blades at 120 degrees from the hub to ``tip_radius`` (the blade ends lie on that
-    cylinder).  Each blade is a plate of thickness ``blade_thickness`` whose faces are inclined
-    at ``blade_angle_deg`` to the horizontal, "backwards": the leading face looks forward (the
-    direction of positive rotation, +z for the blade on +x) and upward, the bottom edge (at
-    ``floor_clearance``) leads and the top edge (at ``blade_top``) trails, so a turning blade
-    lifts the particles in front of it up and over itself.  The blade's front and back edges
-    are vertical faces of height thickness / cos(angle).
+    A hub/shaft cylinder from ``floor_clearance`` to ``shaft_top``, and three flat blades at 120
+    degrees from the hub to ``tip_radius`` (the blade ends lie on that cylinder).  Each blade is a
+    plate whose faces are inclined at ``blade_angle_deg`` to the horizontal, "backwards": the
+    leading face looks forward (the direction of positive rotation, +z for the blade on +x) and
+    upward, the bottom edge (at ``floor_clearance``) leads and the top edge (at ``blade_top``)
+    trails, so a turning blade lifts the particles in front of it up and over itself.  The blade's
+    front and back edges are vertical faces of height thickness / cos(angle).
 
-    A 45-degree plate 17.5 mm high is 15 mm wide in plan, wider than the 10 mm hub, so near the
-    hub the blade is narrowed: its root covers +-``root_half_angle_deg`` of the hub (half chord
-    z_r = hub_radius sin(angle)) and the half chord grows linearly with radius to the full one
-    at radius hub_radius + (full - z_r).  Lengths are in metres.  ``triangles`` is the requested
-    count (paper: 868), matched as closely as the integer resolution parameters allow.
+    A 45-degree plate 17.5 mm high is 15 mm wide in plan, wider than the 10 mm hub, so near the hub
+    the blade is narrowed: its root covers +-``root_half_angle_deg`` of the hub (half chord
+    z_r = hub_radius sin(angle)) and the half chord grows linearly with radius to the full one at
+    radius hub_radius + (full - z_r).
+
+    Parameters
+    ----------
+    triangles : int, optional
+        The requested triangle count (paper: 868), matched as closely as the integer resolution
+        parameters allow.
+    hub_radius : float, optional
+        Radius of the hub and shaft (m).
+    tip_radius : float, optional
+        Radius of the blade tips (m).
+    blade_top : float, optional
+        Height of the blades' top edge above the floor (m).
+    blade_angle_deg : float, optional
+        Inclination of the blade faces to the horizontal (degrees).
+    blade_thickness : float, optional
+        Thickness of the blade plates (m).
+    floor_clearance : float, optional
+        Height of the blades' bottom edge and of the hub's bottom above the floor (m).
+    shaft_top : float, optional
+        Height of the shaft's top (m).
+    root_half_angle_deg : float, optional
+        Half the angle of the hub a blade root covers (degrees).
 
     Returns
     -------

@@ -34,10 +34,19 @@ _FILLED = 0.01              # fraction of a closed mesh's volume its particles f
 class WallPlacement:
     """What :func:`wall_placement` found for one mesh.
 
-    ``particles`` (K,) int and ``overlaps`` (K,) m: the particles whose sphere cuts the mesh and
-    by how much (radius minus the centre's distance; above the radius when the centre is inside a
-    solid).  ``inside`` (J,) int: particles whose centre is inside the mesh's solid.  ``closed``:
-    the mesh is watertight; ``container``: it holds most of the particles (its inside is free space).
+    Parameters
+    ----------
+    particles : (K,) numpy.ndarray
+        Indices of the particles whose sphere cuts the mesh.
+    overlaps : (K,) numpy.ndarray
+        By how much (m): radius minus the centre's distance, above the radius when the centre is
+        inside a solid.
+    inside : (J,) numpy.ndarray
+        Indices of the particles whose centre is inside the mesh's solid.
+    closed : bool
+        The mesh is watertight.
+    container : bool
+        It holds most of the particles (its inside is free space).
     """
 
     def __init__(self, particles, overlaps, inside, closed, container):
@@ -55,8 +64,22 @@ def _oriented(mesh):
 
 
 def wall_placement(positions, radii, mesh):
-    """Overlaps of spheres (``positions`` (N, 3) m, ``radii`` (N,) m) with ``mesh`` (trimesh, m),
-    and the centres inside it when it is a closed solid; returns a :class:`WallPlacement`."""
+    """Overlaps of spheres with a mesh, and the centres inside it when it is a closed solid.
+
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Sphere centres (m).
+    radii : (N,) array_like
+        Sphere radii (m).
+    mesh : trimesh.Trimesh
+        The wall (m).
+
+    Returns
+    -------
+    WallPlacement
+        The particles that cut it, by how much, and those inside it.
+    """
     positions = np.asarray(positions, float)
     radii = np.asarray(radii, float)
     none = np.zeros(0, dtype=int)

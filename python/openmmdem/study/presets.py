@@ -45,17 +45,65 @@ TABLE2_KEYS = {
 class MiproParameters:
     """One Mi-Pro run, SI units throughout (m, kg, s, N/m, RPM, degrees for the jog angle).
 
-    Table 2: ``particle_radius``, ``n_particles``, ``friction_particle_particle``,
-    ``friction_particle_geometry``, ``particle_density``, ``restitution``, ``timestep``,
-    ``stiffness``, ``rpm``.  Section 3.5: ``duration`` (main run, s), ``save_every`` (s),
-    ``jog_rpm``, ``jog_angle_deg``, and the settle (``settle_speed``: the settle ends when the
-    kinetic energy falls below 1/2 M settle_speed^2, M the total particle mass, i.e. when the
-    RMS speed is below it; ``settle_max``: time limit in s, with a warning; ``settle_check``:
-    how often the energy is looked at, s).  Not in the paper: ``rolling_friction`` (0: the
-    paper gives none), the fill (``fill_gap``, ``fill_jitter``, ``fill_footprint``, ``seed``),
-    the mesh resolutions, and ``normal_force`` ("native": DemForce computes the same linear
-    spring as the editable CustomNonbondedForce, "custom", in one pass and about 30x faster on
-    Reference).
+    Not in the paper: the rolling friction (0: the paper gives none), the fill, the mesh
+    resolutions and the force paths.
+
+    Parameters
+    ----------
+    name : str
+        The preset's name ("paper", "quick").
+    particle_radius : float
+        Table 2: particle radius (m).
+    n_particles : int
+        Table 2: number of particles.
+    friction_particle_particle, friction_particle_geometry : float
+        Table 2: Coulomb friction coefficients (dimensionless).
+    particle_density : float
+        Table 2: particle density (kg/m^3).
+    restitution : float
+        Table 2: coefficient of restitution (dimensionless).
+    timestep : float
+        Table 2: time step (s).
+    stiffness : float
+        Table 2: normal spring constant (N/m).
+    rpm : float
+        Table 2: impeller speed (revolutions per minute, positive in the paper's sense).
+    duration : float
+        Section 3.5: length of the main run (s).
+    save_every : float
+        Time between saved frames (s).
+    jog_rpm : float
+        Speed of the jog that settles the bed around the blades (revolutions per minute).
+    jog_angle_deg : float
+        Angle of the jog each way (degrees).
+    settle_speed : float
+        The settle ends when the kinetic energy falls below 1/2 M settle_speed^2 (m/s), M the
+        total particle mass, i.e. when the RMS speed is below it.
+    settle_max : float
+        Time limit of the settle (s; reaching it is a warning).
+    settle_check : float
+        How often the settle looks at the energy (s).
+    rolling_friction : float
+        Rolling friction coefficient (dimensionless).
+    gravity : float
+        Gravitational acceleration (m/s^2).
+    bowl_triangles, impeller_triangles : int
+        Triangle counts asked of the built-in meshes.
+    fill_gap : float
+        Fill lattice spacing as a multiple of the diameter (> 1).
+    fill_jitter : float
+        Random displacement of the fill as a fraction (0..1) of the free space in each lattice cell.
+    fill_footprint : {"circle", "square"}
+        Shape of the fill block in plan.
+    seed : int
+        Seed of the fill's jitter.
+    normal_force : {"native", "custom"}
+        "native": DemForce computes the same linear spring as the editable CustomNonbondedForce,
+        "custom", in one pass and about 30x faster on Reference.
+    wall_velocity : {"reference_point", "contact_point"}
+        Where a moving element's velocity is taken (the paper: its reference point).
+    damping : {"predicted", "half_step"}
+        The velocity the dashpots are fed.
     """
     name: str = "paper"
     # --- Table 2
