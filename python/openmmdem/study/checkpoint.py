@@ -85,7 +85,15 @@ def load_state(run_dir):
 
 
 class Checkpointer:
-    """Writes checkpoints every ``every_frames`` saved frames of the main run into ``run_dir``."""
+    """Writes checkpoints every ``every_frames`` saved frames of the main run.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory the checkpoint files go into.
+    every_frames : int
+        Saved frames between checkpoints (at least 1).
+    """
 
     def __init__(self, run_dir, every_frames):
         self.run_dir = Path(run_dir)

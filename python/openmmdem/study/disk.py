@@ -22,8 +22,23 @@ class DiskSpaceError(OSError):
 
 
 def parse_save_fields(text):
-    """``"velocities,forces"`` -> ("positions", "velocities", "forces") in the file's order.
-    Positions are always kept; unknown names raise ValueError."""
+    """Read a ``--save-fields`` list.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated names, e.g. ``"velocities,forces"``.
+
+    Returns
+    -------
+    tuple of str
+        The fields in the file's order, positions always first: ("positions", "velocities", "forces").
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
     names = [t.strip() for t in str(text).split(",") if t.strip()]
     bad = [n for n in names if n not in SAVE_FIELDS]
     if bad:
@@ -32,9 +47,28 @@ def parse_save_fields(text):
 
 
 def estimate_disk(n_particles, n_frames, n_meshes=2, fields=SAVE_FIELDS, float32=False, moving_vertices=0):
-    """Bytes a main run of ``n_frames`` save points writes, as a dict: frames_h5, dcd,
-    checkpoints, total (each an upper bound, see the module's note).  ``moving_vertices``: the
-    vertices of the moving meshes, whose nodes frames.h5 stores at every save (float64)."""
+    """The bytes a main run writes (each an upper bound, see the module's note).
+
+    Parameters
+    ----------
+    n_particles : int
+        Particles.
+    n_frames : int
+        Save points.
+    n_meshes : int, optional
+        Meshes (their angles and loads are saved).
+    fields : sequence of str, optional
+        The per-particle datasets saved (:func:`parse_save_fields`).
+    float32 : bool, optional
+        Per-particle data in single precision.
+    moving_vertices : int, optional
+        Vertices of the moving meshes, whose nodes frames.h5 stores at every save (float64).
+
+    Returns
+    -------
+    dict
+        Bytes of frames_h5, dcd, checkpoints and total, with the settings.
+    """
     n, f = int(n_particles), int(n_frames)
     per_value = 4 if float32 else 8
     per_frame = n * 3 * per_value * len(fields)
@@ -59,13 +93,41 @@ def _existing(path):
 
 
 def free_bytes(path):
-    """Free bytes on the disk that holds ``path`` (or its nearest existing parent)."""
+    """Free bytes on the disk that holds ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A path (it need not exist: its nearest existing parent is asked).
+
+    Returns
+    -------
+    int
+        Free bytes.
+    """
     return shutil.disk_usage(_existing(path)).free
 
 
 def check_disk(path, need):
-    """Raise :class:`DiskSpaceError` (one line) when ``path``'s disk has under ``need`` bytes free;
-    returns the free bytes otherwise."""
+    """Check that a path's disk can hold a run.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory (or where it will be made).
+    need : int
+        Bytes the run needs.
+
+    Returns
+    -------
+    int
+        The free bytes.
+
+    Raises
+    ------
+    DiskSpaceError
+        When the disk has fewer than ``need`` bytes free (one line).
+    """
     free = free_bytes(path)
     if free < need:
         raise DiskSpaceError(f"the run needs up to {format_bytes(need)} but {_existing(path)} has "
@@ -75,7 +137,18 @@ def check_disk(path, need):
 
 
 def format_bytes(n):
-    """``1.2 GB`` style (powers of 1000)."""
+    """Format a byte count as ``1.2 GB`` (powers of 1000).
+
+    Parameters
+    ----------
+    n : int or float
+        Bytes.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     n = float(n)
     for unit in ("B", "kB", "MB", "GB", "TB"):
         if abs(n) < 1000 or unit == "TB":

@@ -28,8 +28,19 @@ class FillError(ValueError):
 
 @dataclass(frozen=True)
 class FillRegion:
-    """Where the block may be (metres): inside ``bowl_radius`` and below ``bowl_height``,
-    above ``floor`` (the blades' top edge), outside the shaft of ``hub_radius``."""
+    """Where the initial block of particles may be (lengths in m).
+
+    Parameters
+    ----------
+    bowl_radius : float
+        The block stays inside this radius (m).
+    bowl_height : float
+        And below this height (m).
+    floor : float
+        And above this height: the blades' top edge (m).
+    hub_radius : float
+        And outside the shaft of this radius (m).
+    """
     bowl_radius: float = 0.036
     bowl_height: float = 0.065
     floor: float = 0.018
@@ -52,16 +63,39 @@ def _layer(a, half_width, offset):
 
 def fill_block(n, radius, region=FillRegion(), gap=1.05, jitter=0.5, clearance=None,
                footprint="circle", seed=0):
-    """Positions (n, 3) m of ``n`` spheres of ``radius`` m stacked as a block above the blades.
-
-    gap : lattice spacing as a multiple of the diameter (> 1; 1.05 leaves 5 % between spheres).
-    jitter : random displacement as a fraction (0..1) of the free space ``(a - 2r) / 2``.
-    clearance : space (m) kept free from the bowl wall, lid, blades and shaft (default r / 2).
-    footprint : "circle" (the bowl's section) or "square" (the inscribed square prism).
-    seed : seed of the jitter (numpy's default_rng).
+    """Positions of ``n`` spheres stacked as a block above the blades.
 
     The lowest layers fill first, and each layer from the centre outwards, so the block is as low
-    and as compact as the lattice allows.  Raises :class:`FillError` if ``n`` does not fit.
+    and as compact as the lattice allows.
+
+    Parameters
+    ----------
+    n : int
+        Number of spheres.
+    radius : float
+        Their radius (m).
+    region : FillRegion, optional
+        Where the block may be.
+    gap : float, optional
+        Lattice spacing as a multiple of the diameter (> 1; 1.05 leaves 5 % between spheres).
+    jitter : float, optional
+        Random displacement as a fraction (0..1) of the free space ``(a - 2r) / 2``.
+    clearance : float, optional
+        Space (m) kept free from the bowl wall, lid, blades and shaft (default r / 2).
+    footprint : {"circle", "square"}, optional
+        The bowl's section, or the inscribed square prism.
+    seed : int, optional
+        Seed of the jitter (numpy's default_rng).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, 3) centres (m).
+
+    Raises
+    ------
+    FillError
+        If ``n`` does not fit.
     """
     n = int(n)
     if n < 1:
@@ -135,8 +169,27 @@ def _sites(radius, region, gap, clearance, footprint, n=None):
 
 def fill_capacity(radius, region=FillRegion(), gap=1.05, clearance=None, footprint="circle",
                   limit=10_000_000):
-    """How many spheres of ``radius`` m the block of ``region`` holds (the arguments as in
-    :func:`fill_block`); raises :class:`FillError` above ``limit`` (about that many)."""
+    """How many spheres the block of a region holds.
+
+    Parameters
+    ----------
+    radius : float
+        Sphere radius (m).
+    region, gap, clearance, footprint
+        As in :func:`fill_block`.
+    limit : int, optional
+        Refuse to count beyond about this many sites (memory).
+
+    Returns
+    -------
+    int
+        The number of lattice sites.
+
+    Raises
+    ------
+    FillError
+        Above ``limit``.
+    """
     a = 2.0 * radius * gap
     estimate = (math.pi * region.bowl_radius ** 2 / (a * a * math.sqrt(3.0) / 2.0)
                 * max(region.bowl_height - region.floor, 0.0) / (a * math.sqrt(2.0 / 3.0)))

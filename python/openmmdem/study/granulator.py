@@ -42,20 +42,33 @@ class GeometryError(ValueError):
 class GranulatorGeometry:
     """A bowl and an impeller in the package's frame, and what was measured on them.
 
-    bowl, impeller : trimesh.Trimesh in metres, axis along +y, cavity floor at y = 0.
-    cavity : :class:`~openmmdem.geometry.granulator.Cavity`; impeller_shape :
-    :class:`~openmmdem.geometry.granulator.ImpellerShape`.
-    fill_region : where the initial block of particles goes (above the blades, inside the wall).
-    gravity_direction : unit 3-vector in the package's frame (default -y: against the axis).
-    source : where the meshes came from (files, their unit, the turn and shift applied).
-    mesh_check : the mesh test's report of each mesh (dicts).
-    warnings : one-line messages the user should see (implausible size, open meshes, fixes).
-    section_slabs : horizontal sections of 4.5 mm the analysis cuts (enough for the cavity).
-    blades_override : the --blades count, or None.
-    impeller_axis : unit 3-vector in the package's frame about which a positive RPM turns the
-        impeller by the right-hand rule: +y for a granulator from files (a positive --rpm turns
-        right-handed about --axis), :data:`~openmmdem.geometry.MIPRO_AXIS` (-y) for the built-in
-        Mi-Pro, whose positive RPM is the paper's sense (+x towards +z).
+    Parameters
+    ----------
+    bowl, impeller : trimesh.Trimesh
+        The meshes in metres, axis along +y, cavity floor at y = 0.
+    cavity : Cavity
+        The bowl's cavity (:func:`~openmmdem.geometry.granulator.measure_cavity`).
+    impeller_shape : ImpellerShape
+        The impeller's dimensions (:func:`~openmmdem.geometry.granulator.measure_impeller`).
+    fill_region : FillRegion
+        Where the initial block of particles goes (above the blades, inside the wall).
+    gravity_direction : (3,) numpy.ndarray
+        Unit vector in the package's frame (default -y: against the axis).
+    source : dict
+        Where the meshes came from (files, their unit, the turn and shift applied).
+    mesh_check : dict
+        The mesh test's report of each mesh.
+    warnings : list of str
+        One-line messages the user should see (implausible size, open meshes, fixes).
+    section_slabs : int
+        Horizontal sections of 4.5 mm the analysis cuts (enough for the cavity).
+    blades_override : int or None
+        The ``--blades`` count, or None.
+    impeller_axis : (3,) numpy.ndarray
+        Unit vector in the package's frame about which a positive RPM turns the impeller by the
+        right-hand rule: +y for a granulator from files (a positive ``--rpm`` turns right-handed
+        about ``--axis``), :data:`~openmmdem.geometry.MIPRO_AXIS` (-y) for the built-in Mi-Pro,
+        whose positive RPM is the paper's sense (+x towards +z).
     """
     bowl: object
     impeller: object
@@ -197,16 +210,33 @@ def _fill_region(cavity, shape):
 
 def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0),
                   blades=None, gravity=None):
-    """Read, test, place and measure a bowl and an impeller; returns a :class:`GranulatorGeometry`.
+    """Read, test, place and measure a bowl and an impeller.
 
-    bowl, impeller : paths (STL, OBJ, PLY, ...) or trimesh.Trimesh, in ``units`` ("m", "cm",
-        "mm").
-    axis : the impeller's axis in the files' frame (it is turned to +y); origin : a point on it
-        (in ``units``).
-    blades : the number of blades, instead of the count detected.
-    gravity : a direction in the files' frame (any length), default -axis.
+    Parameters
+    ----------
+    bowl, impeller : str, Path or trimesh.Trimesh
+        Mesh files (STL, OBJ, PLY, ...: any format trimesh reads) or meshes, in ``units``.
+    units : {"m", "cm", "mm"}, optional
+        The unit of the mesh files' coordinates.
+    axis : (3,) array_like, optional
+        The impeller's axis in the files' frame (any length but zero; it is turned to +y).
+    origin : (3,) array_like, optional
+        A point on that axis, in ``units``.
+    blades : int, optional
+        The number of blades, instead of the count detected.
+    gravity : (3,) array_like, optional
+        A direction in the files' frame (any length), default -axis.
 
-    Raises :class:`GeometryError` with one line saying what is wrong.
+    Returns
+    -------
+    GranulatorGeometry
+        The placed meshes (m) and what was measured on them.
+
+    Raises
+    ------
+    GeometryError
+        With one line saying what is wrong (a missing or unreadable file, a mesh that fails the
+        test, an impeller that cuts the bowl, an axis of zero length, ...).
     """
     try:
         choice(units, "the mesh files' unit (--units)", sorted(_UNITS))
@@ -251,8 +281,18 @@ def load_geometry(bowl, impeller, units="m", axis=(0.0, 1.0, 0.0), origin=(0.0, 
 
 
 def mipro_geometry(params):
-    """The built-in Mi-Pro bowl and impeller at the resolutions of ``params``, with the paper's
-    fill block (36 x 65 mm bowl, 18 mm blades, 5 mm shaft) and its 12 horizontal sections."""
+    """The built-in Mi-Pro bowl and impeller, with the paper's fill block and 12 sections.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (their mesh resolutions are used).
+
+    Returns
+    -------
+    GranulatorGeometry
+        The 36 x 65 mm bowl, the three-bladed impeller with 18 mm blades and a 5 mm shaft (m).
+    """
     from ..geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 
     b, imp = mipro_bowl(params.bowl_triangles), mipro_impeller(params.impeller_triangles)
@@ -266,14 +306,47 @@ def mipro_geometry(params):
 
 
 def fill_positions(params, geometry):
-    """The initial block of ``params.n_particles`` in ``geometry`` (raises FillError)."""
+    """The initial block of particles of a run in its granulator.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (particle count and radius, fill settings).
+    geometry : GranulatorGeometry
+        The granulator.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_particles, 3) centres (m).
+
+    Raises
+    ------
+    FillError
+        When the particles do not fit.
+    """
     return fill_block(params.n_particles, params.particle_radius, geometry.fill_region,
                       gap=params.fill_gap, jitter=params.fill_jitter, footprint=params.fill_footprint,
                       seed=params.seed)
 
 
 def particles_to_height(params, geometry, height):
-    """How many particles the block holds when its top is ``height`` m above the floor."""
+    """How many particles the block holds when its top is at a height.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (particle radius, fill settings).
+    geometry : GranulatorGeometry
+        The granulator.
+    height : float
+        The block's top above the floor (m).
+
+    Returns
+    -------
+    int
+        The number of particles.
+    """
     region = geometry.fill_region
     if not height > region.floor:
         raise FillError(f"--fill-height {height:g} m is not above the blade tops "
@@ -303,7 +376,13 @@ def _triple(text):
 
 
 def add_geometry_arguments(p):
-    """The granulator's own options on the argparse parser ``p``."""
+    """Add the granulator's own options (``--bowl``, ``--impeller``, ``--units``, ...).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser to add them to.
+    """
     p.add_argument("--bowl", required=True, metavar="FILE",
                    help="the bowl's mesh file (STL, OBJ, PLY, ...: any format trimesh reads)")
     p.add_argument("--impeller", required=True, metavar="FILE", help="the impeller's mesh file")
@@ -328,9 +407,27 @@ def add_geometry_arguments(p):
 
 
 def geometry_from_args(a, params):
-    """(params, geometry) for the parsed options ``a`` of ``openmmdem granulator``: the geometry
-    from the files, and ``params`` with --radius, --gravity and --fill-height applied.  Raises
-    GeometryError or FillError (a bad-arguments exit)."""
+    """The geometry and parameters of ``openmmdem granulator``'s parsed options.
+
+    Parameters
+    ----------
+    a : argparse.Namespace
+        The parsed options.
+    params : MiproParameters
+        The preset's parameters with the run options applied.
+
+    Returns
+    -------
+    params : MiproParameters
+        ``params`` with ``--radius``, ``--gravity`` and ``--fill-height`` applied.
+    geometry : GranulatorGeometry
+        The geometry from the files.
+
+    Raises
+    ------
+    GeometryError, FillError
+        Bad arguments (exit status 2).
+    """
     if a.fill_height is not None and a.particles is not None:
         raise GeometryError("give either --particles or --fill-height, not both")
     geometry = load_geometry(a.bowl, a.impeller, a.units, a.axis, a.origin, a.blades, a.gravity)
@@ -347,9 +444,18 @@ def geometry_from_args(a, params):
 class CavityWatch:
     """Which particles are out of the cavity, told apart by how they left.
 
-    A particle whose centre has been above an open top left over the rim ("gone", whatever it
-    does next: it may fall outside the bowl); any other centre outside the cavity went through
-    a wall, a leak.  ``gone`` is kept across calls (and in checkpoints, through :meth:`state`).
+    A particle whose centre has been above an open top left over the rim ("gone", whatever it does
+    next: it may fall outside the bowl); any other centre outside the cavity went through a wall, a
+    leak.  ``gone`` is kept across calls (and in checkpoints, through :meth:`state`).
+
+    Parameters
+    ----------
+    cavity : Cavity
+        The bowl's cavity.
+    n : int
+        Number of particles.
+    gone : sequence of int, optional
+        Particles already known to have left over the rim (from a checkpoint).
     """
 
     def __init__(self, cavity, n, gone=()):
@@ -389,8 +495,23 @@ fill that does not fit, ...) is one line on stderr and exit status 2, before any
 
 
 def add_granulator_parser(sub, mipro):
-    """Add ``openmmdem granulator`` to the subparsers ``sub``: the options of ``mipro`` (its
-    parser, copied so that both keep the same run options) and the geometry's own."""
+    """Add ``openmmdem granulator`` to the subcommands.
+
+    Its parser gets the options of ``mipro`` (copied, so that both keep the same run options) and
+    the geometry's own.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of ``openmmdem``.
+    mipro : argparse.ArgumentParser
+        The ``mipro`` parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The ``granulator`` parser.
+    """
     g = sub.add_parser("granulator", help="the same study in your own bowl and impeller (mesh files)",
                        description="Fill your bowl, settle, jog the impeller, run at the chosen speed "
                        "saving frames, then analyse the run: openmmdem mipro with your geometry.",

@@ -20,9 +20,24 @@ __all__ = ["InstabilityError", "StabilityMonitor", "guarded_step", "suggest_time
 class InstabilityError(RuntimeError):
     """The run became unstable.
 
-    Attributes: ``step`` (the Context's step count), ``time`` (s), ``particle`` (index or None),
-    ``overlap`` (largest overlap as a fraction of the diameter, or None), ``speed`` (m/s or None),
-    ``timestep`` (s, the step in use) and ``suggested_timestep`` (s).
+    Parameters
+    ----------
+    reason : str
+        What was seen (the message).
+    step : int, optional
+        The Context's step count.
+    time : float, optional
+        Simulated time (s).
+    particle : int, optional
+        The particle concerned.
+    overlap : float, optional
+        Largest overlap as a fraction of the diameter.
+    speed : float, optional
+        The particle's speed (m/s).
+    timestep : float, optional
+        The step in use (s).
+    suggested_timestep : float, optional
+        A safer step (s, :func:`suggest_timestep`).
     """
 
     def __init__(self, reason, step=None, time=None, particle=None, overlap=None, speed=None,
@@ -47,13 +62,37 @@ class InstabilityError(RuntimeError):
 
 
 def suggest_timestep(timestep, mass, stiffness):
-    """A safer step (s): Eq. 14 with C = 0.1 (the paper's text) on ``mass`` kg and ``stiffness``
-    N/m, and at most half of ``timestep``."""
+    """A safer time step: Eq. 14 with C = 0.1 (the paper's text), and at most half the current one.
+
+    Parameters
+    ----------
+    timestep : float
+        The step in use (s).
+    mass : float
+        The smallest effective mass (kg).
+    stiffness : float
+        The spring constant (N/m).
+
+    Returns
+    -------
+    float
+        The step (s).
+    """
     return min(0.5 * timestep, 0.1 * math.sqrt(mass / stiffness))
 
 
 def guarded_step(sim, n, flush=None):
-    """``sim.step(n)``; a "non-finite position" from the plugin becomes :class:`InstabilityError`."""
+    """Step a simulation; a "non-finite position" from the plugin becomes :class:`InstabilityError`.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The simulation.
+    n : int
+        Steps to take.
+    flush : callable, optional
+        Called before raising, so the run's files are complete.
+    """
     try:
         sim.step(n)
     except openmm.OpenMMException as exc:
@@ -94,17 +133,28 @@ def _suggest(sim):
 class StabilityMonitor:
     """Checks a running simulation every ``every`` steps.
 
-    max_overlap : largest allowed overlap as a fraction of the smaller diameter (default 0.2;
-        Table 2's spring keeps them near 1 %, Cleary and Hoyer saw 15 % at most).
-    max_speed : m/s (default: 10 m/s or 5 tip speeds at ``rpm``, whichever is larger).
-    container : (radius, height) m of the bowl, or an object whose ``outside(positions)`` gives
-        the indices of escaped particles (and whose boolean array ``gone``, if it has one, marks
-        those that left through an open top: their speed is not checked); a centre outside it
-        means a particle escaped.
-    flush : called before raising, so the run's files are complete.
+    The plugin reports the largest overlap of its last force evaluation; the monitor also keeps the
+    largest one it has seen (``max_overlap_seen``, fraction of the diameter).
 
-    The plugin reports the largest overlap of its last force evaluation; the monitor also keeps
-    the largest one it has seen (``max_overlap_seen``, fraction of the diameter).
+    Parameters
+    ----------
+    every : int, optional
+        Steps between checks.
+    max_overlap : float, optional
+        Largest allowed overlap as a fraction of the smaller diameter (default 0.2; Table 2's spring
+        keeps them near 1 %, Cleary and Hoyer saw 15 % at most).
+    max_speed : float, optional
+        Largest allowed speed (m/s; default 10 m/s or 5 tip speeds at ``rpm``, whichever is larger).
+    rpm : float, optional
+        The impeller's speed (revolutions per minute).
+    tip_radius : float, optional
+        Its tip radius (m).
+    container : (float, float) or object, optional
+        (radius, height) of the bowl in m, or an object whose ``outside(positions)`` gives the
+        indices of escaped particles (and whose boolean array ``gone``, if it has one, marks those
+        that left through an open top: their speed is not checked).
+    flush : callable, optional
+        Called before raising, so the run's files are complete.
     """
 
     def __init__(self, every=100, max_overlap=0.2, max_speed=None, rpm=0.0, tip_radius=0.033,
@@ -153,13 +203,43 @@ class StabilityMonitor:
 
 
 def outside_container(positions, radius, height):
-    """Indices of centres outside the cylinder r <= ``radius``, 0 <= y <= ``height`` (m)."""
+    """Centres outside the cylinder r <= ``radius``, 0 <= y <= ``height``.
+
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Particle centres (m).
+    radius : float
+        The cylinder's radius (m).
+    height : float
+        Its height above y = 0 (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        Indices of the centres outside.
+    """
     r = np.hypot(positions[:, 0], positions[:, 2])
     return np.flatnonzero(~((r <= radius) & (positions[:, 1] >= 0.0) & (positions[:, 1] <= height)))
 
 
 def pair_overlaps(positions, radii):
-    """Overlapping particle pairs: (pairs (P, 2) int, overlaps (P,) m), from a k-d tree."""
+    """Overlapping particle pairs, from a k-d tree.
+
+    Parameters
+    ----------
+    positions : (N, 3) array_like
+        Particle centres (m).
+    radii : (N,) array_like
+        Particle radii (m).
+
+    Returns
+    -------
+    pairs : (P, 2) numpy.ndarray
+        The overlapping pairs (indices).
+    overlaps : (P,) numpy.ndarray
+        Their overlaps (m).
+    """
     tree = cKDTree(positions)
     pairs = tree.query_pairs(2.0 * float(np.max(radii)), output_type="ndarray")
     if len(pairs) == 0:

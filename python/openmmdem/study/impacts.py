@@ -18,7 +18,18 @@ SQRT56 = math.sqrt(5.0 / 6.0)
 
 
 def floor(size=1.0):
-    """A flat square floor in the plane y = 0 (two triangles, normal +y)."""
+    """A flat square floor in the plane y = 0 (two triangles, normal +y).
+
+    Parameters
+    ----------
+    size : float, optional
+        Side of the square (m), centred on the origin.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        The floor (m).
+    """
     import trimesh
 
     s = size / 2
@@ -27,8 +38,28 @@ def floor(size=1.0):
 
 
 def two_sphere_impact(speed, steps_per_contact, restitution=1.0):
-    """Two identical spheres meeting head on at relative ``speed``; returns (duration, max overlap, max force)
-    of the contact, the duration from the overlap's zero crossings interpolated within a step."""
+    """Two identical spheres (the module's E, nu, rho, R) meeting head on.
+
+    Parameters
+    ----------
+    speed : float
+        Relative approach speed (m/s).
+    steps_per_contact : int
+        Time steps per theoretical contact duration.
+    restitution : float, optional
+        Coefficient of restitution (dimensionless).
+
+    Returns
+    -------
+    duration : float
+        The contact's duration (s), from the overlap's zero crossings interpolated within a step.
+    max_overlap : float
+        Largest overlap (m).
+    max_force : float
+        Largest normal force (N).
+    theory : tuple of float
+        :func:`hertz_theory`'s (duration s, max overlap m, max force N).
+    """
     mat = dem.Material(density=RHO, restitution=restitution, friction=0.0, youngs_modulus=E, poisson_ratio=NU)
     scene = dem.Scene(contact_model="hertz_mindlin", gravity=(0, 0, 0))
     gap = 1e-6
@@ -54,19 +85,76 @@ def two_sphere_impact(speed, steps_per_contact, restitution=1.0):
 
 
 def hertz_theory(mstar, rstar, estar, speed):
-    """(duration, max overlap, max force) of an elastic Hertz impact."""
+    """Duration, largest overlap and largest force of an elastic Hertz impact.
+
+    Parameters
+    ----------
+    mstar : float
+        Effective mass (kg).
+    rstar : float
+        Effective radius (m).
+    estar : float
+        Effective Young's modulus (Pa).
+    speed : float
+        Normal impact speed (m/s).
+
+    Returns
+    -------
+    tuple of float
+        (duration s, max overlap m, max force N).
+    """
     return (contact.hertz_contact_time(mstar, rstar, estar, speed), contact.hertz_max_overlap(mstar, rstar, estar, speed),
             contact.hertz_max_force(mstar, rstar, estar, speed))
 
 
 def sphere_plane_contact_time(speed):
+    """Hertz contact duration of the module's sphere against a wall of its own material.
+
+    Parameters
+    ----------
+    speed : float
+        Normal impact speed (m/s).
+
+    Returns
+    -------
+    float
+        The contact time (s).
+    """
     m = contact.sphere_mass(R, RHO)
     return contact.hertz_contact_time(m, R, contact.effective_youngs_modulus(E, NU, E, NU), speed)
 
 
 def sphere_plane_impact(speed, angle_deg, restitution, friction, steps_per_contact=400, platform="Reference"):
-    """A sphere hitting the floor at ``speed`` (m/s), ``angle_deg`` from the normal; returns the rebound
-    (normal velocity, tangential velocity, spin about z, dissipated energy dict, kinetic energy lost)."""
+    """A sphere (the module's E, nu, rho, R) hitting the floor, with Hertz-Mindlin contacts.
+
+    Parameters
+    ----------
+    speed : float
+        Impact speed (m/s).
+    angle_deg : float
+        Angle of incidence from the normal (degrees).
+    restitution : float
+        Coefficient of restitution (dimensionless).
+    friction : float
+        Coulomb friction coefficient (dimensionless).
+    steps_per_contact : int, optional
+        Time steps per theoretical contact duration.
+    platform : {"Reference", "CPU"}, optional
+        The OpenMM platform.
+
+    Returns
+    -------
+    v_n : float
+        Rebound normal velocity (m/s, +y up).
+    v_t : float
+        Rebound tangential velocity (m/s).
+    spin : float
+        Spin about z (rad/s).
+    dissipated : dict
+        The plugin's dissipated energy by mechanism (J).
+    kinetic_lost : float
+        Kinetic energy lost, translational and rotational (J).
+    """
     mat = dem.Material(density=RHO, restitution=restitution, friction=friction, youngs_modulus=E, poisson_ratio=NU)
     scene = dem.Scene(contact_model="hertz_mindlin", gravity=(0, 0, 0))
     with warnings.catch_warnings():
@@ -87,14 +175,35 @@ def sphere_plane_impact(speed, angle_deg, restitution, friction, steps_per_conta
 
 
 def oblique_ode(speed, angle_deg, restitution, friction, cap="compressive"):
-    """The Hertz-Mindlin sphere-plane contact as continuous equations, integrated by solve_ivp (Radau,
-    rtol 1e-10) with stick and slip as phases switched by events.  Returns (rebound tangential velocity,
-    spin about z, friction impulse / (mu * normal impulse)).
+    """The Hertz-Mindlin sphere-plane contact as continuous equations, integrated independently.
 
-    State: overlap d, its rate u (positive approaching), tangential velocity vt, spin w, and in the
-    sticking phase the tangential spring xi.  The contact point moves at vs = vt + a w, a = R - d (the
-    contact point lies in the overlap's plane).  cap: "compressive" (mu max(F_n, 0), this engine) or
-    "absolute" (mu |F_n|, LIGGGHTS)."""
+    solve_ivp (Radau, rtol 1e-10) with stick and slip as phases switched by events.  State: overlap d,
+    its rate u (positive approaching), tangential velocity vt, spin w, and in the sticking phase the
+    tangential spring xi.  The contact point moves at vs = vt + a w, a = R - d (the contact point lies
+    in the overlap's plane).
+
+    Parameters
+    ----------
+    speed : float
+        Impact speed (m/s).
+    angle_deg : float
+        Angle of incidence from the normal (degrees).
+    restitution : float
+        Coefficient of restitution (dimensionless).
+    friction : float
+        Coulomb friction coefficient (dimensionless).
+    cap : {"compressive", "absolute"}, optional
+        The friction limit: mu max(F_n, 0) (this engine) or mu |F_n| (LIGGGHTS).
+
+    Returns
+    -------
+    v_t : float
+        Rebound tangential velocity (m/s).
+    spin : float
+        Spin about z (rad/s).
+    impulse_ratio : float
+        Friction impulse / (mu * normal impulse) (dimensionless).
+    """
     m = contact.sphere_mass(R, RHO)
     inertia = 0.4 * m * R**2
     es = contact.effective_youngs_modulus(E, NU, E, NU)

@@ -41,11 +41,18 @@ _LOADS_DESCRIPTION = {
 
 
 class Frame:
-    """One save point, SI: time (s, since the main run started), step (the Context's step count),
-    positions, velocities (m, m/s), angular_velocities (rad/s), forces (N, contacts only, gravity
-    excluded), all (N, 3); mesh_angles (M,) rad; ``state`` the OpenMM State the DCD is written from;
-    mesh_forces, mesh_torques (M, 3) N and N m and impeller_power (W): the means over the steps
-    since the previous save (None: not known, written as NaN)."""
+    """One save point, SI.
+
+    Parameters
+    ----------
+    **kw
+        The fields, each None when not given: ``time`` (s, since the main run started), ``step``
+        (the Context's step count), ``positions``, ``velocities``, ``angular_velocities``,
+        ``forces`` (N, 3) in m, m/s, rad/s and N (contacts only, gravity excluded), ``mesh_angles``
+        (M,) rad, ``state`` (the OpenMM State the DCD is written from), ``mesh_forces``,
+        ``mesh_torques`` (M, 3) N and N m and ``impeller_power`` (W): the means over the steps since
+        the previous save (None: not known, written as NaN).
+    """
 
     __slots__ = ("time", "step", "positions", "velocities", "angular_velocities", "forces",
                  "mesh_angles", "state", "mesh_forces", "mesh_torques", "impeller_power")
@@ -123,14 +130,29 @@ class FramesWriter:
     save (``frames.xdmf`` shows them in ParaView).  File attributes: ``parameters``, the run's
     parameters as JSON; ``rotation_convention``, the sense of ``mesh_angles`` about each ``axis``
     (the right-hand rule, :data:`openmmdem.motion.ROTATION_CONVENTION`).
-    ``fields`` picks the per-particle datasets written (positions always; attribute
-    ``saved_fields`` lists them) and ``float32`` stores them in single precision.
     ``mesh_forces``, ``mesh_torques`` (F, M, 3) N and N m and ``impeller_power`` (F,) W are the
     means over the steps since the previous save (attribute ``averaging``).
 
-    Each per-particle frame is one gzip-compressed chunk; the file is flushed after every frame
-    so that it stays readable after an exception, a kill or Ctrl-C (HDF5 leaves the file in its
-    last flushed state).  ``append=True`` reopens an existing file and cuts it to ``keep`` frames.
+    Each per-particle frame is one gzip-compressed chunk; the file is flushed after every frame so
+    that it stays readable after an exception, a kill or Ctrl-C (HDF5 leaves the file in its last
+    flushed state).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (``frames.h5``).
+    sim : Simulation
+        The running simulation (particles and meshes).
+    parameters : dict
+        The run's parameters (stored as JSON).
+    append : bool, optional
+        Reopen an existing file and cut it to ``keep`` frames (a resumed run).
+    keep : int, optional
+        Frames kept when appending.
+    fields : sequence of str, optional
+        The per-particle datasets written (positions always; attribute ``saved_fields`` lists them).
+    float32 : bool, optional
+        Store the per-particle datasets in single precision.
     """
 
     def __init__(self, path, sim, parameters, append=False, keep=None, fields=tuple(_PER_PARTICLE),
@@ -308,8 +330,18 @@ class _ReporterView:
 class DcdWriter:
     """``trajectory.dcd`` through ``openmm.app.DCDReporter``; flushed after each frame.
 
-    ``append=True`` continues an existing file after cutting it to ``keep`` frames (a resumed run
-    rewrites the frames after its checkpoint).
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    sim : Simulation
+        The running simulation.
+    save_steps : int
+        Steps between saves (the DCD header's interval).
+    append : bool, optional
+        Continue an existing file (a resumed run rewrites the frames after its checkpoint).
+    keep : int, optional
+        Frames kept when appending.
     """
 
     def __init__(self, path, sim, save_steps, append=False, keep=None):
@@ -334,7 +366,18 @@ class DcdWriter:
 
 
 def dcd_frame_count(path):
-    """Number of frames a DCD's header claims."""
+    """Number of frames a DCD's header claims.
+
+    Parameters
+    ----------
+    path : str or Path
+        The DCD file.
+
+    Returns
+    -------
+    int
+        The frame count.
+    """
     with open(path, "rb") as f:
         f.seek(8)
         return struct.unpack("<i", f.read(4))[0]

@@ -49,11 +49,27 @@ class SettleWarning(UserWarning):
 
 @dataclass
 class RunOptions:
-    """How (not what) to run: platform ("CPU" or "Reference"), threads (CPU),
-    checkpoint_every (s of simulated main run between checkpoints), monitor_every (steps between
-    stability checks), max_overlap (fraction of the diameter that counts as unstable), progress
-    (True, False, None = on a terminal only), save_fields (the per-particle datasets of
-    frames.h5; positions always) and float32 (store them in single precision)."""
+    """How (not what) to run.
+
+    Parameters
+    ----------
+    platform : {"CPU", "Reference"}
+        The OpenMM platform.
+    threads : int or None
+        CPU threads (CPU platform only; None: the platform's default).
+    checkpoint_every : float
+        Simulated time of the main run between checkpoints (s).
+    monitor_every : int
+        Steps between stability checks.
+    max_overlap : float
+        Overlap, as a fraction of the diameter, that counts as unstable.
+    progress : bool or None
+        Show progress bars (None: on a terminal only).
+    save_fields : tuple of str
+        The per-particle datasets of frames.h5 (positions always).
+    float32 : bool
+        Store them in single precision.
+    """
     platform: str = "Reference"
     threads: int = None
     checkpoint_every: float = 0.1
@@ -74,9 +90,25 @@ def _geometry(params, geometry):
 
 
 def build_scene(params: MiproParameters, geometry=None):
-    """The scene of ``params`` in ``geometry`` (a :class:`~openmmdem.study.granulator.GranulatorGeometry`,
-    default the built-in Mi-Pro): bowl (mesh 0, static), impeller (mesh 1, at rest), and
-    ``n_particles`` filled above the blades.  Raises :class:`~openmmdem.study.fill.FillError`."""
+    """The scene of a run: bowl (mesh 0, static), impeller (mesh 1, at rest) and the particles above the blades.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (SI).
+    geometry : GranulatorGeometry, optional
+        The granulator (default the built-in Mi-Pro).
+
+    Returns
+    -------
+    Scene
+        The scene, ``params.n_particles`` particles filled above the blades.
+
+    Raises
+    ------
+    FillError
+        When the particles do not fit.
+    """
     from .granulator import fill_positions
 
     geometry = _geometry(params, geometry)
@@ -101,7 +133,22 @@ def build_scene(params: MiproParameters, geometry=None):
 
 
 def make_simulation(params, options=RunOptions(), geometry=None):
-    """Scene and Simulation with Table 2's time step on ``options.platform``."""
+    """The scene and Simulation of a run, with Table 2's time step.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (SI).
+    options : RunOptions, optional
+        The platform and threads.
+    geometry : GranulatorGeometry, optional
+        The granulator (default the built-in Mi-Pro).
+
+    Returns
+    -------
+    Simulation
+        Ready to step, on ``options.platform``.
+    """
     scene = build_scene(params, geometry)
     return scene.simulation(timestep=params.timestep, platform=options.platform,
                             threads=options.threads, damping=params.damping)
@@ -135,13 +182,29 @@ class _Stepper:
 
 
 def settle(sim, params, stepper, progress=None):
-    """Let the particles fall with the impeller at rest until the kinetic energy is below
-    1/2 M settle_speed^2 J or ``settle_max`` s have passed (then a :class:`SettleWarning`).
+    """Let the particles fall with the impeller at rest until the bed is at rest.
 
-    Particles released at rest start below any threshold, so the energy only counts once the
-    highest one has had time to fall freely to the floor (sqrt(2 h / g), h its lowest point's
-    height).  Returns a dict: time (s), kinetic_energy and threshold (J), reached (bool), steps,
-    min_time (s)."""
+    The settle ends when the kinetic energy is below 1/2 M settle_speed^2 or ``settle_max`` has
+    passed (then a :class:`SettleWarning`).  Particles released at rest start below any threshold, so
+    the energy only counts once the highest one has had time to fall freely to the floor
+    (sqrt(2 h / g), h its lowest point's height).
+
+    Parameters
+    ----------
+    sim : Simulation
+        The simulation.
+    params : MiproParameters
+        Its parameters (settle_speed m/s, settle_max s, settle_check s).
+    stepper : _Stepper
+        Steps ``sim`` under the stability monitor (counts steps and wall time).
+    progress : bool, optional
+        Show a progress bar (None: only on a terminal).
+
+    Returns
+    -------
+    dict
+        time (s), kinetic_energy and threshold (J), reached (bool), steps and min_time (s).
+    """
     sim.set_rpm(IMPELLER, 0.0)
     threshold = 0.5 * float(np.sum(sim.masses)) * params.settle_speed ** 2
     y = sim.positions[:, 1] - sim.radii
@@ -169,8 +232,26 @@ def settle(sim, params, stepper, progress=None):
 
 
 def jog(sim, params, stepper, progress=None):
-    """Turn the impeller +jog_angle_deg then -jog_angle_deg at jog_rpm (the same number of steps
-    each way, so it ends at its starting angle), then stop it.  Returns a dict."""
+    """Turn the impeller +jog_angle_deg then -jog_angle_deg at jog_rpm, then stop it.
+
+    The same number of steps each way, so that it ends at its starting angle.
+
+    Parameters
+    ----------
+    sim : Simulation
+        The simulation.
+    params : MiproParameters
+        Its parameters (jog_angle_deg degrees, jog_rpm revolutions per minute).
+    stepper : _Stepper
+        Steps ``sim`` under the stability monitor (counts steps and wall time).
+    progress : bool, optional
+        Show a progress bar (None: only on a terminal).
+
+    Returns
+    -------
+    dict
+        angle_deg, rpm, steps_each_way, time (s) and the final angle (rad).
+    """
     n = params.jog_steps
     with Progress(2 * n * sim.timestep, "jog", len(sim.radii), progress) as bar:
         for leg, sign in enumerate((1.0, -1.0)):
@@ -218,11 +299,40 @@ class _Stats:
 
 def main_run(sim, params, stepper, frames, dcd, checkpointer, stats, start_frame, main_start_step,
              progress=None, on_frame=None, extra=None):
-    """Frames ``start_frame`` .. ``n_saves`` of the main run (the impeller at ``rpm``).
+    """Run frames ``start_frame`` .. ``n_saves`` of the main run (the impeller at ``rpm``).
 
-    frames, dcd: :class:`FramesWriter`, :class:`DcdWriter`; checkpointer: :class:`Checkpointer`
-    (or None); stats: running statistics; on_frame(index, sim): called after each frame is
-    written (and checkpointed).  Returns the number of frames written in all."""
+    Parameters
+    ----------
+    sim : Simulation
+        The simulation.
+    params : MiproParameters
+        Its parameters (rpm, save_every s, duration s).
+    stepper : _Stepper
+        Steps ``sim`` under the stability monitor (counts steps and wall time).
+    frames : FramesWriter
+        frames.h5.
+    dcd : DcdWriter
+        trajectory.dcd.
+    checkpointer : Checkpointer or None
+        Writes the periodic checkpoints.
+    stats : _Stats
+        The running statistics of the saved frames (kept in checkpoints).
+    start_frame : int
+        The first frame to write (0, or where a resumed run continues).
+    main_start_step : int
+        The Context's step count when the main run started (times count from it).
+    progress : bool, optional
+        Show a progress bar (None: only on a terminal).
+    on_frame : callable, optional
+        ``on_frame(index, sim)``, called after each frame is written (and checkpointed).
+    extra : dict, optional
+        JSON-able values stored with every checkpoint.
+
+    Returns
+    -------
+    int
+        The number of frames written in all.
+    """
     n_total = params.n_saves + 1
     step_s = params.save_steps * sim.timestep
 
@@ -321,8 +431,22 @@ def _complete(out, state, params):
 
 
 def disk_needed(params, options=RunOptions(), frames_done=0):
-    """The disk (bytes, a dict: frames_h5, dcd, checkpoints, total) the main run still needs
-    after ``frames_done`` saved frames (:func:`~openmmdem.study.disk.estimate_disk`)."""
+    """The disk the main run still needs (:func:`~openmmdem.study.disk.estimate_disk`).
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters.
+    options : RunOptions, optional
+        Its saved fields and precision.
+    frames_done : int, optional
+        Frames already saved (a resumed run).
+
+    Returns
+    -------
+    dict
+        Bytes: frames_h5, dcd, checkpoints and total.
+    """
     # The impeller is one closed genus-0 mesh: V = T/2 + 2 vertices; 10 % more allows for the
     # builder landing a few triangles above the count asked for (building it here would take seconds).
     return estimate_disk(params.n_particles, params.n_saves + 1 - int(frames_done), 2,
@@ -331,8 +455,24 @@ def disk_needed(params, options=RunOptions(), frames_done=0):
 
 
 def dry_run(params, out, options=RunOptions(), geometry=None):
-    """Resolve the parameters, check that the block fits, and write ``summary.json`` in ``out``
-    without simulating.  Returns the summary dict."""
+    """Resolve the parameters, check that the block fits, and write ``summary.json`` without simulating.
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters.
+    out : str or Path
+        The run directory.
+    options : RunOptions, optional
+        How it would run.
+    geometry : GranulatorGeometry, optional
+        The granulator (default the built-in Mi-Pro).
+
+    Returns
+    -------
+    dict
+        The summary written.
+    """
     from .granulator import fill_positions
 
     out = Path(out)
@@ -355,21 +495,47 @@ def dry_run(params, out, options=RunOptions(), geometry=None):
 
 def run_mipro(params, out, options=RunOptions(), resume=False, overwrite=False, on_frame=None,
               log=print, geometry=None, resume_command=None):
-    """Run the whole procedure in the run directory ``out`` and return the summary dict.
-
-    resume : continue from the last checkpoint in ``out`` (the same parameters; ``duration``
-        may be longer: the run is extended); without a checkpoint the run starts over.  A run that
-        is already complete is left unchanged and its summary returned.
-    resume_command : the command that continues this run, written into summary.json when the run
-        is interrupted (default: ``openmmdem mipro --resume --out OUT`` with the same options).
-    overwrite : allow a fresh run into a directory that already holds one.
-    on_frame(index, sim) : called after each saved frame (tests, live plots).
-    geometry : a :class:`~openmmdem.study.granulator.GranulatorGeometry` (default the built-in
-        Mi-Pro bowl and impeller).
-    log : where one-line messages go (None: nowhere).
+    """Run the whole procedure (settle, jog, main run) in a run directory.
 
     The files are closed (and so complete) whatever happens, SIGTERM included (it is handled as
     Ctrl-C); ``summary.json`` records the status ("complete", "unstable", "interrupted" or "failed").
+
+    Parameters
+    ----------
+    params : MiproParameters
+        The run's parameters (SI).
+    out : str or Path
+        The run directory.
+    options : RunOptions, optional
+        How to run.
+    resume : bool, optional
+        Continue from the last checkpoint in ``out`` (the same parameters; ``duration`` may be
+        longer: the run is extended); without a checkpoint the run starts over.  A run that is
+        already complete is left unchanged and its summary returned.
+    overwrite : bool, optional
+        Allow a fresh run into a directory that already holds one.
+    on_frame : callable, optional
+        ``on_frame(index, sim)``, called after each saved frame (tests, live plots).
+    log : callable or None, optional
+        Where one-line messages go (None: nowhere).
+    geometry : GranulatorGeometry, optional
+        The granulator (default the built-in Mi-Pro bowl and impeller).
+    resume_command : str, optional
+        The command that continues this run, written into summary.json when it is interrupted
+        (default: ``openmmdem mipro --resume --out OUT`` with the same options).
+
+    Returns
+    -------
+    dict
+        The summary (also in ``out/summary.json``).
+
+    Raises
+    ------
+    ResumeError
+        For a resume that cannot be done (other parameters or platform, a damaged checkpoint, a
+        shorter duration) or a directory that already holds a run.
+    InstabilityError
+        When the run becomes unstable (the files hold every frame saved before).
     """
     log = log or (lambda *a, **k: None)
     out = Path(out)

@@ -13,11 +13,21 @@ _FORMAT = ("{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated "
 
 
 class Progress:
-    """Progress of one phase in simulated seconds.
+    """Progress of one phase in simulated seconds (a tqdm bar).
 
-    total : simulated seconds of the phase; n_particles : for the particle-steps rate;
-    enabled : True, False, or None (only on a terminal).  Use as a context manager, and call
-    :meth:`update` with the simulated time done so far (s) and the steps done so far.
+    Use as a context manager, and call :meth:`update` with the simulated time done so far (s) and
+    the steps done so far.
+
+    Parameters
+    ----------
+    total : float
+        Simulated seconds of the phase.
+    desc : str
+        The bar's label.
+    n_particles : int
+        For the particle-steps rate.
+    enabled : bool or None, optional
+        Show the bar (None: only on a terminal).
     """
 
     def __init__(self, total, desc, n_particles, enabled=None):

@@ -11,7 +11,19 @@ __all__ = ["run_results"]
 
 
 def run_results(run_dir):
-    """{"impeller": {...}, "mixing": {...}} for summary.json (see docs/paper.md for the keys)."""
+    """The impeller's loads and the mixing index of a finished run, for summary.json.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+
+    Returns
+    -------
+    dict
+        ``{"impeller": {...}, "mixing": {...}}``: torque (N m) and power (W) with their standard
+        errors, and the Lacey index over time (see docs/paper.md for the keys).
+    """
     from ..analysis.frames import impeller_motion
     from ..analysis.io import load_run
     from ..analysis.loads import impeller_loads

@@ -28,10 +28,16 @@ def _raise(signum, frame):
 
 
 def sigterm_as_interrupt():
-    """From now on SIGTERM raises :class:`Terminated`; returns the function that undoes this.
+    """From now on SIGTERM raises :class:`Terminated`.
 
-    Only the main thread can own signal handlers, and a handler a caller installed is left alone;
-    in both cases nothing is changed (and the function returned does nothing)."""
+    Only the main thread can own signal handlers, and a handler a caller installed is left alone; in
+    both cases nothing is changed (and the function returned does nothing).
+
+    Returns
+    -------
+    callable
+        The function that undoes this.
+    """
     if threading.current_thread() is not threading.main_thread() or \
             signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
         return lambda: None
@@ -41,7 +47,12 @@ def sigterm_as_interrupt():
 
 @contextlib.contextmanager
 def terminate_as_interrupt():
-    """Within the block, SIGTERM raises :class:`Terminated` (see :func:`sigterm_as_interrupt`)."""
+    """Within the block, SIGTERM raises :class:`Terminated` (see :func:`sigterm_as_interrupt`).
+
+    Yields
+    ------
+    None
+    """
     undo = sigterm_as_interrupt()
     try:
         yield

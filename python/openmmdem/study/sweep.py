@@ -30,7 +30,13 @@ __all__ = ["sweep", "SweepResult", "SpecError", "SweepInterrupted"]
 
 
 class SweepInterrupted(KeyboardInterrupt):
-    """The sweep was interrupted; its tables hold the runs that had ended (``result``)."""
+    """The sweep was interrupted; its tables hold the runs that had ended.
+
+    Parameters
+    ----------
+    result : SweepResult
+        What the sweep had when it was interrupted.
+    """
 
     def __init__(self, result):
         super().__init__("sweep interrupted")
@@ -39,9 +45,19 @@ class SweepInterrupted(KeyboardInterrupt):
 
 @dataclass
 class SweepResult:
-    """out: the sweep directory; rows: one dict per run (see :mod:`.sweep_results`);
-    launched: the names of the runs this call started or resumed (the others were skipped);
-    files: name -> path of sweep.csv, sweep.json and each plot."""
+    """What a sweep did.
+
+    Parameters
+    ----------
+    out : Path
+        The sweep directory.
+    rows : list of dict
+        One per run (see :mod:`.sweep_results`; metrics in their stated units).
+    launched : list of str
+        The names of the runs this call started or resumed (the others were skipped).
+    files : dict
+        Name -> path of sweep.csv, sweep.json and each plot.
+    """
     out: Path
     rows: list
     launched: list
@@ -108,24 +124,43 @@ def _check_existing(runs, out):
 
 def sweep(spec, client=None, *, out=None, scheduler=None, workers=None, timeout=None,
           retry_failed=False, lock_timeout=60.0, plots=True, progress=None, log=print):
-    """Run the sweep ``spec`` (a TOML path, a dict or a :class:`~.sweep_spec.SweepSpec`) and
-    return a :class:`SweepResult`.
+    """Run a sweep of runs on Dask.
 
-    client : dask.distributed.Client, optional -- run on its cluster.
-    out : sweep directory (default: the spec's ``out``, else ``runs/sweep``).
-    scheduler : "tcp://HOST:PORT" of a running Dask scheduler (default: the spec's, else a
-        LocalCluster here).  One that does not answer within ``timeout`` s (default: the
-        spec's, 10) is a :class:`SpecError`.
-    workers : worker processes of the LocalCluster (default: usable cores // threads per run).
-    retry_failed : start the runs that ended unstable or failed over (default: keep their rows).
-    lock_timeout : seconds a run waits for another writer of its directory to finish.
-    plots : draw plots/METRIC_vs_PARAMETER.png (matplotlib).
-    progress : a bar over runs (None: on a terminal only).
+    Everything is checked before any run starts (:class:`SpecError`).  A run that fails is a row with
+    its status and error, and the others go on.  Ctrl-C interrupts the running runs (each flushes its
+    files and writes the "interrupted" status), writes the tables of the runs that ended and raises
+    :class:`SweepInterrupted`; the same call resumes the sweep.
 
-    Everything is checked before any run starts (:class:`SpecError`).  A run that fails is a
-    row with its status and error, and the others go on.  Ctrl-C interrupts the running runs
-    (each flushes its files and writes the "interrupted" status), writes the tables of the runs
-    that ended and raises :class:`SweepInterrupted`; the same call resumes the sweep.
+    Parameters
+    ----------
+    spec : str, Path, dict or SweepSpec
+        The sweep (a TOML path, a dict or a :class:`~.sweep_spec.SweepSpec`).
+    client : dask.distributed.Client, optional
+        Run on its cluster.
+    out : str or Path, optional
+        Sweep directory (default: the spec's ``out``, else ``runs/sweep``).
+    scheduler : str, optional
+        "tcp://HOST:PORT" of a running Dask scheduler (default: the spec's, else a LocalCluster
+        here).  One that does not answer within ``timeout`` is a :class:`SpecError`.
+    workers : int, optional
+        Worker processes of the LocalCluster (default: usable cores // threads per run).
+    timeout : float, optional
+        Seconds to wait for the scheduler (default: the spec's, 10).
+    retry_failed : bool, optional
+        Start the runs that ended unstable or failed over (default: keep their rows).
+    lock_timeout : float, optional
+        Seconds a run waits for another writer of its directory to finish.
+    plots : bool, optional
+        Draw plots/METRIC_vs_PARAMETER.png (matplotlib).
+    progress : bool, optional
+        A bar over runs (None: on a terminal only).
+    log : callable or None, optional
+        Where one-line messages go.
+
+    Returns
+    -------
+    SweepResult
+        The rows and files.
     """
     from .sweep_results import write_results
 

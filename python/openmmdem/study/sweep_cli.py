@@ -138,7 +138,19 @@ def _split(argv, parser, base_default="mipro"):
 
 
 def main(argv=None):
-    """Run ``openmmdem sweep`` with ``argv``; returns the exit status."""
+    """Run ``openmmdem sweep``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``sweep`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 every run complete, 1 some run unstable or failed, 2 bad input, 130
+        interrupted.
+    """
     from .sweep_spec import SpecError, load_spec
 
     argv = list(sys.argv[1:] if argv is None else argv)

@@ -18,10 +18,27 @@ __all__ = ["Metric", "METRICS", "DEFAULT_METRICS", "resolve_metrics", "read_metr
 
 @dataclass(frozen=True)
 class Metric:
-    """column: its name in sweep.csv; file, path: where the value is; sem: the path of its
-    standard error of the mean (None: none); unit: SI unit; timing: a speed or time, which
-    differs between machines (excluded when runs are compared); fallback: (file, path) read
-    when ``path`` is absent (the same number, written in two places)."""
+    """One number a sweep reads from each run.
+
+    Parameters
+    ----------
+    column : str
+        Its name in sweep.csv.
+    file : str
+        The run's file that holds it (e.g. "summary.json").
+    path : str
+        Its dotted path in that file.
+    unit : str
+        Its SI unit.
+    sem : str, optional
+        The path of its standard error of the mean (None: none).
+    timing : bool, optional
+        A speed or time, which differs between machines (excluded when runs are compared).
+    description : str, optional
+        What it is, for ``--help``.
+    fallback : (str, str), optional
+        (file, path) read when ``path`` is absent (the same number, written in two places).
+    """
     column: str
     file: str
     path: str
@@ -58,8 +75,23 @@ DEFAULT_METRICS = tuple(METRICS)
 
 
 def resolve_metrics(names):
-    """The :class:`Metric` list for ``names`` (None: every built-in one); a name is a key of
-    :data:`METRICS` or ``"FILE:dotted.path"``.  Raises ValueError for an unknown name."""
+    """The metrics of a list of names.
+
+    Parameters
+    ----------
+    names : list of str or None
+        Keys of :data:`METRICS` or ``"FILE:dotted.path"``; None: every built-in one.
+
+    Returns
+    -------
+    list of Metric
+        In the order given.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
     if names is None:
         return [METRICS[n] for n in DEFAULT_METRICS]
     if isinstance(names, str) or not all(isinstance(n, str) for n in names):
@@ -79,7 +111,25 @@ def resolve_metrics(names):
 
 
 def lookup(data, path):
-    """``data[a][b]...`` for ``path`` "a.b..."; KeyError naming the missing part."""
+    """``data[a][b]...`` for a dotted path "a.b...".
+
+    Parameters
+    ----------
+    data : dict
+        Nested dicts (a JSON file's content).
+    path : str
+        The dotted path.
+
+    Returns
+    -------
+    object
+        The value there.
+
+    Raises
+    ------
+    KeyError
+        Naming the missing part.
+    """
     node = data
     for i, part in enumerate(path.split(".")):
         if not isinstance(node, dict) or part not in node:
@@ -115,9 +165,23 @@ def _load(run_dir, name, cache):
 
 
 def read_metrics(run_dir, metrics):
-    """Read ``metrics`` from ``run_dir``: returns (values, notes), values a dict column ->
-    float (NaN where absent, with ``column_sem`` beside a metric that has one), notes a list
-    of strings saying what was absent and why."""
+    """Read the metrics of one run.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+    metrics : list of Metric
+        What to read.
+
+    Returns
+    -------
+    values : dict
+        column -> float in the metric's unit (NaN where absent), with ``column_sem`` beside a metric
+        that has one.
+    notes : list of str
+        What was absent and why.
+    """
     cache, values, notes = {}, {}, []
     for m in metrics:
         if m.fallback is not None and not _has(_load(run_dir, m.file, cache), m.path) \

@@ -26,7 +26,22 @@ _SUFFIX = ("resumed_from_frame", "attempts", "threads", "error", "notes", "run_d
 
 
 def columns(rows, varied, metrics):
-    """The CSV's columns in order."""
+    """The CSV's columns in order.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per run.
+    varied : list of str
+        The varied parameters.
+    metrics : list of Metric
+        The metrics read.
+
+    Returns
+    -------
+    list of str
+        Column names.
+    """
     metric_cols = []
     for m in metrics:
         metric_cols.append(m.column)
@@ -57,8 +72,30 @@ def _atomic(path, text):
 
 
 def write_results(out, rows, spec, runs, metrics, plots=True):
-    """Write sweep.csv, sweep.json and (``plots``) plots/ into ``out``; returns name -> path.
-    The plots are only redrawn when sweep.json changes (a rerun that skipped every run is quick)."""
+    """Write sweep.csv, sweep.json and (``plots``) plots/ into the sweep directory.
+
+    The plots are only redrawn when sweep.json changes (a rerun that skipped every run is quick).
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep directory.
+    rows : list of dict
+        One per run.
+    spec : SweepSpec
+        The sweep.
+    runs : list of PlannedRun
+        The planned runs (their varied values).
+    metrics : list of Metric
+        The metrics read.
+    plots : bool, optional
+        Draw the plots.
+
+    Returns
+    -------
+    dict
+        name -> path of each file written.
+    """
     out = Path(out)
     varied = list(runs[0].values) if runs else []
     cols = columns(rows, varied, metrics)
@@ -103,8 +140,26 @@ def _numeric(values):
 
 
 def plot_metric(flat, metric, param, others, path):
-    """Plot ``metric`` against ``param`` (see the module's docstring); None when no complete run
-    has a finite value of it."""
+    """Plot a metric against a varied parameter (see the module's docstring).
+
+    Parameters
+    ----------
+    flat : list of dict
+        The rows, flattened (one value per column).
+    metric : Metric
+        What to plot (its unit labels the axis).
+    param : str
+        The parameter on the x axis.
+    others : list of str
+        The other varied parameters (one line per combination).
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    str or Path or None
+        ``path``, or None when no complete run has a finite value of the metric.
+    """
     ok = [d for d in flat if d["status"] == "complete" and isinstance(d.get(metric.column), float)
           and math.isfinite(d[metric.column])]
     if not ok:

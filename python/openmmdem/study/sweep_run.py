@@ -60,8 +60,17 @@ class LockBusy(RuntimeError):
 # ------------------------------------------------------------------------------ lock
 
 class RunLock:
-    """An exclusive ``flock`` on ``RUN_DIR/sweep.lock``, waited for at most ``timeout`` s.
-    The file keeps the holder's pid and host (for messages); the lock itself is the kernel's."""
+    """An exclusive ``flock`` on ``RUN_DIR/sweep.lock``.
+
+    The file keeps the holder's pid and host (for messages); the lock itself is the kernel's.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+    timeout : float, optional
+        Seconds to wait for the lock (then :class:`LockBusy`).
+    """
 
     def __init__(self, run_dir, timeout=30.0):
         self.path = Path(run_dir) / LOCK
@@ -105,9 +114,21 @@ def _read_json(path):
 
 
 def run_state(run_dir, argv):
-    """What ``run_dir`` holds for the command line ``argv``: "new", "complete", "unstable",
-    "failed" (a run that ended), "partial" (started: resumable or to start over) or
-    "mismatch" (made with another command line)."""
+    """What a run directory holds for a command line.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run directory.
+    argv : list of str
+        The command line the run is made with.
+
+    Returns
+    -------
+    str
+        "new", "complete", "unstable", "failed" (a run that ended), "partial" (started: resumable or
+        to start over) or "mismatch" (made with another command line).
+    """
     run_dir = Path(run_dir)
     record = _read_json(run_dir / RUN_RECORD)
     if record is None:
@@ -173,13 +194,22 @@ def _count_attempts(run_dir):
 
 
 def run_task(job):
-    """Run (or resume, or skip) one run of a sweep and return its row (a small dict).
+    """Run (or resume, or skip) one run of a sweep.
 
-    ``job``: name, run_dir, base, argv (the base command's options), threads (None: this
-    worker's share of its cores), cpu (the run is on the CPU platform), metrics (Metric list),
-    lock_timeout (s), retry_failed, analysis (the run's analysis is expected).
     A run that fails (bad parameters, unstable) is a row with its status and error; a run whose
     process is killed raises :class:`RunProcessDied`, so that Dask retries it.
+
+    Parameters
+    ----------
+    job : dict
+        name, run_dir, base, argv (the base command's options), threads (None: this worker's share
+        of its cores), cpu (the run is on the CPU platform), metrics (Metric list), lock_timeout
+        (s), retry_failed, analysis (the run's analysis is expected).
+
+    Returns
+    -------
+    dict
+        The run's row (status, metrics in their units, error, attempts).
     """
     run_dir = Path(job["run_dir"])
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -255,8 +285,15 @@ def _analyse(run_dir):
 
 
 def interrupt_runs():
-    """Send SIGINT to the runs this worker process has started (``client.run`` calls it on every
-    worker when a sweep is interrupted); returns their run directories."""
+    """Send SIGINT to the runs this worker process has started.
+
+    ``client.run`` calls it on every worker when a sweep is interrupted.
+
+    Returns
+    -------
+    list
+        The run directories signalled.
+    """
     sent = []
     for pid, run_dir in list(_children.items()):
         if pid in _interrupted:
@@ -320,8 +357,20 @@ def _install_test_kill(run_dir, argv, parent):
 
 
 def main(argv=None):
-    """``python -m openmmdem.study.sweep_run RUN_DIR PARENT_PID LOCK_TIMEOUT -- COMMAND ...``:
-    take the run directory's lock, then run ``openmmdem COMMAND ...`` in this process."""
+    """``python -m openmmdem.study.sweep_run RUN_DIR PARENT_PID LOCK_TIMEOUT -- COMMAND ...``.
+
+    Takes the run directory's lock, then runs ``openmmdem COMMAND ...`` in this process.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The command's exit status, or 75 (EX_TEMPFAIL) when another process holds the lock.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     run_dir, parent, lock_timeout, sep, command = argv[0], int(argv[1]), float(argv[2]), argv[3], argv[4:]
     assert sep == "--"

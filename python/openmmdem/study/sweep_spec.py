@@ -75,8 +75,32 @@ class SpecError(ValueError):
 
 @dataclass
 class SweepSpec:
-    """A sweep, as given (see the module's docstring).  ``options`` and ``vary`` use the base
-    command's option names without ``--``; a flag is ``True``."""
+    """A sweep, as given (see the module's docstring).
+
+    Parameters
+    ----------
+    base : str
+        The base command ("mipro" or "granulator").
+    options : dict
+        Options every run gets, by the base command's option names without ``--`` (a flag is
+        ``True``); values in the command line's units (SI, RPM).
+    vary : dict
+        Option name -> list of values to sweep.
+    combine : {"grid", "zip"}
+        Every combination, or the k-th values together.
+    repeats : int
+        Runs of each combination, with different seeds.
+    metrics : list of str or None
+        The metrics to collect (None: the built-in ones).
+    out : str or None
+        The sweep directory.
+    scheduler : str or None
+        "tcp://HOST:PORT" of a running Dask scheduler (None: a LocalCluster).
+    workers : int or None
+        Worker processes of the LocalCluster.
+    timeout : float
+        Seconds to wait for the scheduler.
+    """
     base: str = "mipro"
     options: dict = field(default_factory=dict)
     vary: dict = field(default_factory=dict)
@@ -91,10 +115,20 @@ class SweepSpec:
 
 @dataclass
 class PlannedRun:
-    """One run: ``name`` (its directory under ``runs/``), ``values`` (the varied options and,
-    with repeats, the seed), ``options`` (every option it runs with) and ``argv`` (the base
-    command's arguments, without --out, which the sweep adds per run, and without --threads
-    unless the spec gives it)."""
+    """One run of a sweep.
+
+    Parameters
+    ----------
+    name : str
+        Its directory under ``runs/``.
+    values : dict
+        The varied options and, with repeats, the seed.
+    options : dict
+        Every option it runs with.
+    argv : list of str
+        The base command's arguments, without ``--out`` (which the sweep adds per run) and without
+        ``--threads`` unless the spec gives it.
+    """
     name: str
     values: dict
     options: dict
@@ -102,7 +136,23 @@ class PlannedRun:
 
 
 def load_spec(source):
-    """A :class:`SweepSpec` from a TOML path, a dict with the spec's keys, or a SweepSpec."""
+    """Read a sweep spec.
+
+    Parameters
+    ----------
+    source : str, Path, dict or SweepSpec
+        A TOML path, a dict with the spec's keys, or a SweepSpec.
+
+    Returns
+    -------
+    SweepSpec
+        The spec.
+
+    Raises
+    ------
+    SpecError
+        For an unreadable file or unknown keys.
+    """
     if isinstance(source, SweepSpec):
         return source
     if isinstance(source, (str, Path)):
@@ -199,7 +249,18 @@ def _check_value(name, value, action):
 
 
 def option_text(value):
-    """A value as the base command's command line takes it (lists comma-joined)."""
+    """A value as the base command's command line takes it (lists comma-joined).
+
+    Parameters
+    ----------
+    value : object
+        A number, string, bool or list.
+
+    Returns
+    -------
+    str
+        The text (``2.0`` as ``2``).
+    """
     if isinstance(value, (list, tuple)):
         return ",".join(option_text(v) for v in value)
     if isinstance(value, float):
@@ -234,11 +295,26 @@ def _name_part(name, value):
 # ------------------------------------------------------------------------------ the plan
 
 def plan_runs(spec, check_runs=True):
-    """Check ``spec`` and return its runs as a list of :class:`PlannedRun`.
+    """Check a spec and list its runs.
 
-    Raises :class:`SpecError` naming the first problem: unknown keys or options, an empty or
-    ragged list of values, values of the wrong type or unit, two runs with one name, and (with
-    ``check_runs``) any run that the base command's dry run refuses.
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    check_runs : bool, optional
+        Also run the base command's dry run on every run.
+
+    Returns
+    -------
+    list of PlannedRun
+        The runs.
+
+    Raises
+    ------
+    SpecError
+        Naming the first problem: unknown keys or options, an empty or ragged list of values, values
+        of the wrong type or unit, two runs with one name, and (with ``check_runs``) any run that the
+        base command's dry run refuses.
     """
     spec = load_spec(spec)
     parser = _base_parser(spec.base)
@@ -299,8 +375,25 @@ def plan_runs(spec, check_runs=True):
 
 
 def dry_run_check(base, run):
-    """Run the base command's ``--dry-run`` on ``run`` (in this process, into a temporary
-    folder) and return its resolved parameters; its one-line error becomes a SpecError."""
+    """Run the base command's ``--dry-run`` on one run (in this process, into a temporary folder).
+
+    Parameters
+    ----------
+    base : str
+        The base command.
+    run : PlannedRun
+        The run.
+
+    Returns
+    -------
+    dict or None
+        Its resolved parameters (SI), or None when the dry run wrote none.
+
+    Raises
+    ------
+    SpecError
+        The dry run's one-line error.
+    """
     import json
 
     from ..cli import main

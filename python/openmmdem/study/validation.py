@@ -57,9 +57,35 @@ def _floor():
 
 def drop_once(restitution, timestep, drop_height, radius=1e-3, density=641.0, stiffness=1e4,
               gravity=9.81, gravity_off_in_contact=False, platform="Reference"):
-    """Drop one sphere from ``drop_height`` (gap, m) onto the floor and follow it to the apex of
-    its first rebound.  Returns a dict (SI): v_before, v_after (normal velocity at the last sample
-    before and the first after the contact, m/s), rebound_height (apex gap, m), contact_steps."""
+    """Drop one sphere onto the floor and follow it to the apex of its first rebound.
+
+    Parameters
+    ----------
+    restitution : float
+        Requested coefficient of restitution (dimensionless; the dashpot of Eq. 12).
+    timestep : float
+        Time step (s).
+    drop_height : float
+        Initial gap between the sphere and the floor (m).
+    radius : float, optional
+        Sphere radius (m).
+    density : float, optional
+        Sphere density (kg/m^3).
+    stiffness : float, optional
+        Normal spring constant (N/m).
+    gravity : float, optional
+        Gravitational acceleration (m/s^2).
+    gravity_off_in_contact : bool, optional
+        Switch gravity off while the sphere touches the floor (the contact alone dissipates).
+    platform : {"Reference", "CPU"}, optional
+        The OpenMM platform.
+
+    Returns
+    -------
+    dict
+        SI: v_before, v_after (normal velocity at the last sample before and the first after the
+        contact, m/s), rebound_height (apex gap, m), drop_height (m), contact_steps.
+    """
     mat = Material(density=density, restitution=restitution, friction=0.0, rolling_friction=0.0)
     scene = Scene(stiffness=stiffness, gravity=(0.0, -gravity, 0.0), normal_force="native")
     scene.add_particles([[_X[0], radius + drop_height, _X[1]]], radius, mat)
@@ -105,8 +131,23 @@ def drop_test(restitutions=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0), t
               drop_height=None, platform="Reference"):
     """Fig. 4: for each requested e, the dashpot eta of Eq. 12 and the measured restitution.
 
-    Returns a dict with ``parameters`` and ``rows`` (one dict per e: e_requested, eta (N s/m),
-    e_theory (Eq. 12 inverted), e_velocity, e_height, e_height_gravity_off, and the differences)."""
+    Parameters
+    ----------
+    restitutions : sequence of float, optional
+        The requested coefficients (dimensionless).
+    timestep : float, optional
+        Time step (s; default Table 1's).
+    drop_height : float, optional
+        Initial gap (m; default Table 1's).
+    platform : {"Reference", "CPU"}, optional
+        The OpenMM platform.
+
+    Returns
+    -------
+    dict
+        ``parameters`` and ``rows`` (one dict per e: e_requested, eta (N s/m), e_theory (Eq. 12
+        inverted), e_velocity, e_height, e_height_gravity_off, and the differences).
+    """
     p = dict(TABLE1)
     dt = p["timestep"] if timestep is None else float(timestep)
     h0 = p["drop_height"] if drop_height is None else float(drop_height)
@@ -136,7 +177,20 @@ def timestep_study(Cs=(0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
                    platform="Reference"):
     """Fig. 5: energy error (1 - h_r/h_0) x 100 (Eq. 15) of an undamped drop for each C of Eq. 14.
 
-    Returns a dict with ``parameters`` and ``rows`` (C, timestep s, rebound_height m, error_percent)."""
+    Parameters
+    ----------
+    Cs : sequence of float, optional
+        The factors C (time step = C sqrt(m/k)).
+    drop_height : float, optional
+        Initial gap (m; default Table 1's for this study).
+    platform : {"Reference", "CPU"}, optional
+        The OpenMM platform.
+
+    Returns
+    -------
+    dict
+        ``parameters`` and ``rows`` (C, timestep s, rebound_height m, error_percent).
+    """
     p = dict(TABLE1)
     h0 = p["timestep_study_drop_height"] if drop_height is None else float(drop_height)
     m = contact.sphere_mass(p["particle_radius"], p["particle_density"])
@@ -163,7 +217,20 @@ def _plt():
 
 
 def plot_drop_test(result, path):
-    """Fig. 4 as a PNG: theory (Eq. 12) and the three measurements against eta."""
+    """Fig. 4 as a PNG: theory (Eq. 12) and the three measurements against eta.
+
+    Parameters
+    ----------
+    result : dict
+        The result of :func:`drop_test`.
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     plt = _plt()
     p = result["parameters"]
     rows = result["rows"]
@@ -188,7 +255,20 @@ def plot_drop_test(result, path):
 
 
 def plot_timestep_study(result, path):
-    """Fig. 5 as a PNG: energy error % against C."""
+    """Fig. 5 as a PNG: energy error % against C.
+
+    Parameters
+    ----------
+    result : dict
+        The result of :func:`timestep_study`.
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     plt = _plt()
     rows = result["rows"]
     fig, ax = plt.subplots(figsize=(6, 4.2))
@@ -204,7 +284,22 @@ def plot_timestep_study(result, path):
 
 
 def write_results(result, out, stem):
-    """Write ``<stem>.json`` and ``<stem>.csv`` (one row per run) into ``out``; returns the paths."""
+    """Write ``<stem>.json`` and ``<stem>.csv`` (one row per run) into a folder.
+
+    Parameters
+    ----------
+    result : dict
+        The result of :func:`drop_test` or :func:`timestep_study`.
+    out : str or Path
+        The folder.
+    stem : str
+        The files' name without extension.
+
+    Returns
+    -------
+    (Path, Path)
+        The JSON and CSV files.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / f"{stem}.json", "w") as f:

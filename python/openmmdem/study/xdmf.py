@@ -177,7 +177,18 @@ def write_xdmf(h5_path, xdmf_path=None):
 
 
 def main(argv=None):
-    """``openmmdem paraview RUN_DIR``: write RUN_DIR/frames.xdmf; returns the exit status."""
+    """``openmmdem paraview RUN_DIR``: write RUN_DIR/frames.xdmf.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``paraview`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 done, 2 bad input (one line on stderr).
+    """
     from ..cli import _Parser   # one-line errors, exit status 2
 
     ap = _Parser(prog="openmmdem paraview",
