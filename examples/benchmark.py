@@ -309,8 +309,8 @@ def main(argv=None):
                     help="also time the custom path's CustomNonbondedForce alone (a VerletIntegrator Context)")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--repeat", type=int, default=1,
-                    help="time each CPU case this many times and keep the fastest (this machine's neighbours slow "
-                         "single runs down by up to 2x)")
+                    help="time each CPU case this many times and keep the fastest (other jobs on a shared "
+                         "machine slow single runs down by up to 2x)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--tiles", type=int, default=0,
                     help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
@@ -405,7 +405,7 @@ def main(argv=None):
               f"from the same stirred bed (median of 3; the contacts differ because the physics does)")
         base = None
         for label, variant in OMISSIONS:
-            # this machine is noisy: the median of three runs
+            # a shared machine is noisy: the median of three runs
             runs = [run_case(bed, "CPU", "native", cores, steps, **variant) for _ in range(3)]
             r = sorted(runs, key=lambda row: row["rate"])[1]
             base = base or r["rate"]

@@ -1,4 +1,4 @@
-"""Speed against accuracy, measured knob by knob (issue 7, section 1).
+"""Speed against accuracy, measured knob by knob.
 
     python examples/speed_accuracy.py --quick          # a few minutes' worth cut to < 1 min (the tests run it)
     python examples/speed_accuracy.py --out results/   # the full tables, CSV files and a Pareto plot
