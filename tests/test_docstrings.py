@@ -3,7 +3,9 @@ section naming each of its parameters, and a ``Returns`` (or ``Yields``) section
 a value.  Read from the source (ast), so that nothing is imported and generated code is left out.
 
 Public: a module-level function or class whose name has no leading underscore, in a module whose
-name has none (``plugin.py``, written by SWIG from the C++ headers, is generated and left out).
+name has none (``plugin.py``, written by SWIG from the C++ headers, is generated and left out), and
+each such class's methods without a leading underscore (properties are attributes: a docstring
+saying what and in which unit is enough).
 A class's parameters are its ``__init__``'s, or a dataclass's fields (which may be listed under
 ``Attributes`` instead); an exception or warning class that takes only its message needs no section.  A function that returns nothing (no
 ``return value`` or ``yield`` in its body) needs no ``Returns``.
@@ -56,6 +58,7 @@ def documented_names(text):
 
 def _parameters(fn, skip_first):
     a = fn.args
+    skip_first = skip_first or getattr(fn, "_bound", False)
     names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
     names += [x.arg for x in (a.vararg, a.kwarg) if x is not None]
     return names[1:] if skip_first and names else names
@@ -119,16 +122,33 @@ def problems(node, qualname):
     return out
 
 
+def _decorators(fn):
+    return {getattr(d, "id", None) or getattr(d, "attr", None) for d in fn.decorator_list}
+
+
 def public_objects():
     for rel, tree in _modules():
+        module = rel.with_suffix("").as_posix().replace("/", ".")
         for node in tree.body:
             if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_"):
-                yield f"{rel.with_suffix('').as_posix().replace('/', '.')}.{node.name}", node
+                yield f"{module}.{node.name}", node
+                if isinstance(node, ast.ClassDef):
+                    for m in node.body:
+                        if not isinstance(m, ast.FunctionDef) or m.name.startswith("_"):
+                            continue
+                        if "setter" in _decorators(m):      # documented by its property
+                            continue
+                        if {"property", "cached_property"} & _decorators(m):
+                            if not ast.get_docstring(m):
+                                yield f"{module}.{node.name}.{m.name}", m   # reported: no docstring
+                            continue
+                        m._bound = "staticmethod" not in _decorators(m)   # self or cls comes first
+                        yield f"{module}.{node.name}.{m.name}", m
 
 
 def test_every_public_function_and_class_has_numpydoc_sections():
     found = list(public_objects())
-    assert len(found) > 150          # the walk sees the package
+    assert len(found) > 250          # the walk sees the package, methods included
     bad = [p for name, node in found for p in problems(node, name)]
     assert not bad, f"{len(bad)} docstrings lack numpydoc sections:\n" + "\n".join(bad)
 

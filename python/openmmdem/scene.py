@@ -351,9 +351,14 @@ class Scene:
         return contact.sphere_mass(self.radii, dens[self.material_indices]) if self.num_particles else np.zeros(0)
 
     def expected_impact_speed(self):
-        """The largest normal speed (m/s) a contact is expected to see, for the Hertz stability guard: the
-        fastest of the fastest mesh node (Eq. 7's tip speed), the fastest initial particle, and a free fall
-        through the scene's height."""
+        """The largest normal speed a contact is expected to see, for the Hertz stability guard.
+
+        Returns
+        -------
+        float
+            The fastest of the fastest mesh node (Eq. 7's tip speed), the fastest initial particle and a
+            free fall through the scene's height (m/s).
+        """
         speeds = [0.0]
         for entry in self.meshes:
             motion = entry.motion
@@ -385,12 +390,28 @@ class Scene:
         return pair, wall
 
     def critical_timestep(self, impact_speed=None):
-        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k), m* the smallest effective mass
-        (half the lightest particle between particles, the lightest particle against a wall).
+        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k).
 
-        With the Hertz-Mindlin model the stiffness grows with the overlap: k is then the contact's stiffness
-        at the largest overlap of an impact at ``impact_speed`` (m/s; default
-        :meth:`expected_impact_speed`), with the smallest m* and R* and the largest E*."""
+        m* is the smallest effective mass (half the lightest particle between particles, the lightest
+        particle against a wall).  With the Hertz-Mindlin model the stiffness grows with the overlap: k is
+        then the contact's stiffness at the largest overlap of an impact at ``impact_speed``, with the
+        smallest m* and R* and the largest E*.
+
+        Parameters
+        ----------
+        impact_speed : float, optional
+            Impact speed (m/s) for the Hertz-Mindlin stiffness (default :meth:`expected_impact_speed`).
+
+        Returns
+        -------
+        float
+            The critical step (s; inf for a single particle with nothing to touch).
+
+        Raises
+        ------
+        ValueError
+            For a scene without particles.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.num_particles == 1 and not self.meshes:
@@ -412,9 +433,25 @@ class Scene:
         return min(limits)
 
     def default_timestep(self, C=0.1, rayleigh_fraction=0.2):
-        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text).
+        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k).
 
-        With the Hertz-Mindlin model: ``rayleigh_fraction`` (0.2) of the smallest particle Rayleigh step."""
+        Parameters
+        ----------
+        C : float, optional
+            Eq. 14's factor (0.1, the paper's text).
+        rayleigh_fraction : float, optional
+            With the Hertz-Mindlin model: this fraction of the smallest particle Rayleigh step instead.
+
+        Returns
+        -------
+        float
+            The step (s).
+
+        Raises
+        ------
+        ValueError
+            For a scene without particles.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.contact_model == "hertz_mindlin":
@@ -427,11 +464,17 @@ class Scene:
         return contact.timestep(float(np.min(self.masses)), k, C)
 
     def description(self):
-        """What makes this scene this scene, for refusing a checkpoint of another one: a dict with
-        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
-        and mass, and of the meshes' triangles; equal for equal scenes).  The contact coefficients
-        (restitution, friction) are left out: a script may change them between steps
-        (``DemForce.updateParametersInContext``) and continue from a checkpoint."""
+        """What makes this scene this scene, for refusing a checkpoint of another one.
+
+        The contact coefficients (restitution, friction) are left out: a script may change them between
+        steps (``DemForce.updateParametersInContext``) and continue from a checkpoint.
+
+        Returns
+        -------
+        dict
+            ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
+            and mass, and of the meshes' triangles; equal for equal scenes).
+        """
         import hashlib
 
         h = hashlib.sha256()
@@ -523,18 +566,35 @@ class Scene:
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
                    properties=None, impact_speed=None, check_placement=True):
-        """Build the System and a Context; returns a :class:`Simulation`.
+        """Build the System and a Context.
 
-        timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
-            particle and the stiffest spring.  A step above Eq. 13's critical step is an error.
-        platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
-        threads : CPU threads (CPU platform).
-        damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
-        impact_speed : m/s, the largest impact speed the Hertz-Mindlin stability guard assumes (default:
+        Parameters
+        ----------
+        timestep : float, optional
+            Time step (s), or None for Eq. 14 with ``C`` on the lightest particle and the stiffest
+            spring.  A step above Eq. 13's critical step is an error.
+        platform : str, optional
+            An OpenMM platform name ("Reference", "CPU"); always named, never guessed.
+        threads : int, optional
+            CPU threads (CPU platform).
+        C : float, optional
+            Eq. 14's factor (0.1, the paper's text).
+        damping : {"predicted", "half_step"}, optional
+            The velocity the dashpots are fed.
+        properties : dict, optional
+            Further OpenMM platform properties.
+        impact_speed : float, optional
+            The largest impact speed (m/s) the Hertz-Mindlin stability guard assumes (default
             :meth:`expected_impact_speed`).
-        check_placement : refuse coincident particles and centres inside a closed solid mesh, and
-            warn about initial overlaps (default).  False skips this, for a script that moves the
-            walls or the particles before the first step.
+        check_placement : bool, optional
+            Refuse coincident particles and centres inside a closed solid mesh, and warn about initial
+            overlaps (default).  False skips this, for a script that moves the walls or the particles
+            before the first step.
+
+        Returns
+        -------
+        Simulation
+            Ready to step.
         """
         from .simulation import Simulation
 

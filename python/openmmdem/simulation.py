@@ -209,12 +209,29 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def step(self, n):
-        """Advance ``n`` steps (an integer: ``step(2.9)`` and ``step("3")`` are refused)."""
+        """Advance a number of steps.
+
+        Parameters
+        ----------
+        n : int
+            Steps (an integer: ``step(2.9)`` and ``step("3")`` are refused).
+        """
         n = count(n, "the number of steps", minimum=0, maximum=2**31 - 1)
         self.integrator.step(n)
 
     def steps_for(self, seconds):
-        """The whole number of steps nearest to ``seconds`` (s, or a Quantity of time)."""
+        """The whole number of steps nearest to a duration.
+
+        Parameters
+        ----------
+        seconds : float or openmm.unit.Quantity
+            The duration (s, or a Quantity of time).
+
+        Returns
+        -------
+        int
+            Steps of :attr:`timestep`.
+        """
         seconds = quantity(seconds, "duration", "time", minimum=0.0)
         steps = round(seconds / self.timestep)
         if steps > 2**31 - 1:
@@ -223,7 +240,13 @@ class Simulation:
         return int(steps)
 
     def run(self, seconds):
-        """Advance by ``seconds`` of simulated time (rounded to whole steps)."""
+        """Advance by a simulated duration (rounded to whole steps).
+
+        Parameters
+        ----------
+        seconds : float or openmm.unit.Quantity
+            The duration (s, or a Quantity of time).
+        """
         self.step(self.steps_for(seconds))
 
     # ------------------------------------------------------------------ state, SI
@@ -237,6 +260,7 @@ class Simulation:
 
     @property
     def step_count(self):
+        """Steps taken by the Context since it was made (or as restored from a checkpoint)."""
         return self._state().getStepCount()
 
     @property

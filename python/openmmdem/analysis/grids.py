@@ -46,6 +46,7 @@ class HorizontalGrid:
 
     @property
     def n_xz(self):
+        """Cells along x and along z."""
         return _n_cells(2.0 * self.radius, self.cell_size)
 
     @property
@@ -55,12 +56,14 @@ class HorizontalGrid:
 
     @property
     def x_edges(self):
+        """Cell edges along x (and z), m, centred on the axis."""
         return (np.arange(self.n_xz + 1) - self.n_xz / 2.0) * self.cell_size
 
     z_edges = x_edges
 
     @property
     def y_edges(self):
+        """Slab edges (m) from the floor."""
         return np.arange(self.n_slabs + 1) * self.slab_height
 
     @staticmethod
@@ -69,16 +72,29 @@ class HorizontalGrid:
 
     @property
     def x_centres(self):
+        """Cell centres along x (and z), m."""
         return self._centres(self.x_edges)
 
     z_centres = x_centres
 
     @property
     def y_centres(self):
+        """Slab centres (m)."""
         return self._centres(self.y_edges)
 
     def flat_index(self, positions):
-        """Cell number (...,) of each centre, -1 outside the grid."""
+        """The cell number of each centre.
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) int64 flat cell numbers into :attr:`shape`, -1 outside the grid.
+        """
         p = np.asarray(positions)
         n = self.n_xz
         ix = np.floor(p[..., 0] / self.cell_size + n / 2.0).astype(np.int64)
@@ -88,7 +104,13 @@ class HorizontalGrid:
         return np.where(ok, (iy * n + ix) * n + iz, -1)
 
     def cell_bounds(self):
-        """Lower and upper corners (S, X, Z, 3) m of every cell."""
+        """Lower and upper corners of every cell.
+
+        Returns
+        -------
+        lo, hi : numpy.ndarray
+            (S, X, Z, 3) corners (m).
+        """
         y, x, z = np.meshgrid(self.y_edges[:-1], self.x_edges[:-1], self.z_edges[:-1], indexing="ij")
         lo = np.stack([x, y, z], axis=-1)
         return lo, lo + np.array([self.cell_size, self.slab_height, self.cell_size])
@@ -131,6 +153,7 @@ class VerticalGrid:
 
     @property
     def n_wedges(self):
+        """Wedges in one fold, ``fold_deg / wedge_deg`` (a ValueError unless whole)."""
         n = self.fold_deg / self.wedge_deg
         if abs(n - round(n)) > 1e-9:
             raise ValueError("fold_deg must be a whole number of wedges")
@@ -149,10 +172,12 @@ class VerticalGrid:
 
     @property
     def r_edges(self):
+        """Radial cell edges (m) from the axis."""
         return np.arange(self.shape[1] + 1) * self.radial_size
 
     @property
     def y_edges(self):
+        """Cell edges in height (m) from the floor."""
         return np.arange(self.shape[2] + 1) * self.height_size
 
     @property
@@ -162,21 +187,45 @@ class VerticalGrid:
 
     @property
     def r_centres(self):
+        """Radial cell centres (m)."""
         e = self.r_edges
         return 0.5 * (e[1:] + e[:-1])
 
     @property
     def y_centres(self):
+        """Cell centres in height (m)."""
         e = self.y_edges
         return 0.5 * (e[1:] + e[:-1])
 
     def angle_behind(self, positions):
-        """Angle (rad) behind the blade, folded into [0, fold)."""
+        """The angle of each centre behind the blade, folded into [0, fold).
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) angles (rad).
+        """
         fold = math.radians(self.fold_deg)
         return np.mod(self.sense * (self.blade_angle - polar_angle(positions)), fold)
 
     def flat_index(self, positions):
-        """Cell number (...,) of each centre, -1 outside the grid."""
+        """The cell number of each centre.
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) int64 flat cell numbers into :attr:`shape`, -1 outside the grid.
+        """
         w, nr, ny = self.shape
         iw = np.floor(self.angle_behind(positions) / math.radians(self.wedge_deg)).astype(np.int64)
         iw = np.minimum(iw, w - 1)  # guards the fold's rounding at exactly 120 degrees

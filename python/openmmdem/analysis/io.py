@@ -61,7 +61,18 @@ class Mesh:
     rotating: bool = False
 
     def vertices_at(self, angle):
-        """Vertices (V, 3) m after turning the mesh by ``angle`` rad (right-handed about :attr:`axis`)."""
+        """The vertices after turning the mesh by an angle (right-handed about :attr:`axis`).
+
+        Parameters
+        ----------
+        angle : float
+            The mesh angle (rad).
+
+        Returns
+        -------
+        numpy.ndarray
+            (V, 3) vertices (m).
+        """
         return rotate_about_axis(self.vertices, float(angle), self.axis, self.origin)
 
 
@@ -133,10 +144,12 @@ class Run:
 
     @property
     def n_frames(self):
+        """Number of save points."""
         return len(self.time)
 
     @property
     def n_particles(self):
+        """Number of particles."""
         return len(self.radii)
 
     def _find_mesh(self, name, rotating):
@@ -155,15 +168,18 @@ class Run:
 
     @property
     def bowl_index(self):
+        """Index in :attr:`meshes` of the bowl (name "bowl", else the first static mesh), or None."""
         return self._find_mesh("bowl", False)
 
     @property
     def impeller(self):
+        """The impeller's :class:`Mesh`, or None."""
         i = self.impeller_index
         return None if i is None else self.meshes[i]
 
     @property
     def bowl(self):
+        """The bowl's :class:`Mesh`, or None."""
         i = self.bowl_index
         return None if i is None else self.meshes[i]
 
@@ -174,7 +190,23 @@ class Run:
         return None if v is None else float(v)
 
     def window(self, t_min=None, t_max=None):
-        """Save points with ``t_min <= time <= t_max`` as a ``range`` (times are increasing)."""
+        """The save points in a time window.
+
+        Parameters
+        ----------
+        t_min, t_max : float, optional
+            Ends of the window (s, inclusive; None: open).
+
+        Returns
+        -------
+        range
+            Save-point numbers with ``t_min <= time <= t_max`` (times are increasing).
+
+        Raises
+        ------
+        AnalysisError
+            When no save point lies in the window.
+        """
         lo = 0 if t_min is None else int(np.searchsorted(self.time, t_min, side="left"))
         hi = self.n_frames if t_max is None else int(np.searchsorted(self.time, t_max, side="right"))
         if hi <= lo:
@@ -185,8 +217,20 @@ class Run:
         return range(lo, hi)
 
     def iter_frames(self, frames=None, chunk_size=100):
-        """Yield :class:`Frames` chunks of at most ``chunk_size`` save points from ``frames``
-        (a ``range`` from :meth:`window`; default: all)."""
+        """Read save points in chunks.
+
+        Parameters
+        ----------
+        frames : range, optional
+            Consecutive save points (from :meth:`window`; default: all).
+        chunk_size : int, optional
+            Most save points per chunk.
+
+        Yields
+        ------
+        Frames
+            Consecutive chunks (m, m/s, rad).
+        """
         frames = range(self.n_frames) if frames is None else frames
         if frames.step != 1:
             raise AnalysisError("iter_frames needs consecutive save points (a range with step 1)")
@@ -195,7 +239,18 @@ class Run:
             yield self.read_frames(start, stop)
 
     def read_frames(self, start, stop):
-        """Save points ``start:stop`` as one :class:`Frames`."""
+        """Read save points ``start:stop`` as one chunk.
+
+        Parameters
+        ----------
+        start, stop : int
+            Save-point numbers (stop excluded).
+
+        Returns
+        -------
+        Frames
+            Positions (m), velocities (m/s) and mesh angles (rad).
+        """
         lo, hi = max(start - 1, 0), min(stop + 1, self.n_frames)  # one-frame halo for differences
         need_fd = not self.velocities_from_h5
         if self.source == "dcd":

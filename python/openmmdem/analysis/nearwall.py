@@ -61,7 +61,18 @@ class NearWallWindow:
     bowl_radius: float = BOWL_RADIUS
 
     def contains(self, positions):
-        """(...,) bool: centres inside the window."""
+        """Which centres are inside the window.
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the lab frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) bool.
+        """
         p = np.asarray(positions)
         half_angle = 0.5 * self.width / self.bowl_radius  # the window's arc on the wall
         da = np.angle(np.exp(1j * (polar_angle(p) - self.centre_angle)))
@@ -125,6 +136,17 @@ class NearWallAccumulator:
         self.times, self.frame_means = [], []
 
     def add(self, time, positions, velocities):
+        """Add a chunk of consecutive lab-frame save points.
+
+        Parameters
+        ----------
+        time : (F,) array_like
+            Their times (s).
+        positions : (F, N, 3) array_like
+            Particle centres (m).
+        velocities : (F, N, 3) array_like
+            Velocities (m/s).
+        """
         inside = self.window.contains(positions)
         vt = tangential_component(positions, velocities, self.sense)
         for k in range(len(time)):
@@ -144,6 +166,13 @@ class NearWallAccumulator:
             self.frame_means.append(vi.mean() if len(vi) else math.nan)
 
     def result(self) -> NearWallVelocity:
+        """The camera cell's velocities so far (visits still open at the last save point count).
+
+        Returns
+        -------
+        NearWallVelocity
+            Means over samples and over crossings (m/s).
+        """
         still = self.open_n > 0  # visits still open at the last save point count too
         cross = np.concatenate(self.crossings + [self.open_sum[still] / self.open_n[still]])
         mean = self.s1 / self.n if self.n else math.nan

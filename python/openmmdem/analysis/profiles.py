@@ -109,7 +109,15 @@ class ProfileAccumulator:
         self.sum_r = np.zeros(shape)
 
     def add(self, positions, velocities):
-        """positions, velocities (F, N, 3) in m and m/s."""
+        """Add a chunk of save points.
+
+        Parameters
+        ----------
+        positions : (F, N, 3) array_like
+            Particle centres (m).
+        velocities : (F, N, 3) array_like
+            Absolute velocities (m/s).
+        """
         y = positions[..., 1].ravel()
         r = radial_distance(positions).ravel()
         vt = tangential_component(positions, velocities, self.sense).ravel()
@@ -123,6 +131,13 @@ class ProfileAccumulator:
             self.sum_r[k] += np.bincount(ir[sel], weights=r[sel], minlength=n_r)
 
     def result(self) -> TangentialProfile:
+        """The profiles so far.
+
+        Returns
+        -------
+        TangentialProfile
+            Mean tangential velocity (m/s) per height and radius.
+        """
         ok = self.count >= max(self.min_samples, 1)
         with np.errstate(invalid="ignore", divide="ignore"):
             vt = np.where(ok, self.sum_vt / self.count, np.nan)

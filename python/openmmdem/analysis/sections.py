@@ -49,7 +49,18 @@ class SectionAverages:
     min_samples: int
 
     def speed(self, keys=("v_x", "v_z")):
-        """Magnitude of the mean vector made of ``keys`` (m/s)."""
+        """Magnitude of the mean vector made of some components.
+
+        Parameters
+        ----------
+        keys : tuple of str, optional
+            The components (keys of :attr:`mean`).
+
+        Returns
+        -------
+        numpy.ndarray
+            Per cell (m/s).
+        """
         return np.sqrt(sum(self.mean[k] ** 2 for k in keys))
 
 
@@ -77,6 +88,13 @@ class SectionAccumulator:
         self.n_frames = 0
 
     def add(self, blade: BladeFrames):
+        """Add a chunk of blade-frame save points.
+
+        Parameters
+        ----------
+        blade : BladeFrames
+            The chunk (:func:`~openmmdem.analysis.frames.to_blade_frame`).
+        """
         pos, rel = blade.positions, blade.relative_velocities
         idx = self.grid.flat_index(pos).ravel()
         keep = idx >= 0
@@ -91,6 +109,13 @@ class SectionAccumulator:
         self.n_frames += pos.shape[0]
 
     def result(self) -> SectionAverages:
+        """The per-cell averages so far.
+
+        Returns
+        -------
+        SectionAverages
+            Counts, mean velocities (m/s) and particle volumes (m^3).
+        """
         shape = self.grid.shape
         ok = self.count >= max(self.min_samples, 1)
         with np.errstate(invalid="ignore", divide="ignore"):

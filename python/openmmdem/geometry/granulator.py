@@ -204,8 +204,18 @@ class Cavity:
         return float(max(self.corner_r)) if self.corner_r else float(max(self.wall_radius))
 
     def corner_radius(self, y0, y1):
-        """Largest distance (m) from the axis of the wall's corners with y0 <= y <= y1 (the
-        profile at the middle when no corner lies there)."""
+        """The largest distance from the axis of the wall's corners in a height band.
+
+        Parameters
+        ----------
+        y0, y1 : float
+            The band's ends (m).
+
+        Returns
+        -------
+        float
+            The radius (m); the profile at the middle when no corner lies in the band.
+        """
         y, r = np.asarray(self.corner_y), np.asarray(self.corner_r)
         sel = (y >= y0) & (y <= y1)
         return float(r[sel].max()) if sel.any() else float(self.radius_at(0.5 * (y0 + y1)))
@@ -216,16 +226,50 @@ class Cavity:
         return float(self.top - self.floor)
 
     def radius_at(self, y):
-        """Wall radius (m) at heights ``y`` (interpolated; the end values beyond the ends)."""
+        """The wall's radius (its corners) at some heights, interpolated.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Heights (m, package frame); beyond the measured heights the end values hold.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Radius (m).
+        """
         return np.interp(y, self.heights, self.wall_radius)
 
     def clearance_at(self, y):
-        """Closest distance (m) of the wall from the axis at heights ``y``."""
+        """The closest distance of the wall from the axis at some heights, interpolated.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Heights (m, package frame); beyond the measured heights the end values hold.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Distance (m).
+        """
         return np.interp(y, self.heights, self.wall_clearance)
 
     def outside(self, positions):
-        """Indices of centres outside the cavity: beyond the wall, below the floor, or above a
-        lid (above an open top counts as :meth:`above_top`, not here)."""
+        """Centres outside the cavity: beyond the wall, below the floor, or above a lid.
+
+        Above an open top counts as :meth:`above_top`, not here.
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         p = np.asarray(positions)
         r = np.hypot(p[:, 0], p[:, 2])
         ok = (r <= self.radius_at(p[:, 1])) & (p[:, 1] >= self.floor)
@@ -236,12 +280,30 @@ class Cavity:
         return np.flatnonzero(~ok)
 
     def above_top(self, positions):
-        """Indices of centres above an open top (none for a lidded bowl)."""
+        """Centres above an open top (none for a lidded bowl).
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         if not self.open_top:
             return np.zeros(0, dtype=np.int64)
         return np.flatnonzero(np.asarray(positions)[:, 1] > self.top)
 
     def to_dict(self):
+        """The cavity as plain JSON for summary.json (kind, floor, top, radius, height in m).
+
+        Returns
+        -------
+        dict
+            The record.
+        """
         return {"kind": self.kind, "floor_y": self.floor, "top_y": self.top, "open_top": self.open_top,
                 "radius": self.radius, "height": self.height,
                 "min_wall_clearance": float(min(self.wall_clearance)),
@@ -339,6 +401,13 @@ class ImpellerShape:
     blades_source: str
 
     def to_dict(self):
+        """The impeller's dimensions as plain JSON (m) for summary.json.
+
+        Returns
+        -------
+        dict
+            The record.
+        """
         d = {k: getattr(self, k) for k in ("tip_radius", "blade_top", "blade_bottom", "shaft_radius",
                                            "n_blades", "blades_source")}
         d["units"] = "m (package frame)"
@@ -506,7 +575,13 @@ class WallProfile:
         return lo, hi
 
     def to_dict(self):
-        """The profile as plain JSON (heights and radii in m)."""
+        """The profile as plain JSON (heights and radii in m).
+
+        Returns
+        -------
+        dict
+            heights, radii, cylinder and units.
+        """
         return {"heights": list(self.heights), "radii": list(self.radii), "cylinder": self.cylinder,
                 "units": "m"}
 

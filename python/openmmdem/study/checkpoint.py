@@ -101,11 +101,32 @@ class Checkpointer:
         self.last = None
 
     def due(self, frames_written):
+        """Whether a checkpoint is due after some frames.
+
+        Parameters
+        ----------
+        frames_written : int
+            Frames written so far.
+
+        Returns
+        -------
+        bool
+            True every ``every_frames`` frames.
+        """
         return frames_written % self.every_frames == 0
 
     def save(self, sim, frames_written, extra):
-        """Write a checkpoint for the state after ``frames_written`` frames, then load it back
-        (see the module's note).  ``extra``: JSON-able dict stored with it."""
+        """Write a checkpoint for the state after some frames, then load it back (see the module's note).
+
+        Parameters
+        ----------
+        sim : Simulation
+            The running simulation.
+        frames_written : int
+            Frames written so far.
+        extra : dict
+            JSON-able values stored with it (parameters, run options, running statistics).
+        """
         name = f"checkpoint-{int(frames_written):07d}.chk"
         sim.save_checkpoint(str(self.run_dir / name))
         sim.load_checkpoint(str(self.run_dir / name))
@@ -122,8 +143,22 @@ class Checkpointer:
 
     @staticmethod
     def restore(sim, run_dir, state):
-        """Load the checkpoint ``state`` names into ``sim``; a checkpoint of an older convention is
-        a :class:`ResumeError`."""
+        """Load the checkpoint a state names into a simulation.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation of the same scene.
+        run_dir : str or Path
+            The run directory.
+        state : dict
+            Its :func:`load_state`.
+
+        Raises
+        ------
+        ResumeError
+            For a checkpoint of an older rotation convention, of another scene, or a damaged file.
+        """
         if state.get("rotation_convention") != ROTATION_CONVENTION:
             raise ResumeError(f"{Path(run_dir) / CHECKPOINT_STATE} was written before rotations followed the "
                               f"{ROTATION_CONVENTION} (or with another convention): its impeller angles would "

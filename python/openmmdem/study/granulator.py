@@ -84,8 +84,15 @@ class GranulatorGeometry:
     impeller_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
 
     def record(self):
-        """The part the physics and the analysis depend on, as plain JSON (it goes into the
-        run's parameters, so a resume with another geometry is refused)."""
+        """The part the physics and the analysis depend on, as plain JSON.
+
+        It goes into the run's parameters, so a resume with another geometry is refused.
+
+        Returns
+        -------
+        dict
+            Source, cavity, impeller, fill region, gravity direction, blades and sections (m).
+        """
         d = {"source": self.source, "cavity": self.cavity.to_dict(),
              "impeller": self.impeller_shape.to_dict(),
              "fill_region": {"radius": self.fill_region.bowl_radius, "top": self.fill_region.bowl_height,
@@ -100,11 +107,23 @@ class GranulatorGeometry:
         return json.loads(json.dumps(d))
 
     def to_dict(self):
-        """:meth:`record` plus the mesh test's reports and the warnings (for summary.json)."""
+        """:meth:`record` plus the mesh test's reports and the warnings (for summary.json).
+
+        Returns
+        -------
+        dict
+            The record.
+        """
         return dict(self.record(), mesh_check=self.mesh_check, warnings=list(self.warnings))
 
     def describe(self):
-        """A few lines for the terminal."""
+        """A few lines for the terminal.
+
+        Returns
+        -------
+        list of str
+            The mesh test's report of each mesh, how the files were read, and what was measured (mm).
+        """
         c, s = self.cavity, self.impeller_shape
         lines = []
         for name, rep in self.mesh_check.items():
@@ -464,20 +483,56 @@ class CavityWatch:
         self.gone[np.asarray(list(gone), dtype=np.int64)] = True
 
     def update(self, positions):
+        """Mark the particles now above an open top as gone over the rim.
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+        """
         self.gone[self.cavity.above_top(positions)] = True
 
     def outside(self, positions):
-        """Indices of leaked centres (outside the cavity, never above an open top)."""
+        """Leaked centres: outside the cavity and never above an open top.
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         self.update(positions)
         out = self.cavity.outside(positions)
         return out[~self.gone[out]]
 
     def above_top(self, positions):
-        """Indices of the particles that have left through the open top so far."""
+        """The particles that have left through the open top so far.
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         self.update(positions)
         return np.flatnonzero(self.gone)
 
     def state(self):
+        """The particles gone over the rim, for a checkpoint.
+
+        Returns
+        -------
+        list of int
+            Their indices.
+        """
         return np.flatnonzero(self.gone).tolist()
 
 

@@ -174,8 +174,24 @@ class StabilityMonitor:
                                suggested_timestep=_suggest(sim), **kw)
 
     def check(self, sim):
-        """Raise :class:`InstabilityError` if ``sim`` looks unstable; returns the largest overlap
-        of the last force evaluation as a fraction of the smallest diameter."""
+        """Check a simulation now.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The running simulation.
+
+        Returns
+        -------
+        float
+            The largest overlap of the last force evaluation, as a fraction of the smallest diameter.
+
+        Raises
+        ------
+        InstabilityError
+            When a value is not finite, a particle is too fast or has left the container, or an overlap
+            exceeds ``max_overlap`` (``flush`` is called first).
+        """
         pos, vel = sim.positions, sim.velocities
         bad = np.flatnonzero(~np.all(np.isfinite(pos) & np.isfinite(vel), axis=1))
         if bad.size:

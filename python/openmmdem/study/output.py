@@ -244,7 +244,13 @@ class FramesWriter:
         return [f"meshes/{k}/nodes" for k in self.f.get("meshes", {}) if "nodes" in self.f["meshes"][k]]
 
     def truncate(self, n):
-        """Cut every per-save dataset to its first ``n`` frames."""
+        """Cut every per-save dataset to its first frames.
+
+        Parameters
+        ----------
+        n : int
+            Frames kept.
+        """
         if n > self.count:
             raise ValueError(f"{self.path} has {self.count} frames, cannot keep {n}")
         for k in self._per_save():
@@ -253,7 +259,13 @@ class FramesWriter:
         self.f.flush()
 
     def append(self, frame):
-        """Add one :class:`Frame` and flush."""
+        """Add one save point and flush the file.
+
+        Parameters
+        ----------
+        frame : Frame
+            The save point (SI).
+        """
         i = self.count
         values = {"time": frame.time, "step": frame.step, "mesh_angles": frame.mesh_angles,
                   "positions": frame.positions, "velocities": frame.velocities,
@@ -353,6 +365,13 @@ class DcdWriter:
         self.reporter = app.DCDReporter(str(self.path), int(save_steps), append=append)
 
     def append(self, frame):
+        """Add one save point to the DCD (nm, OpenMM's unit) and flush it.
+
+        Parameters
+        ----------
+        frame : Frame
+            The save point (its ``state`` and ``step`` are written).
+        """
         self._view.currentStep = frame.step
         self.reporter.report(self._view, frame.state)
         out = getattr(self.reporter, "_out", None)   # DCDReporter keeps its file here; flush it
@@ -360,6 +379,7 @@ class DcdWriter:
             out.flush()
 
     def close(self):
+        """Close the DCD file."""
         out = getattr(self.reporter, "_out", None)
         if out is not None and not out.closed:
             out.close()

@@ -200,7 +200,18 @@ class MiproParameters:
         return tuple(out)
 
     def steps(self, seconds):
-        """Whole time steps in ``seconds`` (rounded)."""
+        """Whole time steps in a duration (rounded).
+
+        Parameters
+        ----------
+        seconds : float
+            The duration (s).
+
+        Returns
+        -------
+        int
+            Steps of :attr:`timestep`.
+        """
         return int(round(seconds / self.timestep))
 
     @property
@@ -222,6 +233,7 @@ class MiproParameters:
 
     @property
     def particle_mass(self):
+        """Mass of one particle (kg)."""
         return 4.0 / 3.0 * math.pi * self.particle_radius ** 3 * self.particle_density
 
     @property
@@ -230,12 +242,29 @@ class MiproParameters:
         return self.timestep / math.sqrt(self.particle_mass / self.stiffness)
 
     def replace(self, **changes):
-        """A copy with ``changes`` (None values are ignored: "keep the preset's")."""
+        """A copy with some values changed.
+
+        Parameters
+        ----------
+        **changes
+            Fields to change, in this class's units (None values are ignored: "keep the preset's").
+
+        Returns
+        -------
+        MiproParameters
+            The copy (checked).
+        """
         changes = {k: v for k, v in changes.items() if v is not None}
         return dataclasses.replace(self, **changes)
 
     def to_dict(self):
-        """Plain JSON-able dict: every field plus the derived step counts and C."""
+        """Every field plus the derived step counts and C, as plain JSON.
+
+        Returns
+        -------
+        dict
+            The fields, with a ``units`` entry naming each one's unit.
+        """
         d = dataclasses.asdict(self)
         d["trades_away"] = list(self.trades_away)
         d.update(save_every_steps=self.save_steps, jog_steps=self.jog_steps, n_saves=self.n_saves,

@@ -43,7 +43,15 @@ class Progress:
                              leave=True, dynamic_ncols=True, mininterval=0.5)
 
     def update(self, done, steps):
-        """``done``: simulated seconds of this phase so far; ``steps``: steps so far."""
+        """Show the progress so far.
+
+        Parameters
+        ----------
+        done : float
+            Simulated seconds of this phase so far.
+        steps : int
+            Steps so far (for the particle-steps rate).
+        """
         if self._bar is None:
             return
         wall = max(time.perf_counter() - self._t0, 1e-9)
@@ -53,6 +61,7 @@ class Progress:
         self._bar.refresh()
 
     def close(self):
+        """Close the bar (nothing when it is not shown)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None

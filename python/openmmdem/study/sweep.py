@@ -65,6 +65,7 @@ class SweepResult:
 
     @property
     def complete(self):
+        """True when every run's status is "complete"."""
         return all(r["status"] == "complete" for r in self.rows)
 
 
