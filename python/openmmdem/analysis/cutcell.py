@@ -274,11 +274,12 @@ def _annulus_fraction(region, r0, r1, y0, y1):
     0 <= y <= H, exactly: split at the profile's heights and where R(y) crosses r0 or r1, the
     area min(max(R, r0), r1)^2 - r0^2 is a quadratic in y on every piece (Simpson's rule is exact)."""
     h, rw = np.asarray(region.wall.heights), np.asarray(region.wall.radii)
-    out = np.zeros(len(r0))
-    for i in range(len(r0)):
-        a, b = max(y0[i], 0.0), min(y1[i], region.bowl_height)
-        if b <= a:
-            continue
+    lo, hi = np.maximum(y0, 0.0), np.minimum(y1, region.bowl_height)
+    r_min, r_max = region.wall_range(lo, hi)
+    inside = r1 <= r_min          # the wall is outside the cell at every height: the cell's span
+    out = np.where(inside & (hi > lo), (hi - lo) * (r1 ** 2 - r0 ** 2), 0.0)
+    for i in np.flatnonzero(~inside & (r0 < r_max) & (hi > lo)):   # the cells the wall crosses
+        a, b = lo[i], hi[i]
         cuts = [a, b, *h[(h > a) & (h < b)]]
         for c in (r0[i], r1[i]):   # where the linear pieces of R(y) cross c
             d0, d1 = rw[:-1] - c, rw[1:] - c
