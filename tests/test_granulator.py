@@ -178,6 +178,9 @@ def test_second_granulator_end_to_end(files, tmp_path, tiny_preset, capsys):
     assert a["grids"]["horizontal"]["n_slabs"] == math.ceil(40 / 4.5)
     assert a["grids"]["horizontal"]["radius"] == pytest.approx(0.025, abs=1e-8)
     assert a["near_wall"]["window"]["bowl_radius"] == pytest.approx(0.025, abs=1e-8)
+    assert a["geometry"]["wall"]["cylinder"]           # a flat-bottomed cylinder: cut cells as the Mi-Pro's
+    # Fig. 11's heights at the paper's fractions (1/3 to 3) of these 10 mm blade tops
+    assert [p["height"] for p in a["tangential_profile"]] == [0.0033, 0.01, 0.0167, 0.0233, 0.03]
     # the same command continues the run from its checkpoint (the geometry is part of the check)
     longer = [x if x != "0.02" else "0.03" for x in argv] + ["--resume", "--no-analysis"]
     assert cli.main(longer) == 0
