@@ -365,7 +365,7 @@ class DcdWriter:
         self.reporter = app.DCDReporter(str(self.path), int(save_steps), append=append)
 
     def append(self, frame):
-        """Add one save point to the DCD (nm, OpenMM's unit) and flush it.
+        """Add one save point to the DCD (through OpenMM's DCDReporter) and flush it.
 
         Parameters
         ----------
