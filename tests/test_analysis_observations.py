@@ -257,3 +257,23 @@ def test_solid_body_run_breaks_the_statements_about_relative_motion(tmp_path):
     assert obs["fig11_drop_next_to_wall"]["status"] == FAILS
     assert obs["lda_velocity_rises_away_from_wall"]["status"] == FAILS
     assert obs["fig11_peak_just_inside_wall_at_blade_top"]["status"] == FAILS   # the peak is at the wall
+
+
+def test_the_profile_statements_follow_the_blade_top_on_another_impeller():
+    """With 10 mm blades the profiles are at 1/3 to 3 blade tops (3.3 to 30 mm, profile_heights);
+    the paper's statements at 6, 18 and 30 mm / 42 and 54 mm read the profiles at those fractions."""
+    from dataclasses import replace
+
+    from openmmdem.analysis.profiles import profile_heights
+    heights = np.array(profile_heights(0.010, 0.065))
+    profile = replace(_profile(), heights=heights)
+    obs = _by_id(paper_observations(*_build(profile=profile), omega=OMEGA, bowl_radius=R, bed_height=0.03,
+                                    blade_top=0.010))
+    for key in ("fig11_rises_with_radius_low", "fig11_upper_heights_outer_only_falling"):
+        assert obs[key]["status"] == HOLDS, (key, obs[key])
+        assert [p["measured"]["height"] for p in obs[key]["measured"]] == \
+            list(heights[:3] if key.endswith("low") else heights[3:]), obs[key]["measured"]
+    # the Mi-Pro's own heights are not looked for on this impeller
+    at_paper_heights = _by_id(paper_observations(*_build(), omega=OMEGA, bowl_radius=R, bed_height=0.03,
+                                                 blade_top=0.010))
+    assert at_paper_heights["fig11_rises_with_radius_low"]["status"] == TOO_FEW

@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from .profiles import PAPER_HEIGHTS, profile_heights
+
 __all__ = ["paper_observations", "bed_height", "BLADE_TOP", "HOLDS", "FAILS", "NOT_APPLICABLE",
            "TOO_FEW"]
 
@@ -127,6 +129,11 @@ class _Fields:
         self.ok = ~np.isnan(np.asarray(vpd.density, float))   # cells open enough for Eq. 18
 
     # -- profile helpers
+    def scaled(self, h):
+        """The paper's profile height ``h`` (m, on the Mi-Pro) at the same fraction of this
+        impeller's blade top, as :func:`~.profiles.profile_heights` chooses them (itself on the Mi-Pro)."""
+        return profile_heights(self.blade_top, math.inf)[PAPER_HEIGHTS.index(h)]
+
     def height_index(self, h):
         k = np.flatnonzero(np.abs(self.h - h) < 1e-6)
         return int(k[0]) if len(k) else None
@@ -203,7 +210,7 @@ def _peak_at_blade_top(F):
 
 def _rises_with_radius(F, heights=(0.006, 0.018, 0.030)):
     parts = []
-    for h in heights:
+    for h in map(F.scaled, heights):   # the Mi-Pro's, or scaled to the blades
         k = F.height_index(h)
         ok = enough = False
         meas = {"height": h}
@@ -228,7 +235,7 @@ def _rises_with_radius(F, heights=(0.006, 0.018, 0.030)):
 
 def _upper_outer_only(F, heights=(0.042, 0.054)):
     parts = []
-    for h in heights:
+    for h in map(F.scaled, heights):   # the Mi-Pro's, or scaled to the blades
         k = F.height_index(h)
         ok = enough = False
         meas = {"height": h}
