@@ -243,11 +243,14 @@ def test_other_forces_and_force_groups_are_honoured(platform):
 
 def test_a_checkpoint_of_another_format_is_refused_by_name():
     """The engine's part of a checkpoint starts with its format tag; a file written by another version
-    (here the tag changed from DEM5 to DEM4) is refused with both formats named, not misread."""
+    (here the tag changed from DEM6 to DEM4) is refused with both formats named, not misread; one of the
+    format before liquid bridges (DEM5) is refused with a message that says so."""
     sim = frictional_bed().simulation(C=0.1)
     sim.step(5)
     data = sim.context.createCheckpoint()
-    tag = b"5MED"   # "DEM5", stored least significant byte first
+    tag = b"6MED"   # "DEM6", stored least significant byte first
     assert data.count(tag) == 1
-    with pytest.raises(openmm.OpenMMException, match="format 'DEM4', this build reads 'DEM5'"):
+    with pytest.raises(openmm.OpenMMException, match="format 'DEM4', this build reads 'DEM6'"):
         sim.context.loadCheckpoint(data.replace(tag, b"4MED"))
+    with pytest.raises(openmm.OpenMMException, match="format 'DEM5', written by an openmm-dem from before liquid bridges"):
+        sim.context.loadCheckpoint(data.replace(tag, b"5MED"))

@@ -37,7 +37,9 @@ template <class T> void writeValue(std::ostream& out, const T& x) { out.write((c
 template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
 
 // DEM5: DEM3, the sums of the loads on the meshes and the dissipated energies.
-const std::uint32_t CheckpointMagic = 0x44454d35;  // "DEM5"
+// DEM6: DEM5 and the liquid bridges (a flag per pair-list entry and per wall contact, the bridges' work).
+const std::uint32_t CheckpointMagic = 0x44454d36;  // "DEM6"
+const std::uint32_t PreviousMagic = 0x44454d35;    // "DEM5", before liquid bridges
 
 /** The four characters of a checkpoint format tag, most significant first ("DEM5"). */
 std::string formatName(std::uint32_t magic) {
@@ -60,6 +62,7 @@ void DemEngine::forEachCheckpointVector(Engine& engine, F&& f) {
     f(engine.pairIndex);
     f(engine.pairXi);
     f(engine.pairActive);
+    f(engine.pairBridge);
     f(engine.wallStart);
     f(engine.wallCandidates);
     f(engine.wallCount);
@@ -87,7 +90,8 @@ void DemEngine::writeCheckpoint(std::ostream& out) const {
     writeVector(out, meshForceSum);
     writeVector(out, meshTorqueSum);
     writeValue(out, meshLoadSteps);
-    for (double d : {stats.dissipatedNormalDamping, stats.dissipatedTangentialDamping, stats.dissipatedSliding, stats.dissipatedRolling})
+    for (double d : {stats.dissipatedNormalDamping, stats.dissipatedTangentialDamping, stats.dissipatedSliding, stats.dissipatedRolling,
+                     stats.dissipatedCapillary, stats.dissipatedBridgeViscous})
         writeValue(out, d);
 }
 
@@ -96,6 +100,10 @@ void DemEngine::readCheckpoint(std::istream& in) {
     int n;
     std::uint64_t numMeshes;
     readValue(in, magic);
+    if (in && magic == PreviousMagic)
+        throw OpenMMException("DemForce checkpoint has format 'DEM5', written by an openmm-dem from before liquid bridges; "
+                              "this build reads '" + formatName(CheckpointMagic) + "' (its contact history also holds the "
+                              "bridges).  Finish that run with the version that wrote it, or start it again");
     if (in && magic != CheckpointMagic)
         throw OpenMMException("DemForce checkpoint has format '" + formatName(magic) + "', this build reads '" +
                               formatName(CheckpointMagic) + "': it was written by another version of openmm-dem, "
@@ -122,7 +130,8 @@ void DemEngine::readCheckpoint(std::istream& in) {
     readVector(in, meshForceSum);
     readVector(in, meshTorqueSum);
     readValue(in, meshLoadSteps);
-    for (double* d : {&stats.dissipatedNormalDamping, &stats.dissipatedTangentialDamping, &stats.dissipatedSliding, &stats.dissipatedRolling})
+    for (double* d : {&stats.dissipatedNormalDamping, &stats.dissipatedTangentialDamping, &stats.dissipatedSliding, &stats.dissipatedRolling,
+                      &stats.dissipatedCapillary, &stats.dissipatedBridgeViscous})
         readValue(in, *d);
     if (!in)
         throw OpenMMException("DemForce checkpoint is truncated");
@@ -133,6 +142,9 @@ void DemEngine::readCheckpoint(std::istream& in) {
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
     if (listsBuilt)
         setPairRows();
+    if (anyBridge ? pairBridge.size() != pairIndex.size() : !pairBridge.empty())
+        throw OpenMMException("DemForce checkpoint does not match this System (liquid bridges: the scene " +
+                              std::string(anyBridge ? "has them, the checkpoint's has none" : "has none, the checkpoint's has them") + ")");
     if (wallStart.size() != (size_t) numParticles + 1 && !wallStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (wall candidates)");
     int slots = 0;

@@ -4,6 +4,7 @@
 #include "ContactEvaluation.h"
 #include "DemEngine.h"
 #include "openmm/OpenMMException.h"
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -60,6 +61,15 @@ void DemEngine::initializeContactModel(const System& system, const DemForce& for
         // walls always carry their own spring; between particles a CustomNonbondedForce may
         p.includeNormalSpring = wall || force.getIncludeNormalSpring();
         p.customLaw = normalLaw.get();
+        // the cohesion family: a liquid bridge, or none
+        double volume, gamma, theta, viscosity;
+        const bool bridge = force.getPairLiquidBridge(a, b, volume, gamma, theta, viscosity);
+        p.cohesionLaw = bridge ? DEM_COHESION_WILLETT : DEM_COHESION_NONE;
+        p.bridgeVolume = bridge ? volume : 0.0;
+        p.bridgeForceScale = bridge ? 2.0 * M_PI * gamma * std::cos(theta) : 0.0;
+        p.ruptureDistance = bridge ? bridgeRuptureDistance(volume, theta) : 0.0;
+        p.bridgeViscosity = bridge ? 6.0 * M_PI * viscosity : 0.0;
+        p.minimumSeparationRatio = BridgeMinimumSeparationRatio;
         return p;
     };
     pairLaws.resize(numMaterials * numMaterials);
@@ -74,6 +84,29 @@ void DemEngine::initializeContactModel(const System& system, const DemForce& for
     anyFriction = false;
     for (const DemContactParameters& p : pairLaws)
         anyFriction |= (p.friction > 0.0);
+    setBridgeReach();
+}
+
+void DemEngine::setBridgeReach() {
+    // Bridges only between the materials particles have: the lists reach further by the largest rupture
+    // distance, and the pair and wall loops keep the bridges' state, only where a bridge can form.
+    std::vector<char> used(numMaterials, 0);
+    for (int m : material)
+        used[m] = 1;
+    pairBridgeReach = wallBridgeReachMax = 0.0;
+    wallBridgeReach.assign(numMaterials, 0.0);
+    for (int a = 0; a < numMaterials; a++)
+        for (int b = 0; b < numMaterials; b++)
+            if (used[a] && used[b])
+                pairBridgeReach = std::max(pairBridgeReach, pairLaws[a * numMaterials + b].ruptureDistance);
+    for (size_t m = 0; m < meshes.size(); m++)
+        for (int a = 0; a < numMaterials; a++)
+            if (used[a]) {
+                wallBridgeReach[a] = std::max(wallBridgeReach[a], wallLaws[m * numMaterials + a].ruptureDistance);
+                wallBridgeReachMax = std::max(wallBridgeReachMax, wallBridgeReach[a]);
+            }
+    anyBridge = pairBridgeReach > 0.0;
+    anyWallBridge = wallBridgeReachMax > 0.0;
 }
 
 void DemEngine::noteLawFault(const DemContactParameters& p, const DemContactInput& in, ThreadScratch& out) {

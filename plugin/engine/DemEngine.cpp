@@ -76,7 +76,7 @@ void DemEngine::setPartitions() {
 void DemEngine::resetScratch(ThreadScratch& s) const {
     s.energy = 0.0;
     s.wallEnergy = 0.0;
-    s.pairContacts = s.face = s.edge = s.vertex = 0;
+    s.pairContacts = s.face = s.edge = s.vertex = s.bridges = 0;
     s.dropped = 0;
     s.maxOverlap = 0.0;
     for (double& d : s.dissipation)
@@ -99,7 +99,8 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
         force.getParticleParameters(i, radius[i], material[i]);
         mass[i] = system.getParticleMass(i);
         inertia[i] = 0.4 * mass[i] * radius[i] * radius[i];
-        inverseInertia[i] = 1.0 / inertia[i];
+        // a fixed particle (mass 0) does not turn: 1/I = 0, as for a wall
+        inverseInertia[i] = inertia[i] > 0.0 ? 1.0 / inertia[i] : 0.0;
         maxRadius = std::max(maxRadius, radius[i]);
     }
     // what the Context was built with, which updateParameters may not change
@@ -118,9 +119,9 @@ void DemEngine::initialize(const System& system, const DemForce& force) {
     lastTorques = &ownTorques;
     wallCount.assign(numParticles, 0);
     wallCountTrial.assign(numParticles, 0);
-    // Model only what the scene needs: wall springs exist only where walls and friction do, and only for
-    // the particles near a wall (slots given at each list build).
-    keepWallHistory = anyFriction && !meshes.empty();
+    // Model only what the scene needs: wall springs exist only where walls and friction (or liquid bridges)
+    // do, and only for the particles near a wall (slots given at each list build).
+    keepWallHistory = (anyFriction || anyWallBridge) && !meshes.empty();
     wallSlot.assign(numParticles, -1);
     wallHistory.clear();
     wallHistoryTrial.clear();
@@ -174,20 +175,45 @@ void DemEngine::updateParameters(const System& system, const DemForce& force) {
             throw OpenMMException(what + "mesh " + std::to_string(m) + " has another material than in the Context");
     }
     const bool hadFriction = anyFriction;
+    const std::vector<DemContactParameters> oldPairLaws = pairLaws, oldWallLaws = wallLaws;
     initializeContactModel(system, force);   // every pair's and wall's laws from the new values
+    // The bridges set how far the lists reach and what history is kept: they stay as the Context has them.
+    auto sameBridges = [](const std::vector<DemContactParameters>& a, const std::vector<DemContactParameters>& b) {
+        for (size_t k = 0; k < a.size(); k++)
+            if (a[k].cohesionLaw != b[k].cohesionLaw || a[k].bridgeVolume != b[k].bridgeVolume ||
+                a[k].bridgeForceScale != b[k].bridgeForceScale || a[k].ruptureDistance != b[k].ruptureDistance ||
+                a[k].bridgeViscosity != b[k].bridgeViscosity)
+                return false;
+        return true;
+    };
+    if (!sameBridges(oldPairLaws, pairLaws) || !sameBridges(oldWallLaws, wallLaws)) {
+        pairLaws = oldPairLaws;   // the Context keeps all its values
+        wallLaws = oldWallLaws;
+        anyFriction = hadFriction;
+        setBridgeReach();
+        throw OpenMMException(what + "the liquid bridges cannot change in a Context; make a new Context for another liquid");
+    }
     if (anyFriction != hadFriction) {
         // Friction turned on or off in the whole scene: the springs are kept only where friction is, so
         // their storage appears (empty: every contact starts without a spring) or goes.
-        keepWallHistory = anyFriction && !meshes.empty();
+        keepWallHistory = (anyFriction || anyWallBridge) && !meshes.empty();
         pairXi.assign(anyFriction ? pairIndex.size() : 0, Vec3());
         pairActive.assign(anyFriction ? pairIndex.size() : 0, 0);
-        wallCount.assign(numParticles, 0);
+        // wall history stays where bridges need it: only the springs are reset then
+        if (!(anyWallBridge && keepWallHistory))
+            wallCount.assign(numParticles, 0);
         wallCountTrial.assign(numParticles, 0);
         int slots = keepWallHistory && listsBuilt ? setWallSlots(wallSlot) : 0;
         if (slots == 0)
             wallSlot.assign(numParticles, -1);
-        wallHistory.assign((size_t) slots * MaxWallContacts, WallHistory());
-        wallHistoryTrial.assign(wallHistory.size(), WallHistory());
+        if (anyWallBridge && keepWallHistory) {
+            for (WallHistory& h : wallHistory)
+                h.xi = Vec3();
+        }
+        else {
+            wallHistory.assign((size_t) slots * MaxWallContacts, WallHistory());
+            wallHistoryTrial.assign(wallHistory.size(), WallHistory());
+        }
     }
 }
 
@@ -206,8 +232,10 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
                                   " has a non-finite position (the simulation became unstable: reduce the time step)");
     double cutoff = neighborListFactor * 2.0 * maxRadius;
     skin = cutoff - 2.0 * maxRadius;
-    // The pair list first: it fills the cell grid that the wall candidates are found through.
-    buildPairList(x, cutoff);
+    // The pair list first: it fills the cell grid that the wall candidates are found through.  Liquid
+    // bridges hold across a gap up to their rupture distance: the list reaches that much further, so that
+    // no bridge is lost between rebuilds (dry: + 0).
+    buildPairList(x, cutoff + pairBridgeReach);
     buildWallCandidates(x);
     if (keepWallHistory)
         moveWallHistoryToNewSlots();
@@ -334,11 +362,13 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     double pairEnergy = 0.0, wallEnergy = 0.0;
     stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;
     stats.maxOverlap = 0.0;
-    double dissipation[4] = {0.0, 0.0, 0.0, 0.0};
+    double dissipation[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    stats.liquidBridges = 0;
     bool lawFault = false;
     for (const ThreadScratch& s : perThread) {
-        for (int k = 0; k < 4; k++)
+        for (int k = 0; k < 6; k++)
             dissipation[k] += s.dissipation[k];
+        stats.liquidBridges += s.bridges;
         lawFault |= s.lawFault;
         pairEnergy += s.energy;
         wallEnergy += s.wallEnergy;
@@ -368,6 +398,8 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         stats.dissipatedTangentialDamping += dissipation[1];
         stats.dissipatedSliding += dissipation[2];
         stats.dissipatedRolling += dissipation[3];
+        stats.dissipatedCapillary += dissipation[4];
+        stats.dissipatedBridgeViscous += dissipation[5];
     }
     if (timing) {
         double t4 = now();

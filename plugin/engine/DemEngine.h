@@ -126,7 +126,8 @@ private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
     static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
-    struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
+    // xi: the tangential spring; bridged: a liquid bridge joins the particle to the mesh here
+    struct WallHistory { int mesh, triangle, bridged; OpenMM::Vec3 normal, xi; };
     struct Mesh {
         std::vector<OpenMM::Vec3> reference;
         std::vector<int> triangles;
@@ -153,11 +154,11 @@ private:
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
-        double dissipation[4];   // this step's: normal damping, tangential damping, sliding, rolling
+        double dissipation[6];   // this step's: normal damping, tangential damping, sliding, rolling, capillary, bridge viscous
         bool lawFault;           // a normal law gave NaN; its inputs:
         double lawFaultVariables[ContactLaws::NormalLawProgram::NumVariables];
         std::vector<OpenMM::Vec3> meshForce, meshTorque;  // this thread's part of the loads on each mesh
-        int pairContacts, face, edge, vertex;
+        int pairContacts, face, edge, vertex, bridges;
         long long dropped;
         double maxOverlap;
         double maxDisp2;
@@ -197,9 +198,12 @@ private:
                       const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
                       const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces,
                       std::vector<OpenMM::Vec3>& torques, ThreadScratch& out);
-    void findWallContacts(int i, const OpenMM::Vec3& x, std::vector<WallCandidate>& found, long long& dropped) const;
+    /** The wall contacts of particle i within `reach` of its centre (its radius; more where bridges reach across a gap). */
+    void findWallContacts(int i, const OpenMM::Vec3& x, double reach, std::vector<WallCandidate>& found, long long& dropped) const;
     /** The laws and parameters of every pair of materials and of every (mesh, particle material) (DemContactModel.cpp). */
     void initializeContactModel(const OpenMM::System& system, const DemForce& force);
+    /** anyBridge, anyWallBridge and the lists' extra reach, from the laws. */
+    void setBridgeReach();
     static void noteLawFault(const ContactLaws::DemContactParameters& p, const ContactLaws::DemContactInput& in, ThreadScratch& out);
     void reportLawFault() const;
     void resetScratch(ThreadScratch& s) const;
@@ -227,6 +231,12 @@ private:
     bool includeNormalSpring = false;
     std::string normalLawExpression;
     bool wallVelocityAtContactPoint, anyFriction = false;
+    // Liquid bridges (the cohesion family), modelled only where the scene has them: whether any pair of the
+    // particles' materials (or a particle's material and a mesh's) has one, and the largest rupture
+    // distances, by which the neighbour lists reach further.
+    bool anyBridge = false, anyWallBridge = false;
+    double pairBridgeReach = 0.0, wallBridgeReachMax = 0.0;
+    std::vector<double> wallBridgeReach;   // per particle material: the largest rupture distance to any mesh
     std::vector<Mesh> meshes;
     std::vector<OpenMM::Vec3> meshOmega;  // of the current evaluation
     std::vector<int> turningMeshes;       // meshes whose elements the current evaluation turns in parallel
@@ -244,6 +254,8 @@ private:
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
     std::vector<OpenMM::Vec3> pairXi;
     std::vector<char> pairActive;
+    // Liquid bridges, one flag per list entry (kept, like the springs, while the pair is apart); empty when dry.
+    std::vector<char> pairBridge;
     std::vector<int> wallStart, wallCandidates;        // CSR of (mesh, triangle) pairs
     std::vector<int> wallCount, wallCountTrial;
     std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per wall slot
@@ -259,7 +271,7 @@ private:
     } wallBuild;
     std::vector<int> newStart, newIndex, newRowParticle, newRowOf, newWallSlot;
     std::vector<OpenMM::Vec3> newXi;
-    std::vector<char> newActive;
+    std::vector<char> newActive, newBridge;
 
     DemEvaluationInputs contextInputs;
     // inputs of the current evaluation, from its DemEvaluationInputs

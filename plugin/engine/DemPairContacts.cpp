@@ -31,6 +31,19 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     const bool advance = history && historyDt > 0.0;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
+    // Liquid bridges (only in a scene that has them): an entry is evaluated while its particles touch or a
+    // bridge joins them, which forms on touching and holds until the gap exceeds the rupture distance.  The
+    // in-step evaluation updates the flags in place, as it does the springs.
+    const bool wet = anyBridge;
+    const bool advanceBridges = wet && historyDt > 0.0;
+    char* bridge = wet ? pairBridge.data() : nullptr;
+    const int* __restrict rowMat = rowMaterial.data();
+    // whether the entry's pair is joined by a bridge now (the committed flag, or a touch that forms one)
+    auto bridged = [&](int row, int jRow, int e, double d2, double sumR, bool touching) {
+        const double rupture = laws[rowMat[row] * materials + rowMat[jRow]].ruptureDistance;
+        const double reach = sumR + rupture;
+        return rupture > 0.0 && (touching || (bridge[e] && d2 <= reach * reach));
+    };
     // Pass 1 finds the touching entries of consecutive rows without branches (most list entries are not in
     // contact, the skin, and a branch on each would be mispredicted a good part of the time) and collects
     // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
@@ -70,12 +83,20 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                 const int jRow = index[e];
                 const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
                 const double sumR = ri + radS[jRow];
-                const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
+                const double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
+                const bool inContact = d2 < sumR * sumR;
                 batch[2 * count] = row;
                 batch[2 * count + 1] = e;
-                count += inContact;
                 if (advance)
                     active[e] &= (char) inContact;
+                if (wet) {
+                    const bool joined = bridged(row, jRow, e, d2, sumR, inContact);
+                    if (advanceBridges)
+                        bridge[e] = (char) joined;
+                    count += inContact || joined;
+                }
+                else
+                    count += inContact;
             }
             if (count > first)
                 prefetchParticle(rowParticle[row]);
@@ -90,7 +111,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     };
     double energy = 0.0, maxOverlap = out.maxOverlap;
     double normalDamping = 0.0, tangentialDamping = 0.0, sliding = 0.0, rolling = 0.0;
-    int contacts = 0;
+    double capillary = 0.0, bridgeViscous = 0.0;
+    int contacts = 0, bridges = 0, gaps = 0;
     int current = 0, currentCount = collectBatch(batches[0]);
     while (currentCount > 0) {
         const int nextCount = collectBatch(batches[1 - current]);
@@ -108,7 +130,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
             const double mi = massS[row], mj = massS[jRow];
-            s.effectiveMass = mi * mj / (mi + mj);
+            // a fixed particle (mass 0) is infinitely heavy, as a wall: m* is the other's mass
+            s.effectiveMass = mi == 0.0 || mj == 0.0 ? mi + mj : mi * mj / (mi + mj);
             s.effectiveRadius = ri * rj / sumR;
             s.circleDistance = d;
             s.radiusI = ri;
@@ -129,12 +152,21 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             }
             const DemContactParameters& p = laws[rowMaterial[row] * materials + rowMaterial[jRow]];
             Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
-            DemContactOutput r = evaluateContact(p, s, xi, historyDt, guardDt);
+            // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
+            const bool touching = !wet || d2 < sumR * sumR;
+            DemContactOutput r = touching ? evaluateContact(p, s, xi, historyDt, guardDt) : DemContactOutput();
             if (r.normalForce != r.normalForce)
                 noteLawFault(p, s, out);
+            if (wet && bridged(row, jRow, e, d2, sumR, touching)) {
+                const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
+                r.forceOnI += s.normal * b.normalForce;
+                capillary += b.capillaryWork;
+                bridgeViscous += b.viscousWork;
+                bridges++;
+            }
             if (advance) {
-                xiStore[e] = xi;
-                active[e] = 1;
+                xiStore[e] = touching ? xi : Vec3();
+                active[e] = (char) touching;
             }
             forces[i] += r.forceOnI;
             forces[j] -= r.forceOnI;
@@ -148,6 +180,7 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             sliding += r.sliding;
             rolling += r.rolling;
             maxOverlap = std::max(maxOverlap, s.overlap);
+            gaps += !touching;
         }
         contacts += currentCount;
         current = 1 - current;
@@ -158,6 +191,9 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     out.dissipation[1] += tangentialDamping;
     out.dissipation[2] += sliding;
     out.dissipation[3] += rolling;
-    out.pairContacts += contacts;
+    out.pairContacts += contacts - gaps;   // touching ones; a bridge across a gap counts in bridges
+    out.dissipation[4] += capillary;
+    out.dissipation[5] += bridgeViscous;
+    out.bridges += bridges;
     out.maxOverlap = maxOverlap;
 }

@@ -91,6 +91,8 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
         grid.coordinates(x[i], c);
         const Vec3 xi = x[i];
         const double ri = radius[i];
+        const bool fixedI = mass[i] == 0.0;   // two fixed particles never need their contact
+        const double bridgeReach = pairBridgeReach;
         const int* __restrict start = grid.cellStart.data();
         const int* __restrict ids = grid.sortedParticles.data();
         const Vec3* __restrict xs = grid.sortedPositions.data();
@@ -100,10 +102,10 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
                 int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
                 for (int k = start[first]; k < start[last + 1]; k++) {
                     int j = ids[k];
-                    if (j <= i)
+                    if (j <= i || (fixedI && mass[j] == 0.0))
                         continue;
                     Vec3 d = xi - xs[k];
-                    double reach = ri + radius[j] + skin;
+                    double reach = ri + radius[j] + skin + bridgeReach;
                     if (d.dot(d) < std::min(cutoff2, reach * reach))
                         s.found.push_back(j);
                 }
@@ -113,10 +115,15 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
             s.entries.push_back(newRowOf[j]);
         return (int) s.found.size();
     }, newStart, newIndex);
-    // Carry the committed tangential springs over to the new list (a frictionless scene keeps none).
-    if (anyFriction) {
-        newXi.assign(newIndex.size(), Vec3());
-        newActive.assign(newIndex.size(), 0);
+    // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
+    // scene keeps none).
+    if (anyFriction || anyBridge) {
+        if (anyFriction) {
+            newXi.assign(newIndex.size(), Vec3());
+            newActive.assign(newIndex.size(), 0);
+        }
+        if (anyBridge)
+            newBridge.assign(newIndex.size(), 0);
         if (listsBuilt)
             runOnThreads(pool, [&](int t) {
                 int begin, end;
@@ -129,19 +136,29 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
                         while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
                             a++;
                         if (a < aEnd && pairRowParticle[pairIndex[a]] == j) {
-                            newXi[b] = pairXi[a];
-                            newActive[b] = pairActive[a];
+                            if (anyFriction) {
+                                newXi[b] = pairXi[a];
+                                newActive[b] = pairActive[a];
+                            }
+                            if (anyBridge)
+                                newBridge[b] = pairBridge[a];
                         }
                     }
                 }
             });
-        pairXi.swap(newXi);
-        pairActive.swap(newActive);
+        if (anyFriction) {
+            pairXi.swap(newXi);
+            pairActive.swap(newActive);
+        }
+        if (anyBridge)
+            pairBridge.swap(newBridge);
     }
-    else {
+    if (!anyFriction) {
         pairXi.clear();
         pairActive.clear();
     }
+    if (!anyBridge)
+        pairBridge.clear();
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
     pairRowParticle.swap(newRowParticle);

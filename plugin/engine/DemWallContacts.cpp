@@ -28,7 +28,7 @@ void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
         // and that lie near its plane; a triangle spanning very many cells is tested against every
         // particle instead.  Cells list their triangles in (mesh, triangle) order, as the contact search
         // expects.
-        const double pad = maxRadius + skin, slab = pad + 0.5 * std::sqrt(3.0) * grid.size;
+        const double pad = maxRadius + skin + wallBridgeReachMax, slab = pad + 0.5 * std::sqrt(3.0) * grid.size;
         std::vector<int>& packed = wallBuild.packed;
         std::vector<int>& largeTriangles = wallBuild.large;
         std::vector<int>& cellTriStart = wallBuild.cellStart;
@@ -79,8 +79,10 @@ void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
         for (int id = 0; id < (int) packed.size() / 2; id++)
             forEachCell(meshes[packed[2 * id]].elements[packed[2 * id + 1]], [&](int c) { cellTri[wallBuild.fill[c]++] = id; });
         buildPerParticleLists([&](int i, ThreadScratch& s) {
+            if (mass[i] == 0.0)
+                return 0;   // a fixed particle never moves against a wall: no contact to look for
             const int c = grid.particleCell[i];
-            const double reach = radius[i] + skin;
+            const double reach = radius[i] + skin + wallBridgeReach[material[i]];   // dry: + 0
             s.found.assign(cellTri.begin() + cellTriStart[c], cellTri.begin() + cellTriStart[c + 1]);
             if (!largeTriangles.empty()) {
                 s.found.insert(s.found.end(), largeTriangles.begin(), largeTriangles.end());
@@ -100,12 +102,14 @@ void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
     }
 }
 
-void DemEngine::findWallContacts(int i, const Vec3& x, std::vector<WallCandidate>& found, long long& droppedOut) const {
+void DemEngine::findWallContacts(int i, const Vec3& x, double reach, std::vector<WallCandidate>& found,
+                                 long long& droppedOut) const {
     found.clear();
-    double r = radius[i], r2 = r * r;
+    const double r = reach, r2 = r * r;
     // Two distances closer than this count as equal (round-off), and two contact points closer than
     // sqrt of it as one point.
-    double tol2 = 1e-14 * r2;
+    const double radius2 = radius[i] * radius[i];
+    double tol2 = 1e-14 * radius2;
     long long dropped = 0;
     for (int c = wallStart[i]; c < wallStart[i + 1]; c++) {
         int m = wallCandidates[2 * c], t = wallCandidates[2 * c + 1];
@@ -168,13 +172,15 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                              const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
                              const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, std::vector<Vec3>& torques,
                              ThreadScratch& out) {
-    const bool history = anyFriction;
+    // History: the springs, and where the scene has them the liquid bridges, which also reach across a gap.
+    const bool history = keepWallHistory;
+    const bool wet = anyWallBridge;
     std::vector<WallCandidate>& scratch = out.wall;
     for (int i = begin; i < end; i++) {
         wallCountTrial[i] = 0;
         if (wallStart[i] == wallStart[i + 1])
             continue;
-        findWallContacts(i, x[i], scratch, out.dropped);
+        findWallContacts(i, x[i], wet ? radius[i] + wallBridgeReach[material[i]] : radius[i], scratch, out.dropped);
         WallHistory* oldHistory = history ? &wallHistory[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         bool used[MaxWallContacts] = {false};
@@ -213,8 +219,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             // (a sphere rolling onto the next element of a surface keeps its spring).  A frictionless
             // scene keeps none.
             Vec3 xi;
+            int match = -1;
             if (history) {
-                int match = -1;
                 double best = 0.8;
                 for (int k = 0; k < wallCount[i]; k++)
                     if (!used[k] && oldHistory[k].mesh == w.mesh) {
@@ -229,11 +235,30 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
                     xi = oldHistory[match].xi;
                 }
             }
-            DemContactOutput r = evaluateContact(p, s, xi, historyDt, guardDt);
+            // wet: a candidate beyond the radius is a bridge that formed on an earlier touch and has not yet
+            // broken (passed from element to element as the spring is), or nothing
+            const bool touching = !wet || w.distance2 < radius[i] * radius[i];
+            const bool bridged = wet && p.cohesionLaw != DEM_COHESION_NONE &&
+                                 (touching || (match >= 0 && oldHistory[match].bridged && -s.overlap <= p.ruptureDistance));
+            if (!touching && !bridged) {
+                if (match >= 0)
+                    used[match] = false;
+                continue;
+            }
+            if (!touching)
+                xi = Vec3();   // the spring ends with the contact
+            DemContactOutput r = touching ? evaluateContact(p, s, xi, historyDt, guardDt) : DemContactOutput();
             if (r.normalForce != r.normalForce)
                 noteLawFault(p, s, out);
+            if (bridged) {
+                const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
+                r.forceOnI += n * b.normalForce;
+                out.dissipation[4] += b.capillaryWork;
+                out.dissipation[5] += b.viscousWork;
+                out.bridges++;
+            }
             if (history && wallCountTrial[i] < MaxWallContacts)
-                newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, n, xi};
+                newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, (int) bridged, n, xi};
             forces[i] += r.forceOnI;
             torques[i] += r.torqueOnI;
             // The reaction on the mesh: minus the force on the particle, acting at the contact point, and
@@ -246,6 +271,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             out.dissipation[1] += r.tangentialDamping;
             out.dissipation[2] += r.sliding;
             out.dissipation[3] += r.rolling;
+            if (!touching)
+                continue;
             if (w.feature == Face)
                 out.face++;
             else if (isEdge(w.feature))

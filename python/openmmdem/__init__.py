@@ -26,13 +26,14 @@ _load_platform_kernels()
 
 from .plugin import DemContactStatistics, DemForce, DemIntegrator  # noqa: E402
 from . import contact, units  # noqa: E402
+from .bridges import LiquidBridge  # noqa: E402
 from .materials import Material  # noqa: E402
 from .motion import Rotation, rotate_about_axis  # noqa: E402
 from .scene import Scene  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["DemForce", "DemIntegrator", "DemContactStatistics", "Material", "Rotation", "Scene",
+__all__ = ["DemForce", "DemIntegrator", "DemContactStatistics", "LiquidBridge", "Material", "Rotation", "Scene",
            "Simulation", "contact", "units", "rotate_about_axis", "geometry", "analysis", "study"]
 
 # The larger subpackages load on first use (``dem.geometry.mipro_bowl()``, ``dem.analysis``,

@@ -1,4 +1,5 @@
 """Materials of granules and walls."""
+from .bridges import LiquidBridge
 from .units import quantity
 
 
@@ -28,10 +29,14 @@ class Material:
         Young's modulus E in Pa (> 0), for ``Scene(contact_model="hertz_mindlin")``; keyword only.
     poisson_ratio : float, optional
         Poisson ratio nu in (-1, 0.5), for the Hertz-Mindlin model; keyword only.
+    liquid_bridge : LiquidBridge, optional
+        Binder liquid on this material's surface: a bridge forms at each touch with a particle or wall
+        (see :class:`~openmmdem.LiquidBridge`; two wet materials share the mean of their values, a wet and
+        a dry one the wet one's; :meth:`Scene.set_pair` overrides).  Keyword only; default dry.
     """
 
     def __init__(self, density=1000.0, restitution=0.9, friction=0.3, rolling_friction=0.0, name=None, *,
-                 youngs_modulus=None, poisson_ratio=None):
+                 youngs_modulus=None, poisson_ratio=None, liquid_bridge=None):
         density = quantity(density, "density", "density", positive=True)
         restitution = quantity(restitution, "restitution", minimum=0.0, exclusive_min=True, maximum=1.0)
         friction = quantity(friction, "friction", minimum=0.0)
@@ -48,6 +53,9 @@ class Material:
             youngs_modulus, f"youngs_modulus{label}", "pressure", positive=True)
         self.poisson_ratio = None if poisson_ratio is None else quantity(
             poisson_ratio, f"poisson_ratio{label}", minimum=-1.0, exclusive_min=True, maximum=0.5, exclusive_max=True)
+        if liquid_bridge is not None and not isinstance(liquid_bridge, LiquidBridge):
+            raise TypeError(f"liquid_bridge{label} must be an openmmdem.LiquidBridge or None, got {liquid_bridge!r}")
+        self.liquid_bridge = liquid_bridge
 
     @property
     def shear_modulus(self):
@@ -61,4 +69,5 @@ class Material:
         return (f"Material({label}density={self.density}, restitution={self.restitution}, "
                 f"friction={self.friction}, rolling_friction={self.rolling_friction}"
                 + (f", youngs_modulus={self.youngs_modulus}" if self.youngs_modulus is not None else "")
-                + (f", poisson_ratio={self.poisson_ratio}" if self.poisson_ratio is not None else "") + ")")
+                + (f", poisson_ratio={self.poisson_ratio}" if self.poisson_ratio is not None else "")
+                + (f", liquid_bridge={self.liquid_bridge!r}" if self.liquid_bridge is not None else "") + ")")

@@ -8,6 +8,7 @@ import numpy as np
 import openmm
 
 from . import contact
+from .bridges import LiquidBridge
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
@@ -46,6 +47,12 @@ def _normal_law_in_openmm_units(expression):
         scale = 1.0 if kind is None else 1.0 / to_openmm(1.0, kind)
         definitions.append(f"dem_si_{name} = {name}*{scale!r}")
     return f"{to_openmm(1.0, 'force')!r}*({body}); " + "; ".join(definitions)
+
+
+def _bridge_in_openmm_units(bridge):
+    """(volume, surface tension, contact angle, viscosity) of a LiquidBridge as DemForce takes them."""
+    return (to_openmm(bridge.volume, "volume"), to_openmm(bridge.surface_tension, "surface_tension"),
+            bridge.contact_angle, to_openmm(bridge.viscosity, "viscosity"))
 
 
 def _array3(name, values, n, kind):
@@ -178,6 +185,8 @@ class Scene:
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
         self._velocities, self._spins = [], []
+        self._fixed = []
+        self._pair_bridges = {}
         self.meshes = []  # SceneMesh entries, in the order of add_mesh
 
     # ------------------------------------------------------------------ contents
@@ -194,7 +203,7 @@ class Scene:
         self.materials.append(material)
         return len(self.materials) - 1
 
-    def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None):
+    def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None, fixed=False):
         """Add spheres of one material.
 
         Parameters
@@ -209,6 +218,11 @@ class Scene:
             Initial velocities in m/s (default at rest).
         angular_velocities : array_like, shape (N, 3), optional
             Initial spins in rad/s (default none).
+        fixed : bool
+            True: the spheres take forces but never move or turn (a rough wall, a fixed bed, a sphere
+            held in place).  They have mass 0 in the OpenMM System (OpenMM's fixed particle); a contact
+            with one uses the moving particle's mass as its effective mass, as a wall does, and two fixed
+            spheres never interact.  Their contacts do not load the meshes.
 
         Returns
         -------
@@ -230,6 +244,10 @@ class Scene:
         bad = np.flatnonzero(~(radius > 0))
         if bad.size:
             raise ValueError(f"radius of particle {int(bad[0])} must be positive, got {radius[bad[0]]}")
+        if not isinstance(fixed, (bool, np.bool_)):
+            raise InputTypeError(f"fixed must be True or False, got {fixed!r}")
+        if fixed and (velocities is not None or angular_velocities is not None):
+            raise ValueError("fixed particles do not move: give them no velocities or angular_velocities")
         mat = self._material_index(material)
         v = np.zeros((n, 3)) if velocities is None else _array3("velocities", velocities, n, "velocity")
         w = np.zeros((n, 3)) if angular_velocities is None else _array3(
@@ -240,9 +258,11 @@ class Scene:
         self._material_ids.append(np.full(n, mat, dtype=int))
         self._velocities.append(v)
         self._spins.append(w)
+        self._fixed.append(np.full(n, bool(fixed)))
         return np.arange(start, start + n)
 
-    def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None):
+    def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None,
+                 liquid_bridge=None):
         """Override the contact parameters between two materials.
 
         Parameters
@@ -255,10 +275,20 @@ class Scene:
             Sliding friction coefficient mu (dimensionless).
         rolling_friction : float, optional
             Rolling friction coefficient (dimensionless, see :class:`Material`).
+        liquid_bridge : LiquidBridge or False, optional
+            The liquid bridge between them (False: none, whatever the materials carry).
 
-        Unset values are the geometric means of the two materials' own.
+        Unset values are the geometric means of the two materials' own; an unset bridge follows the
+        materials' (see :class:`Material`).
         """
         a, b = self._material_index(material1), self._material_index(material2)
+        if liquid_bridge is not None:
+            if liquid_bridge is not False and not isinstance(liquid_bridge, LiquidBridge):
+                raise TypeError(f"liquid_bridge must be an openmmdem.LiquidBridge, False (no bridge) or None, "
+                                f"got {liquid_bridge!r}")
+            self._pair_bridges[(min(a, b), max(a, b))] = liquid_bridge
+        if restitution is None and friction is None and rolling_friction is None and liquid_bridge is not None:
+            return
         base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
                 for f in ("restitution", "friction", "rolling_friction")]
         values = [base[k] if v is None else quantity(v, label)
@@ -338,6 +368,17 @@ class Scene:
     def radii(self):
         """Radii, (N,) m."""
         return self._cat(self._radii, (0,))
+
+    @property
+    def fixed(self):
+        """Which particles are fixed (``add_particles(..., fixed=True)``), (N,) bool."""
+        return self._cat(self._fixed, (0,)).astype(bool)
+
+    @property
+    def has_liquid_bridges(self):
+        """Whether any material or pair of materials carries a liquid bridge."""
+        return any(m.liquid_bridge is not None for m in self.materials) or any(
+            b is not False for b in self._pair_bridges.values())
 
     @property
     def material_indices(self):
@@ -468,8 +509,9 @@ class Scene:
         masses_da = to_openmm(self.masses, "mass")
         k = to_openmm(self.stiffness if self.stiffness is not None else DEFAULT_STIFFNESS, "stiffness")
         system = openmm.System()
-        for m in masses_da:
-            system.addParticle(float(m))
+        # a fixed particle has mass 0 (OpenMM's convention: integrators never move it)
+        for m, fixed in zip(masses_da, self.fixed):
+            system.addParticle(0.0 if fixed else float(m))
         dem = DemForce(k)
         if self.tangential_stiffness is not None:
             dem.setTangentialStiffness(to_openmm(self.tangential_stiffness, "stiffness"))
@@ -487,6 +529,11 @@ class Scene:
                 dem.setMaterialElasticity(index, to_openmm(mat.youngs_modulus, "pressure"), mat.poisson_ratio)
         for (a, b), (e, mu, mur) in self._pairs.items():
             dem.setPairParameters(a, b, e, mu, mur)
+        for index, mat in enumerate(self.materials):
+            if mat.liquid_bridge is not None:
+                dem.setMaterialLiquidBridge(index, *_bridge_in_openmm_units(mat.liquid_bridge))
+        for (a, b), bridge in self._pair_bridges.items():
+            dem.setPairLiquidBridge(a, b, *(_bridge_in_openmm_units(bridge) if bridge is not False else (0.0, 0.0, 0.0, 0.0)))
         for r, mat in zip(radii_nm, self.material_indices):
             dem.addParticle(float(r), int(mat))
         for entry in self.meshes:

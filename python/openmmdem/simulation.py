@@ -91,10 +91,15 @@ def _check_initial_placement(scene, tolerance=0.01):
                 RuntimeWarning, stacklevel=4)
 
 
-def _dissipated(stats):
-    """Energy (J) dissipated since the start, by term, from the engine's statistics."""
+def _dissipated(stats, wet=False):
+    """Energy (J) dissipated since the start, by term, from the engine's statistics.  A wet scene adds the
+    liquid bridges' terms: ``capillary``, the pull's work against the relative motion (over one bridge's
+    life, its pull-off work: the integral of the law up to the rupture distance), and ``liquid_viscous``."""
     parts = {"normal_damping": stats.dissipatedNormalDamping, "tangential_damping": stats.dissipatedTangentialDamping,
              "sliding": stats.dissipatedSliding, "rolling": stats.dissipatedRolling}
+    if wet:
+        parts["capillary"] = stats.dissipatedCapillary
+        parts["liquid_viscous"] = stats.dissipatedBridgeViscous
     out = {name: from_openmm(value, "energy") for name, value in parts.items()}
     out["total"] = sum(out.values())
     return out
@@ -293,8 +298,9 @@ class Simulation:
                 "duplicate_wall_contacts_removed": s.duplicateWallContactsRemoved,
                 "neighbor_list_builds": s.neighborListBuilds,
                 "max_overlap": from_openmm(s.maxOverlap, "length"),
-                "dissipated_energy": _dissipated(s),
-                "tangential_history_slots": s.tangentialHistorySlots}
+                "dissipated_energy": _dissipated(s, self.scene.has_liquid_bridges),
+                "tangential_history_slots": s.tangentialHistorySlots,
+                **({"liquid_bridges": s.liquidBridges} if self.scene.has_liquid_bridges else {})}
 
     # ------------------------------------------------------------------ meshes
     def _mesh(self, mesh_index):

@@ -66,6 +66,8 @@ FACTORS = {
     "density": DA_PER_KG / NM_PER_M**3,
     "pressure": DA_PER_KG / (NM_PER_M * PS_PER_S**2),
     "surface_tension": DA_PER_KG / PS_PER_S**2,
+    "viscosity": DA_PER_KG / (NM_PER_M * PS_PER_S),
+    "volume": NM_PER_M**3,
     "angle": 1.0,
     "dimensionless": 1.0,
 }
@@ -79,6 +81,7 @@ _SI_UNITS = {
     "inertia": ("kilogram", "meter", 2), "density": ("kilogram", "meter", -3), "pressure": "pascal",
     "angle": "radian",
     "surface_tension": ("newton", "meter", -1), "viscosity": ("pascal", "second", 1),
+    "volume": ("meter", "meter", 2),
 }
 
 # the SI unit of each kind as users read it in messages
@@ -86,7 +89,7 @@ UNIT_TEXT = {
     "length": "m", "time": "s", "mass": "kg", "velocity": "m/s", "acceleration": "m/s^2",
     "angular_velocity": "rad/s", "force": "N", "stiffness": "N/m", "energy": "J", "torque": "N m",
     "damping": "N s/m", "inertia": "kg m^2", "density": "kg/m^3", "pressure": "Pa", "angle": "rad",
-    "frequency": "1/s", "surface_tension": "N/m", "viscosity": "Pa s", "rpm": "RPM",
+    "frequency": "1/s", "surface_tension": "N/m", "viscosity": "Pa s", "volume": "m^3", "rpm": "RPM",
     "dimensionless": "",
 }
 

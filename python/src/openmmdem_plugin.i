@@ -73,6 +73,8 @@ struct DemContactStatistics {
     double maxOverlap;
     long long tangentialHistorySlots;
     double dissipatedNormalDamping, dissipatedTangentialDamping, dissipatedSliding, dissipatedRolling;
+    int liquidBridges;
+    double dissipatedCapillary, dissipatedBridgeViscous;
 };
 
 class DemForce : public OpenMM::Force {
@@ -105,6 +107,9 @@ public:
     void setMaterialParameters(int index, double restitution, double friction, double rollingFriction);
     void setPairParameters(int material1, int material2, double restitution, double friction, double rollingFriction);
     int getNumPairOverrides() const;
+    void setMaterialLiquidBridge(int index, double volume, double surfaceTension, double contactAngle, double viscosity = 0.0);
+    void setPairLiquidBridge(int material1, int material2, double volume, double surfaceTension, double contactAngle, double viscosity = 0.0);
+    int getNumPairLiquidBridges() const;
     int addParticle(double radius, int material);
     int getNumParticles() const;
     void setParticleParameters(int index, double radius, int material);
@@ -137,6 +142,16 @@ public:
             double E, nu;
             self->getMaterialElasticity(index, E, nu);
             return Py_BuildValue("(dd)", E, nu);
+        }
+        PyObject* getMaterialLiquidBridge(int index) const {
+            double v, g, t, mu;
+            bool has = self->getMaterialLiquidBridge(index, v, g, t, mu);
+            return Py_BuildValue("(Odddd)", has ? Py_True : Py_False, v, g, t, mu);
+        }
+        PyObject* getPairLiquidBridge(int material1, int material2) const {
+            double v, g, t, mu;
+            bool has = self->getPairLiquidBridge(material1, material2, v, g, t, mu);
+            return Py_BuildValue("(Odddd)", has ? Py_True : Py_False, v, g, t, mu);
         }
         PyObject* getPairParameters(int material1, int material2) const {
             double e, mu, muR;

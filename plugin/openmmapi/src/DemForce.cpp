@@ -280,3 +280,96 @@ void DemForce::updateParametersInContext(Context& context) {
 ForceImpl* DemForce::createImpl() const {
     return new DemForceImpl(*this);
 }
+
+// ---------------------------------------------------------------- liquid bridges
+
+DemForce::LiquidBridgeInfo DemForce::checkedBridge(const std::string& what, double volume, double surfaceTension,
+                                                   double contactAngle, double viscosity, bool allowNone) {
+    if (!std::isfinite(volume) || volume < 0.0 || (volume == 0.0 && !allowNone))
+        throw OpenMMException("DemForce: the liquid bridge volume " + what + " must be " +
+                              (allowNone ? ">= 0 (0: no bridge)" : "> 0") + " and finite, got " + str(volume));
+    LiquidBridgeInfo b;
+    if (volume == 0.0)
+        return b;   // no bridge: the other values do not matter
+    if (!(surfaceTension > 0.0) || !std::isfinite(surfaceTension))
+        throw OpenMMException("DemForce: the surface tension " + what + " must be positive and finite, got " + str(surfaceTension));
+    if (!(contactAngle >= 0.0 && contactAngle < 0.5 * M_PI))
+        throw OpenMMException("DemForce: the contact angle " + what + " must be in [0, pi/2) rad, got " + str(contactAngle));
+    if (!(viscosity >= 0.0) || !std::isfinite(viscosity))
+        throw OpenMMException("DemForce: the liquid viscosity " + what + " must be >= 0 and finite, got " + str(viscosity));
+    b.volume = volume;
+    b.surfaceTension = surfaceTension;
+    b.contactAngle = contactAngle;
+    b.viscosity = viscosity;
+    return b;
+}
+
+void DemForce::setMaterialLiquidBridge(int index, double volume, double surfaceTension, double contactAngle, double viscosity) {
+    checkMaterial(index);
+    materials[index].bridge = checkedBridge("of material " + std::to_string(index), volume, surfaceTension, contactAngle,
+                                            viscosity, true);
+}
+
+bool DemForce::getMaterialLiquidBridge(int index, double& volume, double& surfaceTension, double& contactAngle, double& viscosity) const {
+    checkMaterial(index);
+    const LiquidBridgeInfo& b = materials[index].bridge;
+    volume = b.volume;
+    surfaceTension = b.surfaceTension;
+    contactAngle = b.contactAngle;
+    viscosity = b.viscosity;
+    return b.volume > 0.0;
+}
+
+void DemForce::setPairLiquidBridge(int material1, int material2, double volume, double surfaceTension, double contactAngle,
+                                   double viscosity) {
+    checkMaterial(material1);
+    checkMaterial(material2);
+    LiquidBridgeInfo b = checkedBridge("of materials " + std::to_string(material1) + " and " + std::to_string(material2),
+                                       volume, surfaceTension, contactAngle, viscosity, true);
+    for (PairBridge& o : pairBridges)
+        if ((o.material1 == material1 && o.material2 == material2) || (o.material1 == material2 && o.material2 == material1)) {
+            o.bridge = b;
+            return;
+        }
+    pairBridges.push_back({material1, material2, b});
+}
+
+bool DemForce::getPairLiquidBridge(int material1, int material2, double& volume, double& surfaceTension, double& contactAngle,
+                                   double& viscosity) const {
+    checkMaterial(material1);
+    checkMaterial(material2);
+    LiquidBridgeInfo b;
+    bool found = false;
+    for (const PairBridge& o : pairBridges)
+        if ((o.material1 == material1 && o.material2 == material2) || (o.material1 == material2 && o.material2 == material1)) {
+            b = o.bridge;
+            found = true;
+        }
+    if (!found) {
+        // Liquid on one surface wets the other on touching; liquid on both makes one bridge of the means.
+        const LiquidBridgeInfo &p = materials[material1].bridge, &q = materials[material2].bridge;
+        if (p.volume > 0.0 && q.volume > 0.0)
+            b = {0.5 * (p.volume + q.volume), 0.5 * (p.surfaceTension + q.surfaceTension),
+                 0.5 * (p.contactAngle + q.contactAngle), 0.5 * (p.viscosity + q.viscosity)};
+        else
+            b = p.volume > 0.0 ? p : q;
+    }
+    volume = b.volume;
+    surfaceTension = b.surfaceTension;
+    contactAngle = b.contactAngle;
+    viscosity = b.viscosity;
+    return b.volume > 0.0;
+}
+
+void DemForce::getPairLiquidBridgeOverride(int index, int& material1, int& material2, double& volume, double& surfaceTension,
+                                           double& contactAngle, double& viscosity) const {
+    if (index < 0 || index >= (int) pairBridges.size())
+        throw OpenMMException("DemForce: pair liquid bridge index out of range: " + std::to_string(index));
+    const PairBridge& o = pairBridges[index];
+    material1 = o.material1;
+    material2 = o.material2;
+    volume = o.bridge.volume;
+    surfaceTension = o.bridge.surfaceTension;
+    contactAngle = o.bridge.contactAngle;
+    viscosity = o.bridge.viscosity;
+}

@@ -17,9 +17,11 @@ void DemForceImpl::initialize(ContextImpl& context) {
         throw OpenMMException("DemForce needs a DemIntegrator in the same Context: contact history and "
                               "rotations advance only from it");
     for (int i = 0; i < system.getNumParticles(); i++)
-        if (!(system.getParticleMass(i) > 0.0))
+        // mass 0 is OpenMM's fixed particle: it takes forces but never moves
+        if (!(system.getParticleMass(i) >= 0.0) || !std::isfinite(system.getParticleMass(i)))
             throw OpenMMException("DemForce: particle " + std::to_string(i) + " has mass " +
-                                  std::to_string(system.getParticleMass(i)) + "; every granule needs a positive mass");
+                                  std::to_string(system.getParticleMass(i)) + "; a granule needs a positive mass "
+                                  "(or 0: a fixed particle)");
     kernel = context.getPlatform().createKernel(CalcDemForceKernel::Name(), context);
     kernel.getAs<CalcDemForceKernel>().initialize(system, owner);
 }

@@ -44,6 +44,10 @@ void DemForceProxy::serialize(const void* object, SerializationNode& node) const
             force.getMaterialElasticity(i, E, nu);
             material.setDoubleProperty("E", E).setDoubleProperty("nu", nu);
         }
+        double V, gamma, theta, viscosity;
+        if (force.getMaterialLiquidBridge(i, V, gamma, theta, viscosity))
+            material.setDoubleProperty("bridgeVolume", V).setDoubleProperty("surfaceTension", gamma)
+                    .setDoubleProperty("contactAngle", theta).setDoubleProperty("liquidViscosity", viscosity);
     }
     SerializationNode& pairs = node.createChildNode("PairOverrides");
     for (int i = 0; i < force.getNumPairOverrides(); i++) {
@@ -52,6 +56,16 @@ void DemForceProxy::serialize(const void* object, SerializationNode& node) const
         force.getPairOverride(i, a, b, e, mu, muR);
         pairs.createChildNode("Pair").setIntProperty("a", a).setIntProperty("b", b).setDoubleProperty("e", e)
              .setDoubleProperty("mu", mu).setDoubleProperty("muR", muR);
+    }
+    // liquid bridges of pairs of materials (a file without them, from before bridges, reads as dry)
+    SerializationNode& bridges = node.createChildNode("PairLiquidBridges");
+    for (int i = 0; i < force.getNumPairLiquidBridges(); i++) {
+        int a, b;
+        double V, gamma, theta, viscosity;
+        force.getPairLiquidBridgeOverride(i, a, b, V, gamma, theta, viscosity);
+        bridges.createChildNode("Pair").setIntProperty("a", a).setIntProperty("b", b).setDoubleProperty("bridgeVolume", V)
+               .setDoubleProperty("surfaceTension", gamma).setDoubleProperty("contactAngle", theta)
+               .setDoubleProperty("liquidViscosity", viscosity);
     }
     SerializationNode& particles = node.createChildNode("Particles");
     for (int i = 0; i < force.getNumParticles(); i++) {
@@ -104,10 +118,19 @@ void* DemForceProxy::deserialize(const SerializationNode& node) const {
             int index = force->addMaterial(m.getDoubleProperty("e"), m.getDoubleProperty("mu"), m.getDoubleProperty("muR"));
             if (m.hasProperty("E"))
                 force->setMaterialElasticity(index, m.getDoubleProperty("E"), m.getDoubleProperty("nu"));
+            if (m.hasProperty("bridgeVolume"))
+                force->setMaterialLiquidBridge(index, m.getDoubleProperty("bridgeVolume"), m.getDoubleProperty("surfaceTension"),
+                                               m.getDoubleProperty("contactAngle"), m.getDoubleProperty("liquidViscosity"));
         }
         for (const SerializationNode& p : node.getChildNode("PairOverrides").getChildren())
             force->setPairParameters(p.getIntProperty("a"), p.getIntProperty("b"), p.getDoubleProperty("e"),
                                      p.getDoubleProperty("mu"), p.getDoubleProperty("muR"));
+        for (const SerializationNode& child : node.getChildren())
+            if (child.getName() == "PairLiquidBridges")
+                for (const SerializationNode& p : child.getChildren())
+                    force->setPairLiquidBridge(p.getIntProperty("a"), p.getIntProperty("b"), p.getDoubleProperty("bridgeVolume"),
+                                               p.getDoubleProperty("surfaceTension"), p.getDoubleProperty("contactAngle"),
+                                               p.getDoubleProperty("liquidViscosity"));
         for (const SerializationNode& p : node.getChildNode("Particles").getChildren())
             force->addParticle(p.getDoubleProperty("r"), p.getIntProperty("m"));
         for (const SerializationNode& mesh : node.getChildNode("Meshes").getChildren()) {

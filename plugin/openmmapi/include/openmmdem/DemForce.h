@@ -24,6 +24,9 @@ struct DemContactStatistics {
      * contacts, sliding friction and rolling friction, particle pairs and walls together; counted once per
      * step, from the step's own force evaluation, and carried through checkpoints */
     double dissipatedNormalDamping = 0.0, dissipatedTangentialDamping = 0.0, dissipatedSliding = 0.0, dissipatedRolling = 0.0;
+    int liquidBridges = 0;   // bridges (pairs and walls) in the last evaluation, touching or across a gap
+    // the work of the bridges' capillary and viscous forces against the relative motion since the start
+    double dissipatedCapillary = 0.0, dissipatedBridgeViscous = 0.0;
 };
 
 /**
@@ -130,6 +133,25 @@ public:
     void getPairParameters(int material1, int material2, double& restitution, double& friction, double& rollingFriction) const;
     int getNumPairOverrides() const { return (int) pairOverrides.size(); }
     void getPairOverride(int index, int& material1, int& material2, double& restitution, double& friction, double& rollingFriction) const;
+    /**
+     * A pendular liquid bridge on a material's surface (Willett et al. 2000, rupture after Lian et al. 1993):
+     * volume V of one bridge (nm^3, > 0), surface tension gamma (kJ/mol/nm^2, > 0), contact angle theta
+     * (rad, in [0, pi/2)) and the liquid's dynamic viscosity (Da/(nm ps), >= 0; 0: no viscous force).
+     * A bridge forms when two particles, or a particle and a wall element, touch, pulls with
+     * 2 pi R gamma cos(theta) / (1 + 2.1 s + 10 s^2), s = (S/2) sqrt(R/V), R = 2 R*, and breaks once the
+     * surface separation S exceeds (1 + theta/2) V^(1/3).  Two materials share one bridge: an override
+     * (setPairLiquidBridge), else the mean of both materials' values, else the one material's that has one.
+     */
+    void setMaterialLiquidBridge(int index, double volume, double surfaceTension, double contactAngle, double viscosity = 0.0);
+    /** The material's own bridge; false (and zeros) when it has none. */
+    bool getMaterialLiquidBridge(int index, double& volume, double& surfaceTension, double& contactAngle, double& viscosity) const;
+    /** The bridge of one pair of materials (symmetric); volume 0 means no bridge between them. */
+    void setPairLiquidBridge(int material1, int material2, double volume, double surfaceTension, double contactAngle, double viscosity = 0.0);
+    /** The bridge between two materials (the override, or the rule above); false (and zeros) when none. */
+    bool getPairLiquidBridge(int material1, int material2, double& volume, double& surfaceTension, double& contactAngle, double& viscosity) const;
+    int getNumPairLiquidBridges() const { return (int) pairBridges.size(); }
+    void getPairLiquidBridgeOverride(int index, int& material1, int& material2, double& volume, double& surfaceTension,
+                                     double& contactAngle, double& viscosity) const;
 
     // ---- particles ----
     /** Add a particle: radius in nm, material index. Returns its index (must match the System's order). */
@@ -189,7 +211,9 @@ public:
 
     bool usesPeriodicBoundaryConditions() const { return false; }
 
-    struct MaterialInfo { double restitution, friction, rollingFriction, youngsModulus = 0.0, poissonRatio = 0.0; };
+    struct LiquidBridgeInfo { double volume = 0.0, surfaceTension = 0.0, contactAngle = 0.0, viscosity = 0.0; };
+    struct MaterialInfo { double restitution, friction, rollingFriction, youngsModulus = 0.0, poissonRatio = 0.0; LiquidBridgeInfo bridge; };
+    struct PairBridge { int material1, material2; LiquidBridgeInfo bridge; };
     struct PairOverride { int material1, material2; MaterialInfo params; };
     struct ParticleInfo { double radius; int material; };
     struct MeshInfo {
@@ -206,6 +230,8 @@ protected:
 private:
     void checkMaterial(int material) const;
     static void checkMaterialValues(double restitution, double friction, double rollingFriction);
+    static LiquidBridgeInfo checkedBridge(const std::string& what, double volume, double surfaceTension, double contactAngle,
+                                          double viscosity, bool allowNone);
     double stiffness, tangentialStiffness, tangentialDampingRatio, neighborListFactor;
     RollingModel rollingModel;
     ContactModel contactModel = ContactLinear;
@@ -213,6 +239,7 @@ private:
     bool includeNormalSpring, wallVelocityAtContactPoint;
     std::vector<MaterialInfo> materials;
     std::vector<PairOverride> pairOverrides;
+    std::vector<PairBridge> pairBridges;
     std::vector<ParticleInfo> particles;
     std::vector<MeshInfo> meshes;
 };

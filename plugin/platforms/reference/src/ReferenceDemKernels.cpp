@@ -65,13 +65,20 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     masses.resize(n);
     inverseMass.resize(n);
     inverseInertia.assign(n, 0.0);
+    fixedParticles.clear();
     for (int i = 0; i < n; i++) {
         masses[i] = system.getParticleMass(i);
-        if (!(masses[i] > 0.0))
+        if (!(masses[i] >= 0.0) || !std::isfinite(masses[i]))
             throw OpenMMException("DemIntegrator: particle " + std::to_string(i) + " has mass " + std::to_string(masses[i]) +
-                                  "; every granule needs a positive mass");
-        inverseMass[i] = 1.0 / masses[i];
+                                  "; a granule needs a positive mass (or 0: a fixed particle)");
+        // OpenMM's convention: a particle of mass 0 is fixed (no kick, no gravity, no spin)
+        inverseMass[i] = masses[i] > 0.0 ? 1.0 / masses[i] : 0.0;
+        if (masses[i] == 0.0)
+            fixedParticles.push_back(i);
     }
+    gravityScale.assign(n, 1.0);
+    for (int i : fixedParticles)
+        gravityScale[i] = 0.0;
     spins.assign(n, Vec3());
     cachedForces.assign(n, Vec3());
     cachedTorques.assign(n, Vec3());
@@ -106,7 +113,7 @@ void ReferenceIntegrateDemStepKernel::initialize(ContextImpl& context, const Dem
     if (engine != nullptr) {
         const std::vector<double>& inertia = engine->getInertia();
         for (int i = 0; i < n; i++)
-            inverseInertia[i] = 1.0 / inertia[i];
+            inverseInertia[i] = inertia[i] > 0.0 ? 1.0 / inertia[i] : 0.0;   // a fixed particle does not turn
         // A sphere that moves more than half its radius in one step can cross a wall's plane or a
         // neighbour before the contact is resolved (tunnelling): that is reported, never silent.
         const std::vector<double>& radii = engine->getRadii();
@@ -245,8 +252,15 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     Vec3* __restrict wPredicted = predictedSpins.data();
     const double* __restrict invMass = inverseMass.data();
     const double* __restrict invInertia = inverseInertia.data();
+    // Fixed particles (mass 0) feel no gravity either: a scale of 1 or 0 per particle, only when there are
+    // any (g * 1 is g: the free particles' arithmetic is the same).
+    const double* __restrict gScale = fixedParticles.empty() ? nullptr : gravityScale.data();
+    for (int i : fixedParticles) {
+        vp[i] = Vec3();
+        wp[i] = Vec3();
+    }
     auto firstHalfKickAndDrift = [=](int i) {
-        Vec3 a = force[i] * invMass[i] + g;
+        Vec3 a = force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g);
         Vec3 alpha = torque[i] * invInertia[i];
         vp[i] += a * (0.5 * dt);
         wp[i] += alpha * (0.5 * dt);
@@ -293,7 +307,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             blockOf(n, t, T, begin, end);
             int bad = n, fast = n;
             for (int i = begin; i < end; i++) {
-                vp[i] += (force[i] * invMass[i] + g) * (0.5 * dt);
+                vp[i] += (force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g)) * (0.5 * dt);
                 wp[i] += torque[i] * (invInertia[i] * 0.5 * dt);
                 xKept[i] = xp[i];
                 vKept[i] = vp[i];

@@ -58,6 +58,8 @@ private:
     DemEngine* engine = nullptr;
     int onlyForceGroup = -1;   // the DemForce's group when it is the System's only force, else -1
     std::vector<double> inverseMass, inverseInertia, masses, maxStepTravel2;
+    std::vector<double> gravityScale;   // 0 for the fixed particles (mass 0), 1 for the others
+    std::vector<int> fixedParticles;
     std::vector<OpenMM::Vec3> spins, cachedForces, cachedTorques, predictedVelocities, predictedSpins;
     // The forces of the end of the last step serve the next one unless the state was changed from
     // outside.  OpenMM reports every change (including loading a checkpoint, which restores the same

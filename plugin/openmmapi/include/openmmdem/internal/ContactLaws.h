@@ -52,6 +52,14 @@ inline double dampingRatio(double restitution) {
     return -lne / std::sqrt(M_PI * M_PI + lne * lne);
 }
 
+/** Lian et al.'s rupture distance of a liquid bridge of volume V and contact angle theta: (1 + theta/2) V^(1/3). */
+inline double bridgeRuptureDistance(double volume, double contactAngle) {
+    return (1.0 + 0.5 * contactAngle) * std::cbrt(volume);
+}
+
+/** The squeeze-film force of a bridge's liquid uses a gap of at least this times R* (its 1/S would diverge at contact). */
+constexpr double BridgeMinimumSeparationRatio = 0.01;
+
 /** Distance from centre i to the plane of the contact circle of two overlapping spheres. */
 inline double contactPlaneDistance(double d, double ri, double rj) {
     return (d * d + ri * ri - rj * rj) / (2.0 * d);

@@ -16,6 +16,7 @@
  *   damping     the normal dashpot coefficient from the restitution and S
  *   tangential  the tangential spring constant and dashpot coefficient
  *   rolling     the lever arm of the rolling-friction torque
+ *   cohesion    a pull that acts across a gap as well as in contact: a pendular liquid bridge
  * Adding a law is one function here, one constant of its family, one case in the family's switch and
  * one Python name; the pair and wall loops of the engine do not change.
  */
@@ -43,6 +44,7 @@ enum { DEM_NORMAL_LINEAR = 0, DEM_NORMAL_HERTZ = 1, DEM_NORMAL_CUSTOM = 2 };
 enum { DEM_DAMPING_EQ12 = 0, DEM_DAMPING_HERTZ_MINDLIN = 1 };
 enum { DEM_TANGENTIAL_LINEAR = 0, DEM_TANGENTIAL_MINDLIN = 1 };
 enum { DEM_ROLLING_CONTACT_CIRCLE = 0, DEM_ROLLING_FIXED_ARM = 1 };
+enum { DEM_COHESION_NONE = 0, DEM_COHESION_WILLETT = 1 };
 
 /* ------------------------------------------------------------------ vector helpers
  * Spelled out component by component in a fixed order, so that every language rounds alike. */
@@ -71,6 +73,12 @@ typedef struct {
     DEM_REAL friction;                /* mu, 0 = no tangential force */
     DEM_REAL rollingFriction;         /* mu_r, 0 = no rolling friction */
     int includeNormalSpring;          /* 0 when a CustomNonbondedForce applies the elastic part */
+    int cohesionLaw;                  /* DEM_COHESION_NONE: no bridge between these materials */
+    DEM_REAL bridgeVolume;            /* Willett: V, the liquid volume of one bridge */
+    DEM_REAL bridgeForceScale;        /* Willett: 2 pi gamma cos(theta), times R = 2 R* gives the contact force */
+    DEM_REAL ruptureDistance;         /* Lian: S_c = (1 + theta/2) V^(1/3) */
+    DEM_REAL bridgeViscosity;         /* 6 pi mu_l of the liquid's squeeze-film force, 0 = none */
+    DEM_REAL minimumSeparationRatio;  /* the viscous force's gap is at least this times R* */
     DEM_PARAMETERS_EXTRA
 } DemContactParameters;
 
@@ -173,6 +181,51 @@ DEM_FN DEM_REAL demRollingArm(const DemContactParameters* p, const DemContactInp
         /* Xu et al. (the paper's Eq. 4): the contact circle's radius */
         return p->rollingFriction * demContactCircleRadius(in->circleDistance, in->radiusI, in->radiusJ);
     }
+}
+
+/* ------------------------------------------------------------------ cohesion family
+ * A pendular liquid bridge (Willett et al. 2000, the simple closed form; rupture distance after Lian et
+ * al. 1993, as MercuryDPM's LiquidBridgeWillet).  The bridge forms when the bodies touch and pulls until
+ * the surface separation S exceeds ruptureDistance; whether it exists is the caller's contact history.
+ * It acts beside the contact law, not inside it: the Coulomb and rolling limits stay the compressive
+ * force of the solids (which the pull raises through the overlap it causes). */
+
+/** Willett's capillary force (> 0, attractive) at surface separation S; the contact value for S <= 0:
+    F = 2 pi R gamma cos(theta) / (1 + 2.1 s + 10 s^2), s = (S/2) sqrt(R/V), R = 2 R*. */
+DEM_FN DEM_REAL demCapillaryForce(const DemContactParameters* p, DEM_REAL separation, DEM_REAL effectiveRadius) {
+    const DEM_REAL R = 2.0 * effectiveRadius;
+    const DEM_REAL s = 0.5 * DEM_FMAX(separation, 0.0) * DEM_SQRT(R / p->bridgeVolume);
+    return p->bridgeForceScale * R / (1.0 + s * (2.1 + 10.0 * s));
+}
+
+/** What a bridge gives: the signed normal force on i (negative: towards j) and the work each of its
+    forces did against the relative motion over this step (historyDt; zero when only looked at). */
+typedef struct {
+    DEM_REAL normalForce;
+    DEM_REAL capillaryWork, viscousWork;
+} DemBridgeOutput;
+
+/**
+ * The force of an existing bridge on body i along in->normal: the capillary pull and, with a viscosity,
+ * the liquid's squeeze-film force 6 pi mu_l R*^2 v_n / S (S at least minimumSeparationRatio R*), which
+ * opposes the normal relative velocity (the dashpot-fed one).  The capillary work is counted as the
+ * tangential spring's is: the pull's work against the motion, returned while the bodies approach and
+ * lost, over one pull-off, as the integral of the law up to the rupture distance.
+ */
+DEM_FN DemBridgeOutput demEvaluateBridge(const DemContactParameters* p, const DemContactInput* in, DEM_REAL historyDt) {
+    DemBridgeOutput b;
+    const DEM_REAL separation = -in->overlap;
+    const DEM_REAL vn = demDot(in->dampingVelocity, in->normal);   /* > 0 separating */
+    const DEM_REAL pull = demCapillaryForce(p, separation, in->effectiveRadius);
+    DEM_REAL viscous = 0.0;
+    if (p->bridgeViscosity > 0.0) {
+        const DEM_REAL gap = DEM_FMAX(separation, p->minimumSeparationRatio * in->effectiveRadius);
+        viscous = p->bridgeViscosity * in->effectiveRadius * in->effectiveRadius * vn / gap;
+    }
+    b.normalForce = -pull - viscous;
+    b.capillaryWork = pull * vn * historyDt;
+    b.viscousWork = viscous * vn * historyDt;
+    return b;
 }
 
 /* ------------------------------------------------------------------ one contact */
