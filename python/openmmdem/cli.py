@@ -134,6 +134,15 @@ def _parser():
                    "angular_velocities, forces (default all)")
     m.add_argument("--float32", action="store_true",
                    help="store frames.h5's per-particle datasets in single precision (half the disk)")
+    m.add_argument("--bridge-volume", type=_non_negative, metavar="V",
+                   help="a wet bed: liquid volume of each bridge between granules and with the walls, in m^3 "
+                        "(default 0, dry, as the paper's)")
+    m.add_argument("--surface-tension", type=_positive(float), metavar="G",
+                   help="surface tension of the binder in N/m (default 0.072, water)")
+    m.add_argument("--contact-angle", type=_non_negative, metavar="DEG",
+                   help="contact angle of the binder on the granules in degrees, below 90 (default 0, water)")
+    m.add_argument("--liquid-viscosity", type=_non_negative, metavar="PA_S",
+                   help="dynamic viscosity of the binder in Pa s for the bridges' viscous force (default 0: none)")
     m.add_argument("--no-analysis", action="store_true", help="skip the analysis after the run")
     m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
     m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
@@ -242,7 +251,12 @@ def _mipro(a):
     try:
         params = preset(a.preset, n_particles=a.particles, rpm=a.rpm, duration=a.duration,
                         save_every=a.save_every, seed=a.seed, normal_force=a.normal_force,
-                        settle_max=a.settle_max, jog_angle_deg=a.jog_angle)
+                        settle_max=a.settle_max, jog_angle_deg=a.jog_angle, bridge_volume=a.bridge_volume,
+                        surface_tension=a.surface_tension, contact_angle_deg=a.contact_angle,
+                        liquid_viscosity=a.liquid_viscosity)
+        if a.bridge_volume is None and any(x is not None for x in (a.surface_tension, a.contact_angle, a.liquid_viscosity)):
+            raise ValueError("--surface-tension, --contact-angle and --liquid-viscosity describe the liquid bridges of "
+                             "a wet bed: give its --bridge-volume too")
         if a.command == "granulator":
             params, geometry = granulator.geometry_from_args(a, params)
         else:

@@ -55,7 +55,10 @@ class MiproParameters:
     paper gives none), the fill (``fill_gap``, ``fill_jitter``, ``fill_footprint``, ``seed``),
     the mesh resolutions, and ``normal_force`` ("native": DemForce computes the same linear
     spring as the editable CustomNonbondedForce, "custom", in one pass and about 30x faster on
-    Reference).
+    Reference).  Wet granulation (not in the paper, whose bed is dry): ``bridge_volume`` (m^3 of liquid
+    per bridge, 0: dry), ``surface_tension`` (N/m), ``contact_angle_deg`` (degrees, in [0, 90)) and
+    ``liquid_viscosity`` (Pa s) give the granules a pendular liquid bridge at every touch, with each other
+    and with the walls (:class:`openmmdem.LiquidBridge`).
     """
     name: str = "paper"
     # --- Table 2
@@ -88,6 +91,10 @@ class MiproParameters:
     normal_force: str = "native"
     wall_velocity: str = "reference_point"
     damping: str = "predicted"
+    bridge_volume: float = 0.0
+    surface_tension: float = 0.072
+    contact_angle_deg: float = 0.0
+    liquid_viscosity: float = 0.0
 
     def __post_init__(self):
         # One rule for every input (openmmdem.units): counts are integers, quantities are numbers
@@ -106,6 +113,11 @@ class MiproParameters:
                           ("jog_rpm", "rpm")):
             put(key, quantity(getattr(self, key), key, kind, minimum=0.0))
         put("rpm", quantity(self.rpm, "rpm", "rpm"))
+        put("bridge_volume", quantity(self.bridge_volume, "bridge_volume", "volume", minimum=0.0))
+        put("surface_tension", quantity(self.surface_tension, "surface_tension", "surface_tension", positive=True))
+        put("contact_angle_deg", quantity(self.contact_angle_deg, "contact_angle_deg (degrees)", minimum=0.0,
+                                          maximum=90.0, exclusive_max=True))
+        put("liquid_viscosity", quantity(self.liquid_viscosity, "liquid_viscosity", "viscosity", minimum=0.0))
         put("restitution", quantity(self.restitution, "restitution", minimum=0.0, exclusive_min=True,
                                     maximum=1.0))
         put("n_particles", count(self.n_particles, "n_particles", minimum=1))
@@ -136,6 +148,9 @@ class MiproParameters:
         for key in TABLE2_KEYS:
             if key not in ("n_particles", "rpm") and getattr(self, key) != getattr(p, key):
                 out.append(f"{key.replace('_', ' ')} {getattr(self, key):g} instead of {getattr(p, key):g}")
+        if self.bridge_volume > 0:
+            out.append(f"a wet bed (liquid bridges of {self.bridge_volume:g} m^3, gamma {self.surface_tension:g} N/m, "
+                       f"contact angle {self.contact_angle_deg:g} deg) instead of the paper's dry one")
         if self.rpm != p.rpm:
             out.append(f"{self.rpm:g} RPM instead of {p.rpm:g}")
         if (self.jog_angle_deg, self.jog_rpm) != (p.jog_angle_deg, p.jog_rpm):
@@ -150,6 +165,16 @@ class MiproParameters:
             out.append(f"settle until the RMS speed is below {self.settle_speed:g} m/s or {self.settle_max:g} s "
                        f"(paper preset: {p.settle_speed:g} m/s, {p.settle_max:g} s)")
         return tuple(out)
+
+    @property
+    def liquid_bridge(self):
+        """The granules' :class:`~openmmdem.LiquidBridge`, or None for a dry bed."""
+        if self.bridge_volume <= 0:
+            return None
+        from ..bridges import LiquidBridge
+
+        return LiquidBridge(self.bridge_volume, self.surface_tension, math.radians(self.contact_angle_deg),
+                            self.liquid_viscosity)
 
     def steps(self, seconds):
         """Whole time steps in ``seconds`` (rounded)."""
@@ -196,7 +221,8 @@ class MiproParameters:
                       "stiffness": "N/m", "rpm": "rev/min", "duration": "s", "save_every": "s",
                       "jog_rpm": "rev/min", "jog_angle_deg": "deg", "settle_speed": "m/s",
                       "settle_max": "s", "settle_check": "s", "gravity": "m/s^2",
-                      "particle_mass": "kg"}
+                      "particle_mass": "kg", "bridge_volume": "m^3", "surface_tension": "N/m",
+                      "contact_angle_deg": "deg", "liquid_viscosity": "Pa s"}
         return d
 
 

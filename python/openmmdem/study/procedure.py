@@ -81,8 +81,9 @@ def build_scene(params: MiproParameters, geometry=None):
 
     geometry = _geometry(params, geometry)
     positions = fill_positions(params, geometry)
+    # the binder wets the granules; a granule's bridge also forms with the (dry) walls
     granule = Material(params.particle_density, params.restitution, params.friction_particle_particle,
-                       params.rolling_friction, name="granule")
+                       params.rolling_friction, name="granule", liquid_bridge=params.liquid_bridge)
     wall = Material(params.particle_density, params.restitution, params.friction_particle_geometry,
                     params.rolling_friction, name="wall")
     scene = Scene(stiffness=params.stiffness, gravity=tuple(params.gravity * geometry.gravity_direction),
