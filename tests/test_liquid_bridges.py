@@ -366,3 +366,37 @@ def test_bridges_survive_xml_serialization():
     copy = dem.DemForce.cast(openmm.XmlSerializer.deserialize(xml))
     assert copy.getMaterialLiquidBridge(0) == sim.dem_force.getMaterialLiquidBridge(0)
     assert copy.getMaterialLiquidBridge(0)[0] is True
+
+
+def _pile(wet, duration=0.3):
+    """A column of 222 spheres (r = 1 mm, 6 layers of a centre and three rings) collapses onto a plate;
+    returns the pile's slope angle after 0.3 s in degrees, atan(height of the highest centre above the
+    plate / the radius holding 95 % of the centres), and the simulation."""
+    bridge = dem.LiquidBridge(1e-2 * R ** 3, GAMMA, 0.0) if wet else None
+    mat = dem.Material(density=1000.0, restitution=0.3, friction=0.5, rolling_friction=0.3, liquid_bridge=bridge)
+    scene = dem.Scene(stiffness=2e3, gravity=(0, -9.81, 0), rolling_model="fixed_arm")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene.add_mesh(square_floor(0.06, n=2), mat)
+    rng = np.random.default_rng(5)
+    layer = [(0.0, 0.0)]
+    for ring in (1, 2, 3):
+        angles = (np.arange(6 * ring) + 0.5 * (ring % 2)) * 2 * math.pi / (6 * ring)
+        layer += [(2.25e-3 * ring * math.cos(a), 2.25e-3 * ring * math.sin(a)) for a in angles]
+    x = np.array([(px, R * 1.05 + 2.1e-3 * k, pz) for k in range(6) for px, pz in layer])
+    x[:, [0, 2]] += rng.uniform(-1e-4, 1e-4, (len(x), 2))
+    scene.add_particles(x, R, mat)
+    sim = scene.simulation(platform="CPU", threads=1, C=0.2)
+    sim.run(duration)
+    p = sim.positions
+    rho = np.hypot(p[:, 0], p[:, 2])
+    height = float(np.max(p[:, 1])) - R
+    return math.degrees(math.atan2(height, float(np.percentile(rho, 95)))), sim
+
+
+def test_a_wet_pile_holds_a_steeper_slope_than_a_dry_one():
+    dry, _ = _pile(False)
+    wet, sim = _pile(True)
+    print(f"\npile slope after 0.3 s: dry {dry:.1f} deg, wet {wet:.1f} deg "
+          f"({sim.contact_statistics['liquid_bridges']} bridges among 222 spheres)")
+    assert wet > dry + 10.0
