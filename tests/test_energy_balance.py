@@ -66,3 +66,19 @@ def test_with_damping_and_friction_the_work_is_the_energy_gained_plus_the_dissip
     assert dissipated["total"] > 0.3 * work               # a damped bed loses much of the work
     # tolerance: 1% of the work (measured 0.5%; 0.1% without dissipation)
     assert gained + dissipated["total"] == pytest.approx(work, rel=0.01), (work, gained, dissipated)
+
+
+def test_a_wet_bed_closes_the_balance_with_the_work_of_its_liquid_bridges():
+    # Water bridges (V = 1e-11 m^3, gamma = 0.072 N/m, theta = 0, viscosity 1e-3 Pa s) on Table 2's bed: the
+    # capillary pull's work against the motion (returned while the bodies approach, lost at each rupture)
+    # and the liquid's viscous work join the dissipated terms, and the balance closes as for the dry bed.
+    # The walls' velocity is taken at the contact point: at the element's reference point (the paper's
+    # choice) the work of a wall's normal force is counted with the reference point's velocity, and the
+    # bridges' pull on the blades makes that mismatch 4 % of the work here (0.6 % at the contact point,
+    # the dry bed's 0.5 % with either).
+    work, gained, dissipated = _stir(restitution=0.9, friction_particle_particle=0.3, friction_particle_geometry=0.3,
+                                     bridge_volume=1e-11, surface_tension=0.072, liquid_viscosity=1e-3,
+                                     wall_velocity="contact_point")
+    print(f"\nwet bed: impeller work {work:.4e} J, gained {gained:.4e} J, dissipated {dissipated}")
+    assert dissipated["capillary"] != 0 and dissipated["liquid_viscous"] > 0
+    assert gained + dissipated["total"] == pytest.approx(work, rel=0.01), (work, gained, dissipated)
