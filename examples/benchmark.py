@@ -6,6 +6,7 @@ thread count, with the Reference platform in the same run as the yardstick and a
     python examples/benchmark.py --shuffle            # particles numbered at random, as after a long run
     python examples/benchmark.py --stirred            # also the bed in its stirred state, 0.15 s after the start
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
+    python examples/benchmark.py --sizes 4000 --paths native --wet   # also the bed dry against wet (liquid bridges)
 
 The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
 Table 2) on a jittered face-centred-cubic lattice above the blades, outside the shaft (7 mm < r_xz < 33 mm),
@@ -80,7 +81,7 @@ def tile_offsets(tiles, spacing=0.08):
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None):
+               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, liquid_bridge=None):
     """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
     own impeller (the same physics per particle at tiles**2 times the particles).  With
     contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
@@ -89,7 +90,7 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
                       normal_law=normal_law)
     moduli = HERTZ_MODULI if hertz else {}
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
-                           name="granule", **moduli)
+                           name="granule", liquid_bridge=liquid_bridge, **moduli)
     steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                          name="steel", **moduli)
     offsets = tile_offsets(tiles)
@@ -199,6 +200,11 @@ def _step_with_progress(sim, seconds, what, chunk=500):
             sim.step(min(chunk, steps - done))
             bar.update(min(chunk, steps - done))
     return steps
+
+
+# A wet bed: water bridges (gamma = 0.072 N/m, theta = 0) of 1e-11 m^3 each (0.24 % of a granule's volume;
+# rupture distance 0.22 mm), on the granules, so also with the walls.
+WET_BRIDGE = dict(volume=1e-11, surface_tension=0.072, contact_angle=0.0)
 
 
 def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
@@ -320,6 +326,9 @@ def main(argv=None):
                          "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
+    ap.add_argument("--wet", action="store_true",
+                    help="also time the first size dry and wet (water bridges of 1e-11 m^3 on the granules), "
+                         "interleaved, median of 3: the liquid bridges' cost per particle-step")
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.quick:
@@ -414,6 +423,25 @@ def main(argv=None):
                   f"{r.get('engine', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs "
                   f"{st['wall_face_contacts'] + st['wall_edge_contacts'] + st['wall_vertex_contacts']:>5} walls  "
                   f"history slots {st['tangential_history_slots']}")
+    if args.wet:
+        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
+        print(f"\nDry and wet: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed, "
+              f"interleaved, median of 3 (wet: water bridges of {WET_BRIDGE['volume']:g} m^3; the bridges form as the "
+              f"granules touch)")
+        cases = [("dry (the paper's)", {}), ("wet", {"liquid_bridge": dem.LiquidBridge(**WET_BRIDGE)})]
+        runs = {label: [] for label, _ in cases}
+        for _ in range(3):
+            for label, variant in cases:
+                runs[label].append(run_case(bed, "CPU", "native", cores, steps, **variant))
+        base = None
+        for label, _ in cases:
+            r = sorted(runs[label], key=lambda row: row["rate"])[1]
+            base = base or r["rate"]
+            st = r["stats"]
+            print(f"  {label:<20}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  {1e9 / r['rate']:6.1f} ns per "
+                  f"particle-step  pairs {r.get('pairs', float('nan')):6.3f} walls {r.get('walls', float('nan')):6.3f} "
+                  f"build {r.get('build', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs  "
+                  f"bridges {st.get('liquid_bridges', 0):>6}  outside the bowl {r['outside']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)
