@@ -361,11 +361,32 @@ def test_fixed_particles_refuse_velocities_and_a_non_boolean():
 
 
 def test_bridges_survive_xml_serialization():
-    sim = _pair(1e-2 * R ** 3, 0.3)
-    xml = openmm.XmlSerializer.serialize(sim.dem_force)
-    copy = dem.DemForce.cast(openmm.XmlSerializer.deserialize(xml))
-    assert copy.getMaterialLiquidBridge(0) == sim.dem_force.getMaterialLiquidBridge(0)
-    assert copy.getMaterialLiquidBridge(0)[0] is True
+    force = dem.DemForce()
+    for _ in range(3):
+        force.addMaterial(0.5, 0.3, 0.0)
+    force.setMaterialLiquidBridge(0, 10.0, 2.0, 0.3, 0.01)
+    force.setPairLiquidBridge(1, 2, 20.0, 3.0, 0.1, 0.0)
+    force.setPairLiquidBridge(0, 2, 0.0, 0.0, 0.0)      # none between these
+    restored = openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(force))   # keeps it alive
+    copy = dem.DemForce.cast(restored)
+    for a in range(3):
+        assert copy.getMaterialLiquidBridge(a) == force.getMaterialLiquidBridge(a)
+        for b in range(3):
+            assert copy.getPairLiquidBridge(a, b) == force.getPairLiquidBridge(a, b)
+    assert copy.getPairLiquidBridge(0, 1) == (True, 10.0, 2.0, 0.3, 0.01)   # the wet material's
+    assert copy.getPairLiquidBridge(2, 1) == (True, 20.0, 3.0, 0.1, 0.0)
+    assert copy.getPairLiquidBridge(0, 2)[0] is False and copy.getPairLiquidBridge(0, 0)[0] is True
+
+
+def test_fixed_particles_hold_still_on_the_cpu_platform_too():
+    mat = dem.Material(density=DENSITY, restitution=0.3, friction=0.3, liquid_bridge=dem.LiquidBridge(1e-3 * R ** 3, GAMMA, 0.0))
+    scene = dem.Scene(gravity=(0, -9.81, 0))
+    scene.add_particles([[0, 0, 0], [2.2e-3, 0, 0]], R, mat, fixed=True)
+    scene.add_particles([[1.1e-3, 2 * R, 0]], R, mat)
+    sim = scene.simulation(platform="CPU", threads=2)
+    sim.run(0.02)
+    assert np.all(sim.positions[:2] == [[0, 0, 0], [2.2e-3, 0, 0]]) and np.all(sim.angular_velocities[:2] == 0)
+    assert sim.positions[2, 1] < 2 * R and sim.contact_statistics["pair_contacts"] == 2   # resting on both
 
 
 def _pile(wet, duration=0.3):
@@ -400,3 +421,34 @@ def test_a_wet_pile_holds_a_steeper_slope_than_a_dry_one():
     print(f"\npile slope after 0.3 s: dry {dry:.1f} deg, wet {wet:.1f} deg "
           f"({sim.contact_statistics['liquid_bridges']} bridges among 222 spheres)")
     assert wet > dry + 10.0
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--surface-tension", "0.05"], "give its --bridge-volume too"),
+    (["--bridge-volume", "1e-11", "--contact-angle", "90"], "contact_angle_deg (degrees) must be less than 90"),
+    (["--bridge-volume=-1e-11"], "must not be negative"),
+    (["--bridge-volume", "1e-11", "--surface-tension", "0"], "must be positive"),
+])
+def test_bad_wet_arguments_give_one_line_and_status_2(argv, words, capsys):
+    from openmmdem import cli
+
+    assert cli.main(["mipro", *argv]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+
+
+def test_a_wet_dry_run_states_the_binder_and_builds_a_wet_scene(tmp_path):
+    from openmmdem import cli
+    from openmmdem.study import preset
+    from openmmdem.study.procedure import build_scene
+
+    assert cli.main(["mipro", "--bridge-volume", "1e-11", "--contact-angle", "10", "--dry-run", "--out", str(tmp_path)]) == 0
+    import json
+
+    p = json.loads((tmp_path / "summary.json").read_text())["parameters"]
+    assert (p["bridge_volume"], p["surface_tension"], p["contact_angle_deg"]) == (1e-11, 0.072, 10.0)
+    assert any("wet bed" in line for line in p["trades_away"])
+    scene = build_scene(preset("quick", n_particles=50, bridge_volume=1e-11))
+    granule = scene.materials[0]
+    assert granule.liquid_bridge.volume == 1e-11 and scene.meshes[0].material.liquid_bridge is None
+    assert build_scene(preset("quick", n_particles=50)).has_liquid_bridges is False

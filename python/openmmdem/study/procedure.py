@@ -498,6 +498,11 @@ def _final(sim, stats, stepper, n, wall, watch):
         d["final_kinetic_energy_J"] = sim.kinetic_energy
         d["final_rotational_kinetic_energy_J"] = sim.rotational_kinetic_energy
         d["final_time_s"] = sim.time
+        c = sim.contact_statistics
+        d["final_pair_contacts"] = c["pair_contacts"]
+        if "liquid_bridges" in c:   # a wet bed: its bridges (pairs and walls) and their energies
+            d["final_liquid_bridges"] = c["liquid_bridges"]
+            d["dissipated_energy_J"] = c["dissipated_energy"]
     except Exception as exc:  # pragma: no cover - a broken state still gets a summary
         d["final_state_error"] = str(exc)
     return d
