@@ -38,7 +38,8 @@ def run(label, work, args):
 def numbers(summary, analysis):
     """The compared quantities of one run (SI)."""
     torque = analysis["impeller"]["torque_Nm"]
-    profile = {round(p["height"], 4): p for p in analysis["tangential_profile"]}
+    blade_top = analysis["geometry"]["blade_top"]
+    at_blade_top = min(analysis["tangential_profile"], key=lambda p: abs(p["height"] - blade_top))
     return {
         "near_wall_tangential_velocity_m_s": analysis["near_wall_tangential_velocity"],
         "near_wall_velocity_std_m_s": analysis["near_wall"]["std"],
@@ -51,7 +52,11 @@ def numbers(summary, analysis):
         "impeller_power_W": analysis["impeller"]["power_W"]["mean"],
         "lacey_final": (summary.get("mixing") or {}).get("lacey_final"),
         "particle_steps_per_second": summary.get("particle_steps_per_second"),
-        "profile_at_blade_top": profile.get(0.018),
+        "profile_at_blade_top": at_blade_top,
+        # the paper's remark on wet flow is about how the velocity next to the wall changes with height
+        "wall_velocity_against_height": [
+            (p["height"], next((v for v in reversed(p["velocities"]) if v is not None), None))
+            for p in analysis["tangential_profile"]],
     }
 
 
@@ -61,7 +66,7 @@ def figure(dry, wet, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6))
+    fig, axes = plt.subplots(1, 5, figsize=(17, 3.6))
     bars = [("near-wall tangential\nvelocity (m/s)", "near_wall_tangential_velocity_m_s", None),
             ("mean packing density\n(horizontal sections)", "mean_packing_density_horizontal", None),
             ("impeller torque (N m)", "impeller_torque_Nm", "impeller_torque_sem_Nm")]
@@ -78,7 +83,15 @@ def figure(dry, wet, path):
             ax.plot([1e3 * r for r, _ in pts], [v for _, v in pts], "o-", color=colour, label=label, ms=3)
     ax.set_xlabel("radius (mm)")
     ax.set_ylabel("mean tangential velocity (m/s)")
-    ax.set_title("at the blade top (18 mm)", fontsize=10)
+    ax.set_title(f"at the blade top ({1e3 * dry['profile_at_blade_top']['height']:.0f} mm)", fontsize=10)
+    ax.legend()
+    ax = axes[4]
+    for label, data, colour in (("dry", dry, "tab:gray"), ("wet", wet, "tab:blue")):
+        pts = [(h, v) for h, v in data["wall_velocity_against_height"] if v is not None]
+        ax.plot([v for _, v in pts], [1e3 * h for h, _ in pts], "o-", color=colour, label=label, ms=3)
+    ax.set_xlabel("tangential velocity, outermost ring (m/s)")
+    ax.set_ylabel("height (mm)")
+    ax.set_title("next to the wall, against height", fontsize=10)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -122,6 +135,10 @@ def main(argv=None):
         a, b = dry[key], wet[key]
         ratio = f"{b / a:.3f}" if a not in (None, 0) and b is not None else "-"
         lines.append(f"| {label} | {f.format(a) if a is not None else '-'} | {f.format(b) if b is not None else '-'} | {ratio} |")
+    lines += ["", "Mean tangential velocity in the outermost ring of the profile (m/s), by height:", "",
+              "| height (mm) | dry | wet |", "| --- | --- | --- |"]
+    for (h, a), (_, b) in zip(dry["wall_velocity_against_height"], wet["wall_velocity_against_height"]):
+        lines.append(f"| {1e3 * h:.0f} | {'-' if a is None else f'{a:.3f}'} | {'-' if b is None else f'{b:.3f}'} |")
     table = "\n".join(lines)
     print(table)
     (out / "table.md").write_text(table + "\n")

@@ -51,7 +51,20 @@ class LiquidBridge:
         return rupture_distance(self.volume, self.contact_angle)
 
     def force(self, separation, effective_radius):
-        """The capillary pull in N at a surface separation (m) for an effective radius R* (m)."""
+        """The capillary pull of this bridge.
+
+        Parameters
+        ----------
+        separation : float
+            Surface separation S in m (<= 0: the contact value).
+        effective_radius : float
+            R* in m (r/2 for two equal spheres, r for a sphere against a plane).
+
+        Returns
+        -------
+        float
+            The attractive force in N (:func:`capillary_force`; no rupture test).
+        """
         return capillary_force(separation, effective_radius, self.volume, self.surface_tension, self.contact_angle)
 
     def __repr__(self):
@@ -60,12 +73,44 @@ class LiquidBridge:
 
 
 def rupture_distance(volume, contact_angle):
-    """Lian et al.'s rupture distance (1 + theta/2) V^(1/3) in m (V in m^3, theta in rad)."""
+    """Lian et al.'s rupture distance of a liquid bridge.
+
+    Parameters
+    ----------
+    volume : float
+        Liquid volume V of the bridge in m^3.
+    contact_angle : float
+        Contact angle theta in rad.
+
+    Returns
+    -------
+    float
+        S_c = (1 + theta/2) V^(1/3) in m.
+    """
     return (1.0 + 0.5 * contact_angle) * volume ** (1.0 / 3.0)
 
 
 def capillary_force(separation, effective_radius, volume, surface_tension, contact_angle):
-    """Willett's closed-form capillary force in N (SI inputs; the contact value for separation <= 0)."""
+    """Willett's closed-form capillary force.
+
+    Parameters
+    ----------
+    separation : float
+        Surface separation S in m (<= 0: the contact value).
+    effective_radius : float
+        R* in m; R = 2 R* enters the law.
+    volume : float
+        Liquid volume V in m^3.
+    surface_tension : float
+        gamma in N/m.
+    contact_angle : float
+        theta in rad.
+
+    Returns
+    -------
+    float
+        2 pi R gamma cos(theta) / (1 + 2.1 s + 10 s^2) in N, s = (S/2) sqrt(R/V) (no rupture test).
+    """
     R = 2.0 * effective_radius
     s = 0.5 * max(separation, 0.0) * math.sqrt(R / volume)
     return 2.0 * math.pi * R * surface_tension * math.cos(contact_angle) / (1.0 + 2.1 * s + 10.0 * s * s)
