@@ -38,8 +38,20 @@ class AnalysisError(ValueError):
 class Mesh:
     """One triangle mesh of the scene, at its reference (angle 0) position.
 
-    vertices (V, 3) m; triangles (T, 3) int; axis (3,) unit vector and origin (3,) m of the
-    rotation (the right-hand rule); ``rotating`` is True for the impeller.
+    Parameters
+    ----------
+    name : str
+        The mesh's name ("bowl", "impeller", ...).
+    vertices : (V, 3) numpy.ndarray
+        Vertices (m).
+    triangles : (T, 3) numpy.ndarray
+        Triangles (vertex indices).
+    axis : (3,) numpy.ndarray
+        Unit vector of its rotation axis (the right-hand rule).
+    origin : (3,) numpy.ndarray
+        A point on that axis (m).
+    rotating : bool
+        True for the impeller.
     """
     name: str
     vertices: np.ndarray
@@ -49,7 +61,18 @@ class Mesh:
     rotating: bool = False
 
     def vertices_at(self, angle):
-        """Vertices (V, 3) m after turning the mesh by ``angle`` rad (right-handed about :attr:`axis`)."""
+        """The vertices after turning the mesh by an angle (right-handed about :attr:`axis`).
+
+        Parameters
+        ----------
+        angle : float
+            The mesh angle (rad).
+
+        Returns
+        -------
+        numpy.ndarray
+            (V, 3) vertices (m).
+        """
         return rotate_about_axis(self.vertices, float(angle), self.axis, self.origin)
 
 
@@ -57,8 +80,16 @@ class Mesh:
 class Frames:
     """A chunk of consecutive save points.
 
-    index (F,) save-point numbers in the run; time (F,) s; positions, velocities (F, N, 3)
-    in m and m/s; mesh_angles (F, M) rad (one column per mesh of :attr:`Run.meshes`).
+    Parameters
+    ----------
+    index : (F,) numpy.ndarray
+        Save-point numbers in the run.
+    time : (F,) numpy.ndarray
+        Times (s).
+    positions, velocities : (F, N, 3) numpy.ndarray
+        Particle centres (m) and velocities (m/s).
+    mesh_angles : (F, M) numpy.ndarray
+        Mesh angles (rad), one column per mesh of :attr:`Run.meshes`.
     """
     index: np.ndarray
     time: np.ndarray
@@ -72,11 +103,30 @@ class Frames:
 
 @dataclass
 class Run:
-    """The static part of a run and a reader for its save points.
+    """The static part of a run and a reader for its save points (:func:`load_run` makes it).
 
-    time (F,) s and mesh_angles (F, M) rad cover every save point; radii, masses (N,) in m
-    and kg; materials (N,) int; meshes a list of :class:`Mesh`; parameters the run's JSON
-    parameters as a dict; ``source`` is "h5" or "dcd" (where positions come from).
+    Parameters
+    ----------
+    path : Path
+        The run directory.
+    time : (F,) numpy.ndarray
+        Every save point's time (s).
+    mesh_angles : (F, M) numpy.ndarray
+        Every save point's mesh angles (rad).
+    radii, masses : (N,) numpy.ndarray
+        Particle radii (m) and masses (kg).
+    materials : (N,) numpy.ndarray
+        Material index of each particle.
+    meshes : list of Mesh
+        The scene's meshes.
+    parameters : dict
+        The run's parameters (JSON, SI units).
+    source : str
+        Where positions come from: "h5" or "dcd".
+    h5_path, dcd_path, topology_path : Path or None
+        The files read.
+    velocities_from_h5 : bool
+        False when velocities are finite differences of DCD positions.
     """
     path: Path
     time: np.ndarray
@@ -94,10 +144,12 @@ class Run:
 
     @property
     def n_frames(self):
+        """Number of save points."""
         return len(self.time)
 
     @property
     def n_particles(self):
+        """Number of particles."""
         return len(self.radii)
 
     def _find_mesh(self, name, rotating):
@@ -116,15 +168,18 @@ class Run:
 
     @property
     def bowl_index(self):
+        """Index in :attr:`meshes` of the bowl (name "bowl", else the first static mesh), or None."""
         return self._find_mesh("bowl", False)
 
     @property
     def impeller(self):
+        """The impeller's :class:`Mesh`, or None."""
         i = self.impeller_index
         return None if i is None else self.meshes[i]
 
     @property
     def bowl(self):
+        """The bowl's :class:`Mesh`, or None."""
         i = self.bowl_index
         return None if i is None else self.meshes[i]
 
@@ -135,7 +190,23 @@ class Run:
         return None if v is None else float(v)
 
     def window(self, t_min=None, t_max=None):
-        """Save points with ``t_min <= time <= t_max`` as a ``range`` (times are increasing)."""
+        """The save points in a time window.
+
+        Parameters
+        ----------
+        t_min, t_max : float, optional
+            Ends of the window (s, inclusive; None: open).
+
+        Returns
+        -------
+        range
+            Save-point numbers with ``t_min <= time <= t_max`` (times are increasing).
+
+        Raises
+        ------
+        AnalysisError
+            When no save point lies in the window.
+        """
         lo = 0 if t_min is None else int(np.searchsorted(self.time, t_min, side="left"))
         hi = self.n_frames if t_max is None else int(np.searchsorted(self.time, t_max, side="right"))
         if hi <= lo:
@@ -146,8 +217,20 @@ class Run:
         return range(lo, hi)
 
     def iter_frames(self, frames=None, chunk_size=100):
-        """Yield :class:`Frames` chunks of at most ``chunk_size`` save points from ``frames``
-        (a ``range`` from :meth:`window`; default: all)."""
+        """Read save points in chunks.
+
+        Parameters
+        ----------
+        frames : range, optional
+            Consecutive save points (from :meth:`window`; default: all).
+        chunk_size : int, optional
+            Most save points per chunk.
+
+        Yields
+        ------
+        Frames
+            Consecutive chunks (m, m/s, rad).
+        """
         frames = range(self.n_frames) if frames is None else frames
         if frames.step != 1:
             raise AnalysisError("iter_frames needs consecutive save points (a range with step 1)")
@@ -156,7 +239,18 @@ class Run:
             yield self.read_frames(start, stop)
 
     def read_frames(self, start, stop):
-        """Save points ``start:stop`` as one :class:`Frames`."""
+        """Read save points ``start:stop`` as one chunk.
+
+        Parameters
+        ----------
+        start, stop : int
+            Save-point numbers (stop excluded).
+
+        Returns
+        -------
+        Frames
+            Positions (m), velocities (m/s) and mesh angles (rad).
+        """
         lo, hi = max(start - 1, 0), min(stop + 1, self.n_frames)  # one-frame halo for differences
         need_fd = not self.velocities_from_h5
         if self.source == "dcd":
