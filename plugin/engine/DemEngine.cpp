@@ -31,6 +31,8 @@ DemEngine::~DemEngine() {
     std::ofstream out(profile.path, std::ios::app);
     out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
         << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
+        << ", \"near_builds\": " << nearBuilds << ", \"pair_entries\": " << pairIndex.size()
+        << ", \"near_entries\": " << nearEntries << ", \"near_skin\": " << nearSkin
         << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
         << ", \"build_s\": " << profile.build << ", \"pairs_s\": " << profile.pairs
         << ", \"walls_s\": " << profile.walls << ", \"first_s\": " << profile.first << "}\n";
@@ -175,6 +177,7 @@ void DemEngine::updateParameters(const System& system, const DemForce& force) {
     }
     const bool hadFriction = anyFriction;
     initializeContactModel(system, force);   // every pair's and wall's laws from the new values
+    nearValid = false;
     if (anyFriction != hadFriction) {
         // Friction turned on or off in the whole scene: the springs are kept only where friction is, so
         // their storage appears (empty: every contact starts without a spring) or goes.
@@ -206,6 +209,8 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
                                   " has a non-finite position (the simulation became unstable: reduce the time step)");
     double cutoff = neighborListFactor * 2.0 * maxRadius;
     skin = cutoff - 2.0 * maxRadius;
+    if (!(nextNearSkin > 0.0 && nextNearSkin <= skin))
+        nextNearSkin = NearSkinFraction * skin;
     // The pair list first: it fills the cell grid that the wall candidates are found through.
     buildPairList(x, cutoff);
     buildWallCandidates(x);
@@ -251,15 +256,38 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     const std::vector<Vec3>& vDamp = dampingVelocities != nullptr ? *dampingVelocities : v;
     const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
     const int T = threadCount();
+    // The pair loop's state in row order (gathered in phase 1): a damping array that is its history array
+    // is read from the same copy.
+    EvaluationState state;
+    state.vHist = v.data();
+    state.vDamp = vDamp.data();
+    state.wHist = spins != nullptr ? spins->data() : nullptr;
+    state.wDamp = wDamp != nullptr ? wDamp->data() : nullptr;
+    state.forces = forces.data();
+    state.torques = torques.data();
+    state.clearForces = clearForces;
+    state.clearTorques = clearTorques;
+    auto setRowViews = [&]() {   // after any (re)build, which resizes the row arrays
+        state.rowVHist = rowVHist.data();
+        state.rowVDamp = state.vDamp != state.vHist ? rowVDamp.data() : rowVHist.data();
+        state.rowWHist = state.wHist != nullptr ? rowWHist.data() : nullptr;
+        state.rowWDamp = state.wDamp == nullptr ? nullptr : state.wDamp != state.wHist ? rowWDamp.data() : rowWHist.data();
+        state.rowForce = rowForce.data();
+        state.rowTorque = rowTorque.data();
+    };
+    setRowViews();
 
-    // One task, three phases separated by barriers: (1) the torques and forces cleared (as asked) and the
-    // largest displacement since the last build found, block by block (every thread then reaches the same
-    // verdict; a rebuild leaves the task and comes back), (2) pair
-    // contacts, thread 0 adding to the output arrays and the others to their own buffers, (3) per
-    // particle, the other threads' pair forces added in thread order (zeroing the buffers for the next
-    // evaluation), then the particle's wall contacts.  Each particle is written by one thread only in (3).
+    // One task, three phases separated by barriers: (1) the positions, velocities and spins gathered in row
+    // order and the largest displacement since the last build found, block by block (every thread then
+    // reaches the same verdict; a rebuild leaves the task and comes back), (2) pair contacts in row order,
+    // thread 0 adding to the row-order forces and the others to their own buffers, (3) per particle, the
+    // forces and torques set from the row-order ones and the other threads' pair forces added in thread
+    // order (zeroing the buffers for the next evaluation), then the particle's wall contacts.  Each
+    // particle is written by one thread only in (3), and its pair forces are summed in the same order as
+    // if the pair loop wrote to the output arrays.
     SpinBarrier barrier(T);
-    bool check = !rebuild, stale = false;
+    bool check = !rebuild, stale = false, nearRemade = false;
+    const double builtNearSkin = nextNearSkin;
     auto task = [&](int t) {
         ThreadScratch& s = perThread[t];
         {
@@ -270,11 +298,8 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
             }
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
-            if (clearTorques)
-                std::fill(torques.begin() + begin, torques.begin() + end, Vec3());
-            if (clearForces)
-                std::fill(forces.begin() + begin, forces.begin() + end, Vec3());
-            s.maxDisp2 = gatherRowPositions(x, begin, end);
+            s.maxDisp2 = gatherRowPositions(x, begin, end, s.maxNearDisp2);
+            gatherRowState(state, begin, end);
             barrier.wait();
         }
         if (check) {
@@ -289,29 +314,49 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         }
         if (timing && t == 0)
             t2 = now();
+        // Every thread reaches the same verdict on the near list, and remakes it for its own blocks of rows
+        // just before their contacts (it reads only the positions gathered above).
+        double maxNear2 = 0.0;
+        for (int u = 0; u < T; u++)
+            maxNear2 = std::max(maxNear2, perThread[u].maxNearDisp2);
+        const bool remakeNear = nearListNeedsRebuild(maxNear2);
+        if (remakeNear && t == 0)
+            nearRemade = true;
+        if (remakeNear)
+            s.nearEntries = 0;
         resetScratch(s);
-        for (int b = t; b + 1 < (int) pairSplit.size(); b += T)
-            computePairs(pairSplit[b], pairSplit[b + 1], x, v, vDamp, spins, wDamp, t == 0 ? forces.data() : s.force.data(),
-                         t == 0 ? torques.data() : s.torque.data(), t == 0 ? nullptr : s.touched.data(), s);
+        for (int b = t; b + 1 < (int) pairSplit.size(); b += T) {
+            if (remakeNear)
+                s.nearEntries += buildNearRows(pairSplit[b], pairSplit[b + 1], builtNearSkin);
+            computePairs(pairSplit[b], pairSplit[b + 1], state, t == 0 ? state.rowForce : s.force.data(),
+                         t == 0 ? state.rowTorque : s.torque.data(), t == 0 ? nullptr : s.touched.data(), s);
+        }
         barrier.wait();
         if (timing && t == 0)
             t3 = now();
         for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
             const int begin = wallSplit[b], end = wallSplit[b + 1];
+            const int* __restrict rowOf = pairRowOf.data();
+            for (int i = begin; i < end; i++) {
+                forces[i] = state.rowForce[rowOf[i]];
+                torques[i] = state.rowTorque[rowOf[i]];
+            }
             // Only the particles a thread's contacts touched (a few in a loose bed): the flags are read
             // instead of the whole buffers, which would take memory bandwidth the other loops need.
             for (int u = 1; u < T; u++) {
                 Vec3* f = perThread[u].force.data();
                 Vec3* q = perThread[u].torque.data();
                 char* touched = perThread[u].touched.data();
-                for (int i = begin; i < end; i++)
-                    if (touched[i]) {
-                        forces[i] += f[i];
-                        torques[i] += q[i];
-                        f[i] = Vec3();
-                        q[i] = Vec3();
-                        touched[i] = 0;
+                for (int i = begin; i < end; i++) {
+                    const int row = rowOf[i];
+                    if (touched[row]) {
+                        forces[i] += f[row];
+                        torques[i] += q[row];
+                        f[row] = Vec3();
+                        q[row] = Vec3();
+                        touched[row] = 0;
                     }
+                }
             }
             if (!meshes.empty())
                 computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, torques, s);
@@ -327,9 +372,25 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         if (timing)
             t1 = now();
         buildNeighborLists(x);
+        setRowViews();
         rebuild = true;
         check = false;
         runOnThreads(pool, task);
+    }
+    evaluationsSinceNear++;
+    if (nearRemade) {
+        // The list that this build replaced lived evaluationsSinceNear - 1 evaluations (unless a rebuild of
+        // the pair list cut its life short: then it says nothing about the skin).
+        long long previousEntries = nearEntries;
+        nearEntries = 0;
+        for (const ThreadScratch& s : perThread)
+            nearEntries += s.nearEntries;
+        if (nearValid && !rebuild)
+            chooseNearSkin(previousEntries, evaluationsSinceNear - 1, stats.pairContacts);
+        nearSkin = builtNearSkin;
+        nearValid = true;
+        nearBuilds++;
+        evaluationsSinceNear = 0;
     }
     double pairEnergy = 0.0, wallEnergy = 0.0;
     stats.pairContacts = stats.wallFaceContacts = stats.wallEdgeContacts = stats.wallVertexContacts = 0;

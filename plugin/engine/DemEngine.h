@@ -125,7 +125,8 @@ public:
 private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
-    static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
+    static constexpr int PairBatch = 32;
+    static constexpr double NearSkinFraction = 0.1;   // the near list's first skin, as a fraction of the pair list's      // contacts the pair loop's first pass collects ahead of the second
     struct WallHistory { int mesh, triangle; OpenMM::Vec3 normal, xi; };
     struct Mesh {
         std::vector<OpenMM::Vec3> reference;
@@ -148,8 +149,8 @@ private:
     struct WallCandidate { int mesh, triangle, feature; OpenMM::Vec3 point; double distance2; };
     /** What one thread owns during an evaluation or a list build; sized once, reused every step. */
     struct ThreadScratch {
-        std::vector<OpenMM::Vec3> force, torque;  // pair forces of threads > 0, kept zero between uses
-        std::vector<char> touched;                // which particles of force and torque are not zero
+        std::vector<OpenMM::Vec3> force, torque;  // pair forces of threads > 0 (row order), kept zero between uses
+        std::vector<char> touched;                // which rows of force and torque are not zero
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
         double energy, wallEnergy;
@@ -160,7 +161,22 @@ private:
         int pairContacts, face, edge, vertex;
         long long dropped;
         double maxOverlap;
-        double maxDisp2;
+        double maxDisp2, maxNearDisp2;   // largest squared displacements since the list's and the near list's builds
+        long long nearEntries;           // entries this thread put in the near list at its last build
+    };
+    /**
+     * The particle-order arrays of one evaluation, and their row-order copies that the pair loop reads and
+     * writes (gathered along the rows at the start of the evaluation, the forces and torques scattered
+     * back per particle before its wall contacts): the pair loop then reads its partners' state from
+     * memory in the order of the rows, however the particles are numbered.  Null spins: none; a damping
+     * array equal to its history array is gathered once.
+     */
+    struct EvaluationState {
+        const OpenMM::Vec3 *vHist, *vDamp, *wHist, *wDamp;   // particle order
+        OpenMM::Vec3 *forces, *torques;                       // particle order
+        bool clearForces, clearTorques;                       // else the pair forces add to what is there
+        const OpenMM::Vec3 *rowVHist, *rowVDamp, *rowWHist, *rowWDamp;  // row order
+        OpenMM::Vec3 *rowForce, *rowTorque;                   // row order: thread 0's pair forces
     };
     struct Profile {
         bool enabled = false;
@@ -180,18 +196,27 @@ private:
     template <class Collect>
     void buildPerParticleLists(Collect collect, std::vector<int>& start, std::vector<int>& entries);
     void setPairRows();
-    /** Gather rows [begin, end) of rowPositions; return their largest squared displacement since the build. */
-    double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end);
+    /**
+     * Gather rows [begin, end) of rowPositions; return their largest squared displacement since the list's
+     * build, and set maxNear2 to that since the near list's.
+     */
+    double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end, double& maxNear2);
+    /** Gather rows [begin, end) of the state's row-order arrays (and set those of the forces and torques). */
+    void gatherRowState(const EvaluationState& state, int begin, int end);
     bool displacementNeedsRebuild(double maxDisp2) const;
+    /** The near list of rows [begin, end) from the pair list, at the positions of rowPositions, with skin
+     * `margin`; returns the number of entries it holds (DemPairList.cpp). */
+    long long buildNearRows(int begin, int end, double margin);
+    bool nearListNeedsRebuild(double maxNear2) const;
+
     void updateMeshElements(Mesh& mesh, double angle);
     /** Ready mesh.elements for `angle`; true when they must still be turned (rotateMeshElements), false when done. */
     bool prepareMeshElements(Mesh& mesh, double angle);
     void rotateMeshElements(Mesh& mesh, double angle, int begin, int end) const;
     double meshAngle(const Mesh& mesh) const;
     OpenMM::Vec3 meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const;
-    void computePairs(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
-                      const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
-                      const std::vector<OpenMM::Vec3>* wDamp, OpenMM::Vec3* force, OpenMM::Vec3* torque,
+    /** The contacts of rows [begin, end), their forces and torques added to force and torque (row order). */
+    void computePairs(int begin, int end, const EvaluationState& state, OpenMM::Vec3* force, OpenMM::Vec3* torque,
                       char* touched, ThreadScratch& out);
     void computeWalls(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
                       const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
@@ -238,9 +263,24 @@ private:
     std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
     std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
+    std::vector<OpenMM::Vec3> rowVHist, rowVDamp, rowWHist, rowWDamp, rowForce, rowTorque;  // EvaluationState's
     std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order
     std::vector<int> rowMaterial;
     int maxEntriesPerParticle = 0;
+    // The near list: the entries of each row within nearSkin of touching (and those holding a spring), a
+    // subsequence of the row in its order, so the contacts are found and summed in the same order as from
+    // the whole row.  It is rebuilt from the pair list, without the cell grid, whenever a particle may have
+    // moved half of nearSkin since its build; the pair loop's first pass then reads a few entries per row
+    // instead of all (most of a row is skin).  Row r's entries sit at the row's place in the pair list:
+    // nearEntry[2 * (pairStart[r] + k)], k < nearCount[r], holds (entry e, its row).
+    std::vector<int> nearCount, nearEntry;
+    std::vector<OpenMM::Vec3> positionsAtNear;  // in row order
+    bool nearValid = false;
+    double nearSkin = 0.0;       // the skin the near list was built with (its validity check uses it)
+    double nextNearSkin = 0.0;   // the skin of its next build, chosen from the costs measured (chooseNearSkin)
+    long long nearBuilds = 0, nearEntries = 0, evaluationsSinceNear = 0;
+    /** After a near-list build ended the last one's life: the skin of the next build (DemPairList.cpp). */
+    void chooseNearSkin(long long previousEntries, long long lifetime, int contacts);
     // Tangential springs, one per list entry; empty in a frictionless scene (no history to keep).
     std::vector<OpenMM::Vec3> pairXi;
     std::vector<char> pairActive;

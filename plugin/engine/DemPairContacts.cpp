@@ -10,18 +10,24 @@ using namespace OpenMM;
 using namespace OpenMMDem::ContactLaws;
 using namespace OpenMMDem::TriangleGeometry;
 
-void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, const std::vector<Vec3>& vHist,
-                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                             const std::vector<Vec3>* wDamp, Vec3* forces, Vec3* torque, char* touched, ThreadScratch& out) {
+void DemEngine::computePairs(int begin, int end, const EvaluationState& state, Vec3* forces, Vec3* torque, char* touched,
+                             ThreadScratch& out) {
     // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
     // reload every member pointer after each store.
-    // Positions and radii in row order: the same numbers as xv and radius, laid out along the list.
+    // Everything in row order (EvaluationState): positions, radii, velocities, spins, and the forces and
+    // torques written, laid out along the list.
     const Vec3* __restrict xs = rowPositions.data();
     const double* __restrict radS = rowRadius.data();
     const double* __restrict massS = rowMass.data();
     const int* __restrict start = pairStart.data();
-    const int* __restrict rowParticle = pairRowParticle.data();
+    const Vec3* __restrict vHist = state.rowVHist;
+    const Vec3* __restrict vDamp = state.rowVDamp;
+    const Vec3* __restrict wHist = state.rowWHist;
+    const Vec3* __restrict wDamp = state.rowWDamp;
     const int* __restrict index = pairIndex.data();
+    // Pass 1 walks the near list (DemEngine.h): each row's entries that may touch, in the row's order.
+    const int* __restrict near = nearEntry.data();
+    const int* __restrict nearCount = this->nearCount.data();
     const DemContactParameters* __restrict laws = pairLaws.data();
     const int materials = numMaterials;
     const bool history = anyFriction;
@@ -31,11 +37,11 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     const bool advance = history && historyDt > 0.0;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
-    // Pass 1 finds the touching entries of consecutive rows without branches (most list entries are not in
-    // contact, the skin, and a branch on each would be mispredicted a good part of the time) and collects
+    // Pass 1 finds the touching entries of consecutive rows without branches (most near-list entries are not
+    // in contact, and a branch on each would be mispredicted a good part of the time) and collects
     // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
-    // will read: the springs, scattered over an array with one slot per list entry, and
-    // the partners' velocities, forces and torques, in particle order.  Pass 2 evaluates the previous batch
+    // will read: the springs, scattered over an array with one slot per list entry, and the partners'
+    // velocities, forces and torques.  Pass 2 evaluates the previous batch
     // only after the next one is collected, so that all of it is on its way from memory meanwhile.  A batch
     // counts contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed
     // number of rows ahead left too few loads in flight to hide the memory of a large system.
@@ -45,8 +51,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     if ((int) out.found.size() < 4 * capacity)
         out.found.resize(4 * capacity);
     int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
-    const Vec3* wH = wHist != nullptr ? wHist->data() : nullptr;
-    const Vec3* wD = wDamp != nullptr ? wDamp->data() : nullptr;
     // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
     // level holds beside the rows that pass 1 streams through.
     auto prefetchParticle = [&](int p) {
@@ -54,10 +58,10 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         __builtin_prefetch(&vDamp[p], 0, 1);
         __builtin_prefetch(&forces[p], 1, 1);
         __builtin_prefetch(&torque[p], 1, 1);
-        if (wH != nullptr)
-            __builtin_prefetch(&wH[p], 0, 1);
-        if (wD != nullptr)
-            __builtin_prefetch(&wD[p], 0, 1);
+        if (wHist != nullptr)
+            __builtin_prefetch(&wHist[p], 0, 1);
+        if (wDamp != nullptr)
+            __builtin_prefetch(&wDamp[p], 0, 1);
     };
     int nextRow = begin;
     auto collectBatch = [&](int* __restrict batch) {
@@ -66,8 +70,9 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             const int row = nextRow++;
             const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
             const int first = count;
-            for (int e = start[row]; e < start[row + 1]; e++) {
-                const int jRow = index[e];
+            const int* __restrict nearRow = near + 2 * (size_t) start[row];
+            for (int k = 0, kEnd = nearCount[row]; k < kEnd; k++) {
+                const int e = nearRow[2 * k], jRow = nearRow[2 * k + 1];
                 const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
                 const double sumR = ri + radS[jRow];
                 const bool inContact = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < sumR * sumR;
@@ -78,12 +83,12 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
                     active[e] &= (char) inContact;
             }
             if (count > first)
-                prefetchParticle(rowParticle[row]);
+                prefetchParticle(row);
             for (int k = first; k < count; k++) {
                 const int e = batch[2 * k + 1];
                 if (history)
                     __builtin_prefetch(&xiStore[e], 1, 1);
-                prefetchParticle(rowParticle[index[e]]);
+                prefetchParticle(index[e]);
             }
         }
         return count;
@@ -97,7 +102,8 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
         const int* __restrict batch = batches[current];
         for (int k = 0; k < currentCount; k++) {
             const int row = batch[2 * k], e = batch[2 * k + 1];
-            const int i = rowParticle[row], jRow = index[e], j = rowParticle[jRow];
+            // i and j: the rows of the two particles
+            const int i = row, jRow = index[e], j = jRow;
             const double ri = radS[row], rj = radS[jRow];
             Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
@@ -119,11 +125,11 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
             s.dampingVelocity = vDamp[i] - vDamp[j];
             s.relativeSpin = Vec3();
             if (wHist != nullptr) {
-                const Vec3 &wi = (*wHist)[i], &wj = (*wHist)[j];
+                const Vec3 &wi = wHist[i], &wj = wHist[j];
                 s.historyVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
             }
             if (wDamp != nullptr) {
-                const Vec3 &wi = (*wDamp)[i], &wj = (*wDamp)[j];
+                const Vec3 &wi = wDamp[i], &wj = wDamp[j];
                 s.dampingVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
                 s.relativeSpin = wi - wj;
             }

@@ -27,13 +27,16 @@ void sortShort(int* a, int n) {
 
 } // namespace
 
-double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int end) {
+double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int end, double& maxNear2) {
     // The positions along the rows of the pair list, and how far each particle has moved since the
-    // build (whose positions are kept in row order for this): one pass over the particles for both.
-    double maxDisp2 = 0.0;
+    // build and since the near list's build (whose positions are kept in row order for this): one pass
+    // over the particles for all three.
+    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
     bool finite = true;
+    const bool near = nearValid;
     const Vec3* __restrict p = x.data();
     const Vec3* __restrict q = positionsAtBuild.data();
+    const Vec3* __restrict qNear = positionsAtNear.data();
     const int* __restrict particle = pairRowParticle.data();
     Vec3* __restrict out = rowPositions.data();
     // The reads of x follow the particle numbers of the rows, at random once a bed is well mixed: ask for
@@ -48,8 +51,103 @@ double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int 
         double d2 = dx * dx + dy * dy + dz * dz;
         maxDisp2 = std::max(maxDisp2, d2);
         finite &= std::isfinite(d2);
+        if (near) {
+            double nx = xi[0] - qNear[row][0], ny = xi[1] - qNear[row][1], nz = xi[2] - qNear[row][2];
+            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
+        }
     }
+    maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
     return finite ? maxDisp2 : INFINITY;  // a NaN forces a rebuild, which names the particle
+}
+
+void DemEngine::gatherRowState(const EvaluationState& st, int begin, int end) {
+    // The velocities and spins along the rows, and the forces and torques the pair loop starts from (zero,
+    // or what the caller's arrays hold, so that each particle's sum is the same chain of additions as
+    // when the pair loop added to those arrays directly).
+    const int* __restrict particle = pairRowParticle.data();
+    const bool damp = st.vDamp != st.vHist, spin = st.wHist != nullptr, spinDamp = st.wDamp != nullptr && st.wDamp != st.wHist;
+    Vec3* __restrict vh = rowVHist.data();
+    Vec3* __restrict vd = rowVDamp.data();
+    Vec3* __restrict wh = rowWHist.data();
+    Vec3* __restrict wd = rowWDamp.data();
+    Vec3* __restrict f = rowForce.data();
+    Vec3* __restrict q = rowTorque.data();
+    constexpr int Ahead = 16;
+    for (int row = begin; row < end; row++) {
+        if (row + Ahead < end) {
+            const int pa = particle[row + Ahead];
+            __builtin_prefetch(&st.vHist[pa]);
+            if (damp)
+                __builtin_prefetch(&st.vDamp[pa]);
+            if (spin)
+                __builtin_prefetch(&st.wHist[pa]);
+            if (spinDamp)
+                __builtin_prefetch(&st.wDamp[pa]);
+        }
+        const int p = particle[row];
+        vh[row] = st.vHist[p];
+        if (damp)
+            vd[row] = st.vDamp[p];
+        if (spin)
+            wh[row] = st.wHist[p];
+        if (spinDamp)
+            wd[row] = st.wDamp[p];
+        f[row] = st.clearForces ? Vec3() : st.forces[p];
+        q[row] = st.clearTorques ? Vec3() : st.torques[p];
+    }
+}
+
+bool DemEngine::nearListNeedsRebuild(double maxNear2) const {
+    // Two particles approach each other by at most twice the largest displacement, so an entry left out
+    // (further than nearSkin from touching at the build) cannot touch while that stays below nearSkin; the
+    // small margin keeps the round-off of the distances on the safe side.
+    return !nearValid || !std::isfinite(maxNear2) || 2.0 * std::sqrt(maxNear2) >= (1.0 - 1e-6) * nearSkin;
+}
+
+long long DemEngine::buildNearRows(int begin, int end, double margin) {
+    // The same test as the pair loop's, with nearSkin added to the contact distance.  An entry still
+    // holding a spring stays in whatever its distance (possible only after positions were set from
+    // outside), so that the pair loop clears it as the whole row would.
+    const Vec3* __restrict xs = rowPositions.data();
+    const double* __restrict radS = rowRadius.data();
+    const int* __restrict start = pairStart.data();
+    const int* __restrict index = pairIndex.data();
+    const char* __restrict active = anyFriction ? pairActive.data() : nullptr;
+    int* __restrict count = nearCount.data();
+    int* __restrict slots = nearEntry.data();
+    Vec3* __restrict at = positionsAtNear.data();
+    long long total = 0;
+    for (int row = begin; row < end; row++) {
+        const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row] + margin;
+        int* __restrict out = slots + 2 * (size_t) start[row];
+        int k = 0;
+        for (int e = start[row]; e < start[row + 1]; e++) {
+            const int jRow = index[e];
+            const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
+            const double reach = ri + radS[jRow];
+            const bool keep = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < reach * reach || (active != nullptr && active[e]);
+            out[2 * k] = e;
+            out[2 * k + 1] = jRow;
+            k += keep;
+        }
+        count[row] = k;
+        total += k;
+        at[row] = xs[row];
+    }
+    return total;
+}
+
+void DemEngine::chooseNearSkin(long long previousEntries, long long lifetime, int contacts) {
+    // Per evaluation the near list costs a walk over its entries plus, amortised, a walk over the whole
+    // pair list at each of its builds: E_near + E_pair / lifetime.  For a skin s, E_near ~ contacts + a s
+    // and lifetime ~ b s (the fastest particle sets it), so the cost is least at s* = sqrt(E_pair / (a b)):
+    // a and b measured on the list that just expired give s* = s sqrt(E_pair / ((E_near - contacts) lifetime)).
+    // Half a step towards s* (the bed changes as it goes), within [0.02, 1] of the pair list's skin.  Only
+    // the speed depends on this choice: the contacts found, and their order, are the same for any skin.
+    const double s = nearSkin, pair = (double) pairIndex.size();
+    const double shell = std::max(1.0, (double) (previousEntries - contacts)), life = std::max(1.0, (double) lifetime);
+    const double ratio = std::min(4.0, std::max(0.25, std::sqrt(pair / (shell * life))));
+    nextNearSkin = std::min(skin, std::max(0.02 * skin, s * std::sqrt(ratio)));
 }
 
 bool DemEngine::displacementNeedsRebuild(double maxDisp2) const {
@@ -153,6 +251,8 @@ void DemEngine::setPairRows() {
     for (int row = 0; row < (int) pairRowParticle.size(); row++)
         pairRowOf[pairRowParticle[row]] = row;
     rowPositions.resize(pairRowParticle.size());
+    for (std::vector<Vec3>* a : {&rowVHist, &rowVDamp, &rowWHist, &rowWDamp, &rowForce, &rowTorque})
+        a->resize(pairRowParticle.size());
     rowRadius.resize(pairRowParticle.size());
     rowInverseInertia.resize(pairRowParticle.size());
     rowMass.resize(pairRowParticle.size());
@@ -166,4 +266,9 @@ void DemEngine::setPairRows() {
     maxEntriesPerParticle = 0;
     for (int row = 0; row + 1 < (int) pairStart.size(); row++)
         maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
+    // A new pair list (or one read from a checkpoint): the near list is made from it at the next evaluation.
+    nearCount.assign(pairRowParticle.size(), 0);
+    nearEntry.resize(2 * pairIndex.size());
+    positionsAtNear.resize(pairRowParticle.size());
+    nearValid = false;
 }
