@@ -5,6 +5,8 @@ thread count, with the Reference platform in the same run as the yardstick and a
     python examples/benchmark.py --sizes 4000,18000,72000 --steps 400
     python examples/benchmark.py --shuffle            # particles numbered at random, as after a long run
     python examples/benchmark.py --stirred            # also the bed in its stirred state, 0.15 s after the start
+    python examples/benchmark.py --sizes 18000 --stirred --tiles 2 --contact-models --list-factors 1.2,1.5,2
+                                                      # the extra tables on the stirred state
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
 
 The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
@@ -80,13 +82,13 @@ def tile_offsets(tiles, spacing=0.08):
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None):
+               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, neighbor_list_factor=1.5):
     """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
     own impeller (the same physics per particle at tiles**2 times the particles).  With
     contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
     hertz = contact_model == "hertz_mindlin"
     scene = dem.Scene(stiffness=None if hertz else 1e4, normal_force=normal_force, contact_model=contact_model,
-                      normal_law=normal_law)
+                      normal_law=normal_law, neighbor_list_factor=neighbor_list_factor)
     moduli = HERTZ_MODULI if hertz else {}
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                            name="granule", **moduli)
@@ -212,7 +214,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
         scene = make_scene(x, v, w, scale, RPM, path, impeller_angle=angle, **variant)
         with warnings.catch_warnings():
             # a stirred bed has particles in contact, some overlapping by more than 1 %: expected here
-            warnings.filterwarnings("ignore", message=".*overlap initially.*")
+            warnings.filterwarnings("ignore", message=".*overlap.*initially.*")
             sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
@@ -239,7 +241,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
         per = 1e3 / p["evaluations"]
         row.update(build=(p["check_s"] + p["build_s"]) * per, pairs=p["pairs_s"] * per, walls=p["walls_s"] * per,
                    engine=p["total_s"] * per, builds=p["builds"], evaluations=p["evaluations"],
-                   engine_threads=p["threads"])
+                   engine_threads=p["threads"], near_builds=p.get("near_builds"), pair_entries=p.get("pair_entries"),
+                   near_entries=p.get("near_entries"))
         row["other"] = 1e3 * wall / steps - row["engine"]
     return row
 
@@ -318,6 +321,9 @@ def main(argv=None):
     ap.add_argument("--contact-models", action="store_true",
                     help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
                          "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
+    ap.add_argument("--list-factors", default=None,
+                    help="also time the first size with these comma-separated neighbour-list factors k_ab (the "
+                         "list's skin is (k_ab - 1) x the diameter; default 1.5), interleaved, fastest of --repeat")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     args = ap.parse_args(argv)
@@ -369,23 +375,30 @@ def main(argv=None):
             bed = bed_for(n)
             times = ", ".join(f"{t} threads {time_cnb_alone(bed, t, steps):.3f} ms/step" for t in threads)
             print(f"  N = {n}: {times}")
+    # The extra tables time the last state: the stirred one with --stirred.
+    extra_stir = stirs[-1]
     if args.tiles > 1 or args.quick:
         # The bed of the first size and tiles x tiles copies of it, each in its own bowl: every copy has the
         # same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
         # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
         k = args.tiles if args.tiles > 1 else 2
-        bed = bed_for(sizes[0])
-        print(f"\nThe bed of {sizes[0]} tiled in copies of its bowl (CPU native, {cores} threads, {steps} steps): "
-              f"ns per particle-step")
+        bed = bed_for(sizes[0], extra_stir)
+        print(f"\nThe bed of {sizes[0]} stirred for {extra_stir:g} s, tiled in copies of its bowl (CPU native, {cores} "
+              f"threads, {steps} steps" + (f", fastest of {args.repeat}" if args.repeat > 1 else "") + "): ns per particle-step")
+        tile_runs = {1: [], k: []}
+        for _ in range(max(1, args.repeat)):
+            for copies in (1, k):   # interleaved
+                tile_runs[copies].append(run_case(bed, "CPU", "native", cores, steps, tiles=copies))
         for copies in (1, k):
-            r = run_case(bed, "CPU", "native", cores, steps, tiles=copies)
+            r = max(tile_runs[copies], key=lambda row: row["rate"])
             print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  (build {r['build']:.3f}, "
                   f"pairs {r['pairs']:.3f}, walls {r['walls']:.3f}, other {r['other']:.3f} ms/step; "
                   f"{r['stats']['pair_contacts']} pair contacts, {r['builds']} builds)")
     if args.contact_models or args.quick:
-        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
-        print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed "
-              f"at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the physics does)")
+        bed = stirred_bed(sizes[0], args.cache, settle, extra_stir, cores, log)
+        print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same bed stirred "
+              f"for {extra_stir:g} s at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the "
+              f"physics does)")
         runs = {label: [] for label, _ in CONTACT_MODELS}
         for _ in range(3):
             for label, variant in CONTACT_MODELS:
@@ -414,6 +427,21 @@ def main(argv=None):
                   f"{r.get('engine', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs "
                   f"{st['wall_face_contacts'] + st['wall_edge_contacts'] + st['wall_vertex_contacts']:>5} walls  "
                   f"history slots {st['tangential_history_slots']}")
+    if args.list_factors:
+        factors = [float(f) for f in args.list_factors.split(",")]
+        bed = bed_for(sizes[0], extra_stir)
+        print(f"\nNeighbour-list factor k_ab: N = {sizes[0]} stirred for {extra_stir:g} s, CPU native, {cores} threads, "
+              f"{steps} steps, interleaved, fastest of {max(1, args.repeat)} (the trajectory differs only in round-off: "
+              f"the list's cell order sets the order of the force sums)")
+        factor_runs = {f: [] for f in factors}
+        for _ in range(max(1, args.repeat)):
+            for f in factors:
+                factor_runs[f].append(run_case(bed, "CPU", "native", cores, steps, neighbor_list_factor=f))
+        for f in factors:
+            r = max(factor_runs[f], key=lambda row: row["rate"])
+            print(f"  k_ab = {f:<5g}{r['rate']:>11.3g} p-steps/s  build {r['build']:.3f} pairs {r['pairs']:.3f} walls "
+                  f"{r['walls']:.3f} other {r['other']:.3f} ms/step; {r['builds']} builds in {r['evaluations']} steps, "
+                  f"{r['pair_entries']} list entries, {r['near_entries']} near, {r['near_builds']} near-list builds")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)

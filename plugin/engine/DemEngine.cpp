@@ -337,7 +337,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
             const int begin = wallSplit[b], end = wallSplit[b + 1];
             const int* __restrict rowOf = pairRowOf.data();
+            constexpr int Ahead = 16;   // the rows of consecutive particles are scattered once a bed is mixed
             for (int i = begin; i < end; i++) {
+                if (i + Ahead < end) {
+                    __builtin_prefetch(&state.rowForce[rowOf[i + Ahead]]);
+                    __builtin_prefetch(&state.rowTorque[rowOf[i + Ahead]]);
+                }
                 forces[i] = state.rowForce[rowOf[i]];
                 torques[i] = state.rowTorque[rowOf[i]];
             }

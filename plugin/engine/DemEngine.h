@@ -271,9 +271,10 @@ private:
     // subsequence of the row in its order, so the contacts are found and summed in the same order as from
     // the whole row.  It is rebuilt from the pair list, without the cell grid, whenever a particle may have
     // moved half of nearSkin since its build; the pair loop's first pass then reads a few entries per row
-    // instead of all (most of a row is skin).  Row r's entries sit at the row's place in the pair list:
-    // nearEntry[2 * (pairStart[r] + k)], k < nearCount[r], holds (entry e, its row).
-    std::vector<int> nearCount, nearEntry;
+    // instead of all (most of a row is skin).  Row r's entries are nearEntry[2 * (nearBegin[r] + k)],
+    // k < nearCount[r], each (entry e, its row), packed row after row within each block of rows that one
+    // thread builds (a block's entries start where its rows' entries start in the pair list).
+    std::vector<int> nearBegin, nearCount, nearEntry;
     std::vector<OpenMM::Vec3> positionsAtNear;  // in row order
     bool nearValid = false;
     double nearSkin = 0.0;       // the skin the near list was built with (its validity check uses it)

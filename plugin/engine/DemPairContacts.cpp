@@ -19,7 +19,6 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     const Vec3* __restrict xs = rowPositions.data();
     const double* __restrict radS = rowRadius.data();
     const double* __restrict massS = rowMass.data();
-    const int* __restrict start = pairStart.data();
     const Vec3* __restrict vHist = state.rowVHist;
     const Vec3* __restrict vDamp = state.rowVDamp;
     const Vec3* __restrict wHist = state.rowWHist;
@@ -28,6 +27,7 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     // Pass 1 walks the near list (DemEngine.h): each row's entries that may touch, in the row's order.
     const int* __restrict near = nearEntry.data();
     const int* __restrict nearCount = this->nearCount.data();
+    const int* __restrict nearBegin = this->nearBegin.data();
     const DemContactParameters* __restrict laws = pairLaws.data();
     const int materials = numMaterials;
     const bool history = anyFriction;
@@ -70,7 +70,7 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
             const int row = nextRow++;
             const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
             const int first = count;
-            const int* __restrict nearRow = near + 2 * (size_t) start[row];
+            const int* __restrict nearRow = near + 2 * (size_t) nearBegin[row];
             for (int k = 0, kEnd = nearCount[row]; k < kEnd; k++) {
                 const int e = nearRow[2 * k], jRow = nearRow[2 * k + 1];
                 const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];

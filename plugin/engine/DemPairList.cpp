@@ -113,13 +113,15 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
     const int* __restrict start = pairStart.data();
     const int* __restrict index = pairIndex.data();
     const char* __restrict active = anyFriction ? pairActive.data() : nullptr;
+    int* __restrict first = nearBegin.data();
     int* __restrict count = nearCount.data();
     int* __restrict slots = nearEntry.data();
+    int offset = start[begin];   // the block's entries, packed from its place in the pair list
     Vec3* __restrict at = positionsAtNear.data();
     long long total = 0;
     for (int row = begin; row < end; row++) {
         const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row] + margin;
-        int* __restrict out = slots + 2 * (size_t) start[row];
+        int* __restrict out = slots + 2 * (size_t) offset;
         int k = 0;
         for (int e = start[row]; e < start[row + 1]; e++) {
             const int jRow = index[e];
@@ -130,7 +132,9 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
             out[2 * k + 1] = jRow;
             k += keep;
         }
+        first[row] = offset;
         count[row] = k;
+        offset += k;
         total += k;
         at[row] = xs[row];
     }
@@ -268,6 +272,7 @@ void DemEngine::setPairRows() {
         maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
     // A new pair list (or one read from a checkpoint): the near list is made from it at the next evaluation.
     nearCount.assign(pairRowParticle.size(), 0);
+    nearBegin.assign(pairRowParticle.size(), 0);
     nearEntry.resize(2 * pairIndex.size());
     positionsAtNear.resize(pairRowParticle.size());
     nearValid = false;

@@ -130,15 +130,17 @@ bool ReferenceIntegrateDemStepKernel::evaluatesDirectly(const DemIntegrator& int
 }
 
 void ReferenceIntegrateDemStepKernel::evaluateForces(ContextImpl& context, const DemIntegrator& integrator,
-                                                     const DemEvaluationInputs& inputs, bool outputsZero) {
+                                                     const DemEvaluationInputs& inputs) {
     if (evaluatesDirectly(integrator)) {
         // The DemForce is the System's only force: evaluate it here, into the integrator's own arrays,
         // without the platform's per-evaluation work for forces that are not there (on the CPU platform
         // a float copy of the positions and the clearing and summing of per-thread force buffers).
         // The forces are the same to the bit: those buffers would only add zeros.
+        // The engine sets every particle's force and torque (it sums the pair forces in its own arrays and
+        // writes them out per particle), so nothing needs clearing first.
         ReferencePlatform::PlatformData& data = platformData(context);
-        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), inputs, !outputsZero,
-                        &cachedTorques, !outputsZero);
+        engine->compute(*data.positions, *data.velocities, cachedForces, context.getParameters(), inputs, true,
+                        &cachedTorques, true);
     }
     else {
         // Through the Context (other forces too): its evaluation of the DemForce takes these inputs.
@@ -239,8 +241,8 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     // one call the second half kick of a step and the first of the next are one pass over the particles
     // (the loops are bound by memory, not arithmetic): the same operations in the same order as one step
     // per call, so the trajectory does not depend on how the steps are grouped into calls.
-    Vec3* __restrict force = cachedForces.data();
-    Vec3* __restrict torque = cachedTorques.data();
+    const Vec3* __restrict force = cachedForces.data();
+    const Vec3* __restrict torque = cachedTorques.data();
     Vec3* __restrict vPredicted = predictedVelocities.data();
     Vec3* __restrict wPredicted = predictedSpins.data();
     const double* __restrict invMass = inverseMass.data();
@@ -265,16 +267,15 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     cachedPositions.resize(n);
     cachedVelocities.resize(n);
     const bool checkTravel = !maxStepTravel2.empty();
-    // Evaluated here, the forces and torques of a step are cleared by the pass that last reads them (the
-    // line is at hand there), not by the engine in a pass of its own.
+    // After a failed check has put the state back (below), forces evaluated here are those of an in-step
+    // evaluation, not what an evaluation outside a step would give: the next call evaluates again.
     const bool direct = evaluatesDirectly(integrator);
-    bool outputsZero = false;
     for (int step = 0; step < steps; step++) {
         const bool another = step + 1 < steps;
         if (engine != nullptr)
             engine->advanceMeshAngles(context.getParameters(), dt);
         try {
-            evaluateForces(context, integrator, inStep, outputsZero);
+            evaluateForces(context, integrator, inStep);
         }
         catch (...) {
             forcesValid = false;
@@ -304,10 +305,6 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                 if (another) {
                     wKept[i] = wp[i];
                     firstHalfKickAndDrift(i);
-                    if (direct) {
-                        force[i] = Vec3();
-                        torque[i] = Vec3();
-                    }
                 }
             }
             if (bad < n)
@@ -315,8 +312,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             if (fast < n)
                 lowerTo(firstFast, fast);
         });
-        outputsZero = another && direct;
-        forcesValid = !outputsZero;   // until the next evaluation fills them again
+        forcesValid = !(another && direct);
         if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
             cachedParameters = context.getParameters();
         data.time += dt;

@@ -50,9 +50,8 @@ protected:
 private:
     /** Is the DemForce the System's only force, evaluated by the integrator itself? */
     bool evaluatesDirectly(const DemIntegrator& integrator) const;
-    /** Fill cachedForces and cachedTorques; outputsZero: they are zero already (the last pass cleared them). */
-    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, const DemEvaluationInputs& inputs,
-                        bool outputsZero = false);
+    /** Fill cachedForces and cachedTorques. */
+    void evaluateForces(OpenMM::ContextImpl& context, const DemIntegrator& integrator, const DemEvaluationInputs& inputs);
     /** The inputs of evaluations outside a step (the Context's), for step size dt. */
     DemEvaluationInputs contextInputs(double dt) const;
     DemEngine* engine = nullptr;
