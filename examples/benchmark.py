@@ -8,6 +8,7 @@ thread count, with the Reference platform in the same run as the yardstick and a
     python examples/benchmark.py --sizes 18000 --stirred --tiles 2 --contact-models --list-factors 1.2,1.5,2
                                                       # the extra tables on the stirred state
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
+    python examples/benchmark.py --sizes 4000 --paths native --wet   # also the bed dry against wet (liquid bridges)
 
 The bed: spheres of radius 1 mm (rho = 1750 kg/m^3, e = 0.9, mu = 0.3, k = 1e4 N/m, dt = 5.41e-6 s as in
 Table 2) on a jittered face-centred-cubic lattice above the blades, outside the shaft (7 mm < r_xz < 33 mm),
@@ -82,7 +83,8 @@ def tile_offsets(tiles, spacing=0.08):
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, neighbor_list_factor=1.5):
+               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, liquid_bridge=None,
+               neighbor_list_factor=1.5):
     """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
     own impeller (the same physics per particle at tiles**2 times the particles).  With
     contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
@@ -91,7 +93,7 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
                       normal_law=normal_law, neighbor_list_factor=neighbor_list_factor)
     moduli = HERTZ_MODULI if hertz else {}
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
-                           name="granule", **moduli)
+                           name="granule", liquid_bridge=liquid_bridge, **moduli)
     steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                          name="steel", **moduli)
     offsets = tile_offsets(tiles)
@@ -203,6 +205,11 @@ def _step_with_progress(sim, seconds, what, chunk=500):
     return steps
 
 
+# A wet bed: water bridges (gamma = 0.072 N/m, theta = 0) of 1e-11 m^3 each (0.24 % of a granule's volume;
+# rupture distance 0.22 mm), on the granules, so also with the walls.
+WET_BRIDGE = dict(volume=1e-11, surface_tension=0.072, contact_angle=0.0)
+
+
 def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table."""
     x, v, w, angle, scale = bed
@@ -312,8 +319,8 @@ def main(argv=None):
                     help="also time the custom path's CustomNonbondedForce alone (a VerletIntegrator Context)")
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--repeat", type=int, default=1,
-                    help="time each CPU case this many times and keep the fastest (this machine's neighbours slow "
-                         "single runs down by up to 2x)")
+                    help="time each CPU case this many times and keep the fastest (other jobs on a shared "
+                         "machine slow single runs down by up to 2x)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--tiles", type=int, default=0,
                     help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
@@ -326,6 +333,9 @@ def main(argv=None):
                          "list's skin is (k_ab - 1) x the diameter; default 1.5), interleaved, fastest of --repeat")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
+    ap.add_argument("--wet", action="store_true",
+                    help="also time the first size dry and wet (water bridges of 1e-11 m^3 on the granules), "
+                         "interleaved, median of 3: the liquid bridges' cost per particle-step")
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.quick:
@@ -418,7 +428,7 @@ def main(argv=None):
               f"from the same stirred bed (median of 3; the contacts differ because the physics does)")
         base = None
         for label, variant in OMISSIONS:
-            # this machine is noisy: the median of three runs
+            # a shared machine is noisy: the median of three runs
             runs = [run_case(bed, "CPU", "native", cores, steps, **variant) for _ in range(3)]
             r = sorted(runs, key=lambda row: row["rate"])[1]
             base = base or r["rate"]
@@ -442,6 +452,25 @@ def main(argv=None):
             print(f"  k_ab = {f:<5g}{r['rate']:>11.3g} p-steps/s  build {r['build']:.3f} pairs {r['pairs']:.3f} walls "
                   f"{r['walls']:.3f} other {r['other']:.3f} ms/step; {r['builds']} builds in {r['evaluations']} steps, "
                   f"{r['pair_entries']} list entries, {r['near_entries']} near, {r['near_builds']} near-list builds")
+    if args.wet:
+        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
+        print(f"\nDry and wet: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed, "
+              f"interleaved, median of 3 (wet: water bridges of {WET_BRIDGE['volume']:g} m^3; the bridges form as the "
+              f"granules touch)")
+        cases = [("dry (the paper's)", {}), ("wet", {"liquid_bridge": dem.LiquidBridge(**WET_BRIDGE)})]
+        runs = {label: [] for label, _ in cases}
+        for _ in range(3):
+            for label, variant in cases:
+                runs[label].append(run_case(bed, "CPU", "native", cores, steps, **variant))
+        base = None
+        for label, _ in cases:
+            r = sorted(runs[label], key=lambda row: row["rate"])[1]
+            base = base or r["rate"]
+            st = r["stats"]
+            print(f"  {label:<20}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  {1e9 / r['rate']:6.1f} ns per "
+                  f"particle-step  pairs {r.get('pairs', float('nan')):6.3f} walls {r.get('walls', float('nan')):6.3f} "
+                  f"build {r.get('build', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs  "
+                  f"bridges {st.get('liquid_bridges', 0):>6}  outside the bowl {r['outside']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([{k: v for k, v in r.items() if k != "stats"} for r in rows], f, indent=1)

@@ -106,13 +106,15 @@ bool DemEngine::nearListNeedsRebuild(double maxNear2) const {
 
 long long DemEngine::buildNearRows(int begin, int end, double margin) {
     // The same test as the pair loop's, with nearSkin added to the contact distance.  An entry still
-    // holding a spring stays in whatever its distance (possible only after positions were set from
-    // outside), so that the pair loop clears it as the whole row would.
+    // holding a spring (possible at any distance only after positions were set from outside) or a liquid
+    // bridge (which forms on touching and holds across a gap) stays in whatever its distance, so that the
+    // pair loop updates it as the whole row would.
     const Vec3* __restrict xs = rowPositions.data();
     const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict index = pairIndex.data();
     const char* __restrict active = anyFriction ? pairActive.data() : nullptr;
+    const char* __restrict bridge = anyBridge ? pairBridge.data() : nullptr;
     int* __restrict first = nearBegin.data();
     int* __restrict count = nearCount.data();
     int* __restrict slots = nearEntry.data();
@@ -127,7 +129,8 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
             const int jRow = index[e];
             const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
             const double reach = ri + radS[jRow];
-            const bool keep = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < reach * reach || (active != nullptr && active[e]);
+            const bool keep = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < reach * reach || (active != nullptr && active[e]) ||
+                              (bridge != nullptr && bridge[e]);
             out[2 * k] = e;
             out[2 * k + 1] = jRow;
             k += keep;
@@ -193,6 +196,8 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
         grid.coordinates(x[i], c);
         const Vec3 xi = x[i];
         const double ri = radius[i];
+        const bool fixedI = mass[i] == 0.0;   // two fixed particles never need their contact
+        const double bridgeReach = pairBridgeReach;
         const int* __restrict start = grid.cellStart.data();
         const int* __restrict ids = grid.sortedParticles.data();
         const Vec3* __restrict xs = grid.sortedPositions.data();
@@ -202,10 +207,10 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
                 int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
                 for (int k = start[first]; k < start[last + 1]; k++) {
                     int j = ids[k];
-                    if (j <= i)
+                    if (j <= i || (fixedI && mass[j] == 0.0))
                         continue;
                     Vec3 d = xi - xs[k];
-                    double reach = ri + radius[j] + skin;
+                    double reach = ri + radius[j] + skin + bridgeReach;
                     if (d.dot(d) < std::min(cutoff2, reach * reach))
                         s.found.push_back(j);
                 }
@@ -215,10 +220,15 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
             s.entries.push_back(newRowOf[j]);
         return (int) s.found.size();
     }, newStart, newIndex);
-    // Carry the committed tangential springs over to the new list (a frictionless scene keeps none).
-    if (anyFriction) {
-        newXi.assign(newIndex.size(), Vec3());
-        newActive.assign(newIndex.size(), 0);
+    // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
+    // scene keeps none).
+    if (anyFriction || anyBridge) {
+        if (anyFriction) {
+            newXi.assign(newIndex.size(), Vec3());
+            newActive.assign(newIndex.size(), 0);
+        }
+        if (anyBridge)
+            newBridge.assign(newIndex.size(), 0);
         if (listsBuilt)
             runOnThreads(pool, [&](int t) {
                 int begin, end;
@@ -231,19 +241,29 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
                         while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
                             a++;
                         if (a < aEnd && pairRowParticle[pairIndex[a]] == j) {
-                            newXi[b] = pairXi[a];
-                            newActive[b] = pairActive[a];
+                            if (anyFriction) {
+                                newXi[b] = pairXi[a];
+                                newActive[b] = pairActive[a];
+                            }
+                            if (anyBridge)
+                                newBridge[b] = pairBridge[a];
                         }
                     }
                 }
             });
-        pairXi.swap(newXi);
-        pairActive.swap(newActive);
+        if (anyFriction) {
+            pairXi.swap(newXi);
+            pairActive.swap(newActive);
+        }
+        if (anyBridge)
+            pairBridge.swap(newBridge);
     }
-    else {
+    if (!anyFriction) {
         pairXi.clear();
         pairActive.clear();
     }
+    if (!anyBridge)
+        pairBridge.clear();
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
     pairRowParticle.swap(newRowParticle);

@@ -134,6 +134,15 @@ def _parser():
                    "angular_velocities, forces (default all)")
     m.add_argument("--float32", action="store_true",
                    help="store frames.h5's per-particle datasets in single precision (half the disk)")
+    m.add_argument("--bridge-volume", type=_non_negative, metavar="V",
+                   help="a wet bed: liquid volume of each bridge between granules and with the walls, in m^3 "
+                        "(default 0, dry, as the paper's)")
+    m.add_argument("--surface-tension", type=_positive(float), metavar="G",
+                   help="surface tension of the binder in N/m (default 0.072, water)")
+    m.add_argument("--contact-angle", type=_non_negative, metavar="DEG",
+                   help="contact angle of the binder on the granules in degrees, below 90 (default 0, water)")
+    m.add_argument("--liquid-viscosity", type=_non_negative, metavar="PA_S",
+                   help="dynamic viscosity of the binder in Pa s for the bridges' viscous force (default 0: none)")
     m.add_argument("--no-analysis", action="store_true", help="skip the analysis after the run")
     m.add_argument("--overwrite", action="store_true", help="allow a new run in a DIR that holds one")
     m.add_argument("--quiet", action="store_true", help="no progress bar (it only shows on a terminal anyway)")
@@ -171,7 +180,18 @@ def _parser():
 
 
 def command_parser(name):
-    """The argparse parser of the subcommand ``name`` (a sweep reads its base command's options)."""
+    """The argparse parser of one subcommand (a sweep reads its base command's options).
+
+    Parameters
+    ----------
+    name : str
+        The subcommand ("mipro", "granulator", "drop", ...).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its parser.
+    """
     for action in _parser()._subparsers._group_actions:
         if isinstance(action, argparse._SubParsersAction) and name in action.choices:
             return action.choices[name]
@@ -242,7 +262,12 @@ def _mipro(a):
     try:
         params = preset(a.preset, n_particles=a.particles, rpm=a.rpm, duration=a.duration,
                         save_every=a.save_every, seed=a.seed, normal_force=a.normal_force,
-                        settle_max=a.settle_max, jog_angle_deg=a.jog_angle)
+                        settle_max=a.settle_max, jog_angle_deg=a.jog_angle, bridge_volume=a.bridge_volume,
+                        surface_tension=a.surface_tension, contact_angle_deg=a.contact_angle,
+                        liquid_viscosity=a.liquid_viscosity)
+        if a.bridge_volume is None and any(x is not None for x in (a.surface_tension, a.contact_angle, a.liquid_viscosity)):
+            raise ValueError("--surface-tension, --contact-angle and --liquid-viscosity describe the liquid bridges of "
+                             "a wet bed: give its --bridge-volume too")
         if a.command == "granulator":
             params, geometry = granulator.geometry_from_args(a, params)
         else:
@@ -446,7 +471,19 @@ def _one_line_warnings(prog):
 
 
 def main(argv=None):
-    """Run the command line ``argv`` (default sys.argv[1:]); returns the exit status."""
+    """Run the ``openmmdem`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 interrupted (Ctrl-C), 143
+        terminated (SIGTERM).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     previous = warnings.formatwarning
     warnings.formatwarning = _one_line_warnings("openmmdem" + (f" {argv[0]}" if argv and not argv[0].startswith("-") else ""))

@@ -8,6 +8,7 @@ import numpy as np
 import openmm
 
 from . import contact
+from .bridges import LiquidBridge
 from .materials import Material
 from .motion import Rotation
 from .plugin import DemForce
@@ -46,6 +47,12 @@ def _normal_law_in_openmm_units(expression):
         scale = 1.0 if kind is None else 1.0 / to_openmm(1.0, kind)
         definitions.append(f"dem_si_{name} = {name}*{scale!r}")
     return f"{to_openmm(1.0, 'force')!r}*({body}); " + "; ".join(definitions)
+
+
+def _bridge_in_openmm_units(bridge):
+    """(volume, surface tension, contact angle, viscosity) of a LiquidBridge as DemForce takes them."""
+    return (to_openmm(bridge.volume, "volume"), to_openmm(bridge.surface_tension, "surface_tension"),
+            bridge.contact_angle, to_openmm(bridge.viscosity, "viscosity"))
 
 
 def _array3(name, values, n, kind):
@@ -178,6 +185,8 @@ class Scene:
         self._pairs = {}
         self._positions, self._radii, self._material_ids = [], [], []
         self._velocities, self._spins = [], []
+        self._fixed = []
+        self._pair_bridges = {}
         self.meshes = []  # SceneMesh entries, in the order of add_mesh
 
     # ------------------------------------------------------------------ contents
@@ -194,7 +203,7 @@ class Scene:
         self.materials.append(material)
         return len(self.materials) - 1
 
-    def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None):
+    def add_particles(self, positions, radius, material, velocities=None, angular_velocities=None, fixed=False):
         """Add spheres of one material.
 
         Parameters
@@ -209,6 +218,11 @@ class Scene:
             Initial velocities in m/s (default at rest).
         angular_velocities : array_like, shape (N, 3), optional
             Initial spins in rad/s (default none).
+        fixed : bool
+            True: the spheres take forces but never move or turn (a rough wall, a fixed bed, a sphere
+            held in place).  They have mass 0 in the OpenMM System (OpenMM's fixed particle); a contact
+            with one uses the moving particle's mass as its effective mass, as a wall does, and two fixed
+            spheres never interact.  Their contacts do not load the meshes.
 
         Returns
         -------
@@ -230,6 +244,10 @@ class Scene:
         bad = np.flatnonzero(~(radius > 0))
         if bad.size:
             raise ValueError(f"radius of particle {int(bad[0])} must be positive, got {radius[bad[0]]}")
+        if not isinstance(fixed, (bool, np.bool_)):
+            raise InputTypeError(f"fixed must be True or False, got {fixed!r}")
+        if fixed and (velocities is not None or angular_velocities is not None):
+            raise ValueError("fixed particles do not move: give them no velocities or angular_velocities")
         mat = self._material_index(material)
         v = np.zeros((n, 3)) if velocities is None else _array3("velocities", velocities, n, "velocity")
         w = np.zeros((n, 3)) if angular_velocities is None else _array3(
@@ -240,9 +258,11 @@ class Scene:
         self._material_ids.append(np.full(n, mat, dtype=int))
         self._velocities.append(v)
         self._spins.append(w)
+        self._fixed.append(np.full(n, bool(fixed)))
         return np.arange(start, start + n)
 
-    def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None):
+    def set_pair(self, material1, material2, restitution=None, friction=None, rolling_friction=None,
+                 liquid_bridge=None):
         """Override the contact parameters between two materials.
 
         Parameters
@@ -255,10 +275,20 @@ class Scene:
             Sliding friction coefficient mu (dimensionless).
         rolling_friction : float, optional
             Rolling friction coefficient (dimensionless, see :class:`Material`).
+        liquid_bridge : LiquidBridge or False, optional
+            The liquid bridge between them (False: none, whatever the materials carry).
 
-        Unset values are the geometric means of the two materials' own.
+        Unset values are the geometric means of the two materials' own; an unset bridge follows the
+        materials' (see :class:`Material`).
         """
         a, b = self._material_index(material1), self._material_index(material2)
+        if liquid_bridge is not None:
+            if liquid_bridge is not False and not isinstance(liquid_bridge, LiquidBridge):
+                raise TypeError(f"liquid_bridge must be an openmmdem.LiquidBridge, False (no bridge) or None, "
+                                f"got {liquid_bridge!r}")
+            self._pair_bridges[(min(a, b), max(a, b))] = liquid_bridge
+        if restitution is None and friction is None and rolling_friction is None and liquid_bridge is not None:
+            return
         base = [math.sqrt(getattr(material1, f) * getattr(material2, f))
                 for f in ("restitution", "friction", "rolling_friction")]
         values = [base[k] if v is None else quantity(v, label)
@@ -340,6 +370,17 @@ class Scene:
         return self._cat(self._radii, (0,))
 
     @property
+    def fixed(self):
+        """Which particles are fixed (``add_particles(..., fixed=True)``), (N,) bool."""
+        return self._cat(self._fixed, (0,)).astype(bool)
+
+    @property
+    def has_liquid_bridges(self):
+        """Whether any material or pair of materials carries a liquid bridge."""
+        return any(m.liquid_bridge is not None for m in self.materials) or any(
+            b is not False for b in self._pair_bridges.values())
+
+    @property
     def material_indices(self):
         """Each particle's index into :attr:`materials`, (N,) int."""
         return self._cat(self._material_ids, (0,)).astype(int)
@@ -351,9 +392,14 @@ class Scene:
         return contact.sphere_mass(self.radii, dens[self.material_indices]) if self.num_particles else np.zeros(0)
 
     def expected_impact_speed(self):
-        """The largest normal speed (m/s) a contact is expected to see, for the Hertz stability guard: the
-        fastest of the fastest mesh node (Eq. 7's tip speed), the fastest initial particle, and a free fall
-        through the scene's height."""
+        """The largest normal speed a contact is expected to see, for the Hertz stability guard.
+
+        Returns
+        -------
+        float
+            The fastest of the fastest mesh node (Eq. 7's tip speed), the fastest initial particle and a
+            free fall through the scene's height (m/s).
+        """
         speeds = [0.0]
         for entry in self.meshes:
             motion = entry.motion
@@ -385,12 +431,28 @@ class Scene:
         return pair, wall
 
     def critical_timestep(self, impact_speed=None):
-        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k), m* the smallest effective mass
-        (half the lightest particle between particles, the lightest particle against a wall).
+        """Eq. 13 for the stiffest contact of the scene: 2 sqrt(m*/k).
 
-        With the Hertz-Mindlin model the stiffness grows with the overlap: k is then the contact's stiffness
-        at the largest overlap of an impact at ``impact_speed`` (m/s; default
-        :meth:`expected_impact_speed`), with the smallest m* and R* and the largest E*."""
+        m* is the smallest effective mass (half the lightest particle between particles, the lightest
+        particle against a wall).  With the Hertz-Mindlin model the stiffness grows with the overlap: k is
+        then the contact's stiffness at the largest overlap of an impact at ``impact_speed``, with the
+        smallest m* and R* and the largest E*.
+
+        Parameters
+        ----------
+        impact_speed : float, optional
+            Impact speed (m/s) for the Hertz-Mindlin stiffness (default :meth:`expected_impact_speed`).
+
+        Returns
+        -------
+        float
+            The critical step (s; inf for a single particle with nothing to touch).
+
+        Raises
+        ------
+        ValueError
+            For a scene without particles.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.num_particles == 1 and not self.meshes:
@@ -412,9 +474,25 @@ class Scene:
         return min(limits)
 
     def default_timestep(self, C=0.1, rayleigh_fraction=0.2):
-        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k) (C = 0.1, the paper's text).
+        """Eq. 14 with the lightest particle and the stiffest spring: C sqrt(m/k).
 
-        With the Hertz-Mindlin model: ``rayleigh_fraction`` (0.2) of the smallest particle Rayleigh step."""
+        Parameters
+        ----------
+        C : float, optional
+            Eq. 14's factor (0.1, the paper's text).
+        rayleigh_fraction : float, optional
+            With the Hertz-Mindlin model: this fraction of the smallest particle Rayleigh step instead.
+
+        Returns
+        -------
+        float
+            The step (s).
+
+        Raises
+        ------
+        ValueError
+            For a scene without particles.
+        """
         if self.num_particles == 0:
             raise ValueError("the scene has no particles")
         if self.contact_model == "hertz_mindlin":
@@ -427,11 +505,17 @@ class Scene:
         return contact.timestep(float(np.min(self.masses)), k, C)
 
     def description(self):
-        """What makes this scene this scene, for refusing a checkpoint of another one: a dict with
-        ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
-        and mass, and of the meshes' triangles; equal for equal scenes).  The contact coefficients
-        (restitution, friction) are left out: a script may change them between steps
-        (``DemForce.updateParametersInContext``) and continue from a checkpoint."""
+        """What makes this scene this scene, for refusing a checkpoint of another one.
+
+        The contact coefficients (restitution, friction) are left out: a script may change them between
+        steps (``DemForce.updateParametersInContext``) and continue from a checkpoint.
+
+        Returns
+        -------
+        dict
+            ``text`` (a line for messages) and ``digest`` (a hash of every particle's radius, material
+            and mass, and of the meshes' triangles; equal for equal scenes).
+        """
         import hashlib
 
         h = hashlib.sha256()
@@ -468,8 +552,9 @@ class Scene:
         masses_da = to_openmm(self.masses, "mass")
         k = to_openmm(self.stiffness if self.stiffness is not None else DEFAULT_STIFFNESS, "stiffness")
         system = openmm.System()
-        for m in masses_da:
-            system.addParticle(float(m))
+        # a fixed particle has mass 0 (OpenMM's convention: integrators never move it)
+        for m, fixed in zip(masses_da, self.fixed):
+            system.addParticle(0.0 if fixed else float(m))
         dem = DemForce(k)
         if self.tangential_stiffness is not None:
             dem.setTangentialStiffness(to_openmm(self.tangential_stiffness, "stiffness"))
@@ -487,6 +572,11 @@ class Scene:
                 dem.setMaterialElasticity(index, to_openmm(mat.youngs_modulus, "pressure"), mat.poisson_ratio)
         for (a, b), (e, mu, mur) in self._pairs.items():
             dem.setPairParameters(a, b, e, mu, mur)
+        for index, mat in enumerate(self.materials):
+            if mat.liquid_bridge is not None:
+                dem.setMaterialLiquidBridge(index, *_bridge_in_openmm_units(mat.liquid_bridge))
+        for (a, b), bridge in self._pair_bridges.items():
+            dem.setPairLiquidBridge(a, b, *(_bridge_in_openmm_units(bridge) if bridge is not False else (0.0, 0.0, 0.0, 0.0)))
         for r, mat in zip(radii_nm, self.material_indices):
             dem.addParticle(float(r), int(mat))
         for entry in self.meshes:
@@ -523,18 +613,35 @@ class Scene:
 
     def simulation(self, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
                    properties=None, impact_speed=None, check_placement=True):
-        """Build the System and a Context; returns a :class:`Simulation`.
+        """Build the System and a Context.
 
-        timestep : s, or None for Eq. 14 with ``C`` (default 0.1, the paper's text) on the lightest
-            particle and the stiffest spring.  A step above Eq. 13's critical step is an error.
-        platform : an OpenMM platform name ("Reference", "CPU", "OpenCL"); always named, never guessed.
-        threads : CPU threads (CPU platform).
-        damping : "predicted" (default) or "half_step": the velocity the dashpots are fed.
-        impact_speed : m/s, the largest impact speed the Hertz-Mindlin stability guard assumes (default:
+        Parameters
+        ----------
+        timestep : float, optional
+            Time step (s), or None for Eq. 14 with ``C`` on the lightest particle and the stiffest
+            spring.  A step above Eq. 13's critical step is an error.
+        platform : str, optional
+            An OpenMM platform name ("Reference", "CPU"); always named, never guessed.
+        threads : int, optional
+            CPU threads (CPU platform).
+        C : float, optional
+            Eq. 14's factor (0.1, the paper's text).
+        damping : {"predicted", "half_step"}, optional
+            The velocity the dashpots are fed.
+        properties : dict, optional
+            Further OpenMM platform properties.
+        impact_speed : float, optional
+            The largest impact speed (m/s) the Hertz-Mindlin stability guard assumes (default
             :meth:`expected_impact_speed`).
-        check_placement : refuse coincident particles and centres inside a closed solid mesh, and
-            warn about initial overlaps (default).  False skips this, for a script that moves the
-            walls or the particles before the first step.
+        check_placement : bool, optional
+            Refuse coincident particles and centres inside a closed solid mesh, and warn about initial
+            overlaps (default).  False skips this, for a script that moves the walls or the particles
+            before the first step.
+
+        Returns
+        -------
+        Simulation
+            Ready to step.
         """
         from .simulation import Simulation
 

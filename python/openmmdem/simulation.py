@@ -91,10 +91,15 @@ def _check_initial_placement(scene, tolerance=0.01):
                 RuntimeWarning, stacklevel=4)
 
 
-def _dissipated(stats):
-    """Energy (J) dissipated since the start, by term, from the engine's statistics."""
+def _dissipated(stats, wet=False):
+    """Energy (J) dissipated since the start, by term, from the engine's statistics.  A wet scene adds the
+    liquid bridges' terms: ``capillary``, the pull's work against the relative motion (over one bridge's
+    life, its pull-off work: the integral of the law up to the rupture distance), and ``liquid_viscous``."""
     parts = {"normal_damping": stats.dissipatedNormalDamping, "tangential_damping": stats.dissipatedTangentialDamping,
              "sliding": stats.dissipatedSliding, "rolling": stats.dissipatedRolling}
+    if wet:
+        parts["capillary"] = stats.dissipatedCapillary
+        parts["liquid_viscous"] = stats.dissipatedBridgeViscous
     out = {name: from_openmm(value, "energy") for name, value in parts.items()}
     out["total"] = sum(out.values())
     return out
@@ -148,6 +153,12 @@ class Simulation:
         The velocity the dashpots are fed.
     properties : dict, optional
         Further OpenMM platform properties.
+    impact_speed : float, optional
+        The largest normal impact speed (m/s) the Hertz-Mindlin stability guard assumes
+        (default :meth:`Scene.expected_impact_speed`).
+    check_placement : bool
+        Check the initial placement: coincident centres and centres inside a closed solid mesh
+        are refused, spheres overlapping by more than 1 % of the diameter are a warning.
     """
 
     def __init__(self, scene, timestep=None, platform="Reference", threads=None, C=0.1, damping="predicted",
@@ -203,12 +214,29 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def step(self, n):
-        """Advance ``n`` steps (an integer: ``step(2.9)`` and ``step("3")`` are refused)."""
+        """Advance a number of steps.
+
+        Parameters
+        ----------
+        n : int
+            Steps (an integer: ``step(2.9)`` and ``step("3")`` are refused).
+        """
         n = count(n, "the number of steps", minimum=0, maximum=2**31 - 1)
         self.integrator.step(n)
 
     def steps_for(self, seconds):
-        """The whole number of steps nearest to ``seconds`` (s, or a Quantity of time)."""
+        """The whole number of steps nearest to a duration.
+
+        Parameters
+        ----------
+        seconds : float or openmm.unit.Quantity
+            The duration (s, or a Quantity of time).
+
+        Returns
+        -------
+        int
+            Steps of :attr:`timestep`.
+        """
         seconds = quantity(seconds, "duration", "time", minimum=0.0)
         steps = round(seconds / self.timestep)
         if steps > 2**31 - 1:
@@ -217,7 +245,13 @@ class Simulation:
         return int(steps)
 
     def run(self, seconds):
-        """Advance by ``seconds`` of simulated time (rounded to whole steps)."""
+        """Advance by a simulated duration (rounded to whole steps).
+
+        Parameters
+        ----------
+        seconds : float or openmm.unit.Quantity
+            The duration (s, or a Quantity of time).
+        """
         self.step(self.steps_for(seconds))
 
     # ------------------------------------------------------------------ state, SI
@@ -231,6 +265,7 @@ class Simulation:
 
     @property
     def step_count(self):
+        """Steps taken by the Context since it was made (or as restored from a checkpoint)."""
         return self._state().getStepCount()
 
     @property
@@ -293,8 +328,9 @@ class Simulation:
                 "duplicate_wall_contacts_removed": s.duplicateWallContactsRemoved,
                 "neighbor_list_builds": s.neighborListBuilds,
                 "max_overlap": from_openmm(s.maxOverlap, "length"),
-                "dissipated_energy": _dissipated(s),
-                "tangential_history_slots": s.tangentialHistorySlots}
+                "dissipated_energy": _dissipated(s, self.scene.has_liquid_bridges),
+                "tangential_history_slots": s.tangentialHistorySlots,
+                **({"liquid_bridges": s.liquidBridges} if self.scene.has_liquid_bridges else {})}
 
     # ------------------------------------------------------------------ meshes
     def _mesh(self, mesh_index):

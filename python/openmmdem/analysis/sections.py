@@ -24,11 +24,22 @@ COMPONENTS = ("v_x", "v_y", "v_z", "v_t", "v_r")
 
 @dataclass
 class SectionAverages:
-    """Per-cell results on ``grid`` (a HorizontalGrid or VerticalGrid), arrays of grid.shape.
+    """Per-cell results on a grid (arrays of ``grid.shape``).
 
-    count: samples (particle x save point) per cell; mean: dict of COMPONENTS -> mean
-    blade-relative velocity (m/s), NaN where count < min_samples; volume_sum: particle
-    volume summed over samples (m^3); n_frames: save points accumulated.
+    Parameters
+    ----------
+    grid : HorizontalGrid or VerticalGrid
+        The cells.
+    count : numpy.ndarray
+        Samples (particle x save point) per cell.
+    mean : dict
+        Component name -> mean blade-relative velocity (m/s), NaN where count < min_samples.
+    volume_sum : numpy.ndarray
+        Particle volume summed over samples (m^3).
+    n_frames : int
+        Save points accumulated.
+    min_samples : int
+        Least samples for a cell's mean.
     """
     grid: object
     count: np.ndarray
@@ -38,12 +49,33 @@ class SectionAverages:
     min_samples: int
 
     def speed(self, keys=("v_x", "v_z")):
-        """Magnitude of the mean vector made of ``keys`` (m/s)."""
+        """Magnitude of the mean vector made of some components.
+
+        Parameters
+        ----------
+        keys : tuple of str, optional
+            The components (keys of :attr:`mean`).
+
+        Returns
+        -------
+        numpy.ndarray
+            Per cell (m/s).
+        """
         return np.sqrt(sum(self.mean[k] ** 2 for k in keys))
 
 
 class SectionAccumulator:
-    """Streams blade-frame chunks into per-cell sums on ``grid``."""
+    """Streams blade-frame chunks into per-cell sums on a grid.
+
+    Parameters
+    ----------
+    grid : HorizontalGrid or VerticalGrid
+        The cells.
+    radii : (N,) array_like
+        Particle radii (m), for the particle volume of each sample.
+    min_samples : int, optional
+        Least samples for a cell's mean velocity.
+    """
 
     def __init__(self, grid, radii, min_samples=1):
         self.grid = grid
@@ -56,6 +88,13 @@ class SectionAccumulator:
         self.n_frames = 0
 
     def add(self, blade: BladeFrames):
+        """Add a chunk of blade-frame save points.
+
+        Parameters
+        ----------
+        blade : BladeFrames
+            The chunk (:func:`~openmmdem.analysis.frames.to_blade_frame`).
+        """
         pos, rel = blade.positions, blade.relative_velocities
         idx = self.grid.flat_index(pos).ravel()
         keep = idx >= 0
@@ -70,6 +109,13 @@ class SectionAccumulator:
         self.n_frames += pos.shape[0]
 
     def result(self) -> SectionAverages:
+        """The per-cell averages so far.
+
+        Returns
+        -------
+        SectionAverages
+            Counts, mean velocities (m/s) and particle volumes (m^3).
+        """
         shape = self.grid.shape
         ok = self.count >= max(self.min_samples, 1)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -35,8 +35,23 @@ CYLINDER_TOLERANCE = 1e-6   # a wall whose radius varies by less than this fract
 
 
 def rotation_to_y(axis):
-    """3x3 rotation taking the unit vector of ``axis`` to +y (the smallest turn; a half turn
-    about x for -y).  Raises ValueError for a zero-length or non-finite axis."""
+    """The rotation that takes ``axis`` to +y (the smallest turn; a half turn about x for -y).
+
+    Parameters
+    ----------
+    axis : (3,) array_like
+        The direction to turn up (any length but zero).
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) rotation matrix.
+
+    Raises
+    ------
+    ValueError
+        For a zero-length or non-finite axis.
+    """
     a = np.asarray(axis, dtype=float).reshape(-1)
     n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
     if a.shape != (3,) or not math.isfinite(n) or n == 0.0:
@@ -54,10 +69,29 @@ def rotation_to_y(axis):
 
 
 def place_meshes(bowl, impeller, axis=(0.0, 1.0, 0.0), origin=(0.0, 0.0, 0.0)):
-    """Turn and shift ``bowl`` and ``impeller`` (trimesh, metres; copies are changed, not the
-    arguments) so that ``axis`` points along +y, the line through ``origin`` along it becomes
-    the y axis, and the cavity floor is y = 0.  Returns (bowl, impeller, rotation (3, 3),
-    shift (3,) m): a point p of the files goes to ``rotation @ p + shift``."""
+    """Turn and shift a bowl and an impeller into the package's frame.
+
+    ``axis`` comes to point along +y, the line through ``origin`` along it becomes the y axis, and
+    the cavity floor comes to y = 0.  Copies are changed, not the arguments.
+
+    Parameters
+    ----------
+    bowl, impeller : trimesh.Trimesh
+        The meshes (m).
+    axis : (3,) array_like, optional
+        The impeller's axis, pointing up (any length but zero).
+    origin : (3,) array_like, optional
+        A point on that axis (m).
+
+    Returns
+    -------
+    bowl, impeller : trimesh.Trimesh
+        The placed copies (m).
+    rotation : (3, 3) numpy.ndarray
+        The turn applied.
+    shift : (3,) numpy.ndarray
+        The shift applied (m): a point p of the files goes to ``rotation @ p + shift``.
+    """
     rot = rotation_to_y(axis)
     o = np.asarray(origin, dtype=float).reshape(3)
     if not np.all(np.isfinite(o)):
@@ -133,12 +167,27 @@ def _axis_hits(mesh):
 
 @dataclass(frozen=True)
 class Cavity:
-    """The space the particles fill, in the package's frame (m): the floor at y = ``floor``,
-    the top at ``top`` (the lid, or the rim when ``open_top``), the wall's radius
-    ``wall_radius`` (its polygon corners) and closest distance ``wall_clearance`` from the
-    axis at each of ``heights``; ``corner_y``, ``corner_r``: height and distance from the axis
-    of every corner of the wall's triangles.  ``kind``: "closed container", "closed solid" or
-    "open surface" (see the module's text)."""
+    """The space the particles fill, in the package's frame (lengths in m).
+
+    Parameters
+    ----------
+    floor : float
+        Height of the cavity's floor (m).
+    top : float
+        Height of its top: the lid, or the rim when ``open_top`` (m).
+    open_top : bool
+        True when nothing lies above the cavity on the axis.
+    kind : str
+        "closed container", "closed solid" or "open surface" (see the module's text).
+    heights : tuple of float
+        Heights (m) at which the wall was measured.
+    wall_radius : tuple of float
+        The wall's radius at each (its polygon corners, m).
+    wall_clearance : tuple of float
+        The wall's closest distance from the axis at each (m).
+    corner_y, corner_r : tuple of float
+        Height and distance from the axis (m) of every corner of the wall's triangles.
+    """
     floor: float
     top: float
     open_top: bool
@@ -155,8 +204,18 @@ class Cavity:
         return float(max(self.corner_r)) if self.corner_r else float(max(self.wall_radius))
 
     def corner_radius(self, y0, y1):
-        """Largest distance (m) from the axis of the wall's corners with y0 <= y <= y1 (the
-        profile at the middle when no corner lies there)."""
+        """The largest distance from the axis of the wall's corners in a height band.
+
+        Parameters
+        ----------
+        y0, y1 : float
+            The band's ends (m).
+
+        Returns
+        -------
+        float
+            The radius (m); the profile at the middle when no corner lies in the band.
+        """
         y, r = np.asarray(self.corner_y), np.asarray(self.corner_r)
         sel = (y >= y0) & (y <= y1)
         return float(r[sel].max()) if sel.any() else float(self.radius_at(0.5 * (y0 + y1)))
@@ -167,16 +226,50 @@ class Cavity:
         return float(self.top - self.floor)
 
     def radius_at(self, y):
-        """Wall radius (m) at heights ``y`` (interpolated; the end values beyond the ends)."""
+        """The wall's radius (its corners) at some heights, interpolated.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Heights (m, package frame); beyond the measured heights the end values hold.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Radius (m).
+        """
         return np.interp(y, self.heights, self.wall_radius)
 
     def clearance_at(self, y):
-        """Closest distance (m) of the wall from the axis at heights ``y``."""
+        """The closest distance of the wall from the axis at some heights, interpolated.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Heights (m, package frame); beyond the measured heights the end values hold.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Distance (m).
+        """
         return np.interp(y, self.heights, self.wall_clearance)
 
     def outside(self, positions):
-        """Indices of centres outside the cavity: beyond the wall, below the floor, or above a
-        lid (above an open top counts as :meth:`above_top`, not here)."""
+        """Centres outside the cavity: beyond the wall, below the floor, or above a lid.
+
+        Above an open top counts as :meth:`above_top`, not here.
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         p = np.asarray(positions)
         r = np.hypot(p[:, 0], p[:, 2])
         ok = (r <= self.radius_at(p[:, 1])) & (p[:, 1] >= self.floor)
@@ -187,12 +280,30 @@ class Cavity:
         return np.flatnonzero(~ok)
 
     def above_top(self, positions):
-        """Indices of centres above an open top (none for a lidded bowl)."""
+        """Centres above an open top (none for a lidded bowl).
+
+        Parameters
+        ----------
+        positions : (N, 3) array_like
+            Particle centres (m, package frame).
+
+        Returns
+        -------
+        numpy.ndarray
+            Their indices.
+        """
         if not self.open_top:
             return np.zeros(0, dtype=np.int64)
         return np.flatnonzero(np.asarray(positions)[:, 1] > self.top)
 
     def to_dict(self):
+        """The cavity as plain JSON for summary.json (kind, floor, top, radius, height in m).
+
+        Returns
+        -------
+        dict
+            The record.
+        """
         return {"kind": self.kind, "floor_y": self.floor, "top_y": self.top, "open_top": self.open_top,
                 "radius": self.radius, "height": self.height,
                 "min_wall_clearance": float(min(self.wall_clearance)),
@@ -200,8 +311,23 @@ class Cavity:
 
 
 def measure_cavity(bowl):
-    """The :class:`Cavity` of a placed bowl mesh.  Raises ValueError when the axis does not run
-    through a cavity (no floor below, or no wall around it)."""
+    """Measure the cavity of a placed bowl mesh (see the module's text for how).
+
+    Parameters
+    ----------
+    bowl : trimesh.Trimesh
+        The bowl in the package's frame (:func:`place_meshes`).
+
+    Returns
+    -------
+    Cavity
+        Floor, top and wall (m).
+
+    Raises
+    ------
+    ValueError
+        When the axis does not run through a cavity (no floor below, or no wall around it).
+    """
     floor, lid = _axis_hits(bowl)
     open_top = lid is None
     top = float(np.asarray(bowl.bounds)[1, 1]) if open_top else lid
@@ -252,10 +378,21 @@ def measure_cavity(bowl):
 
 @dataclass(frozen=True)
 class ImpellerShape:
-    """The impeller's dimensions in the package's frame (m): ``tip_radius`` (farthest vertex
-    from the axis), ``blade_top`` and ``blade_bottom`` (the blades' highest and lowest points),
-    ``shaft_radius`` (the widest part above the blades; 0 if nothing is there), ``n_blades``
-    and whether it was detected from the mesh or given (``blades_source``)."""
+    """The impeller's dimensions in the package's frame.
+
+    Parameters
+    ----------
+    tip_radius : float
+        The farthest vertex from the axis (m).
+    blade_top, blade_bottom : float
+        The blades' highest and lowest points (m).
+    shaft_radius : float
+        The widest part above the blades (m; 0 if nothing is there).
+    n_blades : int
+        The number of blades.
+    blades_source : str
+        Whether ``n_blades`` was detected from the mesh or given.
+    """
     tip_radius: float
     blade_top: float
     blade_bottom: float
@@ -264,6 +401,13 @@ class ImpellerShape:
     blades_source: str
 
     def to_dict(self):
+        """The impeller's dimensions as plain JSON (m) for summary.json.
+
+        Returns
+        -------
+        dict
+            The record.
+        """
         d = {k: getattr(self, k) for k in ("tip_radius", "blade_top", "blade_bottom", "shaft_radius",
                                            "n_blades", "blades_source")}
         d["units"] = "m (package frame)"
@@ -290,9 +434,23 @@ def _blade_groups(mesh, tip):
 
 
 def measure_impeller(impeller, n_blades=None):
-    """The :class:`ImpellerShape` of a placed impeller mesh; ``n_blades`` overrides the count
-    detected (the groups of triangles beyond 60 % of the tip radius, each at least a tenth
-    of the largest by area)."""
+    """Measure a placed impeller mesh.
+
+    Blades are the groups of triangles beyond 60 % of the tip radius, each at least a tenth of the
+    largest by area.
+
+    Parameters
+    ----------
+    impeller : trimesh.Trimesh
+        The impeller in the package's frame (m).
+    n_blades : int, optional
+        A blade count that overrides the one detected.
+
+    Returns
+    -------
+    ImpellerShape
+        Its dimensions (m) and blade count.
+    """
     v = np.asarray(impeller.vertices)
     r = np.hypot(v[:, 0], v[:, 2])
     tip = float(r.max())
@@ -323,8 +481,23 @@ def measure_impeller(impeller, n_blades=None):
 
 
 def swept_clash(cavity, impeller, tolerance=0.0):
-    """Why the turning impeller would cut the bowl, or None: a vertex whose circle about the
-    axis reaches the wall's closest point at its height, lies below the floor, or above a lid."""
+    """Check that the turning impeller stays inside the cavity.
+
+    Parameters
+    ----------
+    cavity : Cavity
+        The bowl's cavity.
+    impeller : trimesh.Trimesh
+        The placed impeller (m).
+    tolerance : float, optional
+        Clearance the swept impeller may lack before it counts (m).
+
+    Returns
+    -------
+    str or None
+        Why the turning impeller would cut the bowl (a vertex whose circle about the axis reaches
+        the wall's closest point at its height, lies below the floor, or above a lid), or None.
+    """
     v = np.asarray(impeller.vertices)
     r = np.hypot(v[:, 0], v[:, 2])
     y = v[:, 1]
@@ -402,7 +575,13 @@ class WallProfile:
         return lo, hi
 
     def to_dict(self):
-        """The profile as plain JSON (heights and radii in m)."""
+        """The profile as plain JSON (heights and radii in m).
+
+        Returns
+        -------
+        dict
+            heights, radii, cylinder and units.
+        """
         return {"heights": list(self.heights), "radii": list(self.radii), "cylinder": self.cylinder,
                 "units": "m"}
 

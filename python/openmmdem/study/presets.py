@@ -45,17 +45,74 @@ TABLE2_KEYS = {
 class MiproParameters:
     """One Mi-Pro run, SI units throughout (m, kg, s, N/m, RPM, degrees for the jog angle).
 
-    Table 2: ``particle_radius``, ``n_particles``, ``friction_particle_particle``,
-    ``friction_particle_geometry``, ``particle_density``, ``restitution``, ``timestep``,
-    ``stiffness``, ``rpm``.  Section 3.5: ``duration`` (main run, s), ``save_every`` (s),
-    ``jog_rpm``, ``jog_angle_deg``, and the settle (``settle_speed``: the settle ends when the
-    kinetic energy falls below 1/2 M settle_speed^2, M the total particle mass, i.e. when the
-    RMS speed is below it; ``settle_max``: time limit in s, with a warning; ``settle_check``:
-    how often the energy is looked at, s).  Not in the paper: ``rolling_friction`` (0: the
-    paper gives none), the fill (``fill_gap``, ``fill_jitter``, ``fill_footprint``, ``seed``),
-    the mesh resolutions, and ``normal_force`` ("native": DemForce computes the same linear
-    spring as the editable CustomNonbondedForce, "custom", in one pass and about 30x faster on
-    Reference).
+    Not in the paper: the rolling friction (0: the paper gives none), the fill, the mesh
+    resolutions, the force paths and the liquid bridges of a wet bed (the paper's bed is dry).
+
+    Parameters
+    ----------
+    name : str
+        The preset's name ("paper", "quick").
+    particle_radius : float
+        Table 2: particle radius (m).
+    n_particles : int
+        Table 2: number of particles.
+    friction_particle_particle, friction_particle_geometry : float
+        Table 2: Coulomb friction coefficients (dimensionless).
+    particle_density : float
+        Table 2: particle density (kg/m^3).
+    restitution : float
+        Table 2: coefficient of restitution (dimensionless).
+    timestep : float
+        Table 2: time step (s).
+    stiffness : float
+        Table 2: normal spring constant (N/m).
+    rpm : float
+        Table 2: impeller speed (revolutions per minute, positive in the paper's sense).
+    duration : float
+        Section 3.5: length of the main run (s).
+    save_every : float
+        Time between saved frames (s).
+    jog_rpm : float
+        Speed of the jog that settles the bed around the blades (revolutions per minute).
+    jog_angle_deg : float
+        Angle of the jog each way (degrees).
+    settle_speed : float
+        The settle ends when the kinetic energy falls below 1/2 M settle_speed^2 (m/s), M the
+        total particle mass, i.e. when the RMS speed is below it.
+    settle_max : float
+        Time limit of the settle (s; reaching it is a warning).
+    settle_check : float
+        How often the settle looks at the energy (s).
+    rolling_friction : float
+        Rolling friction coefficient (dimensionless).
+    gravity : float
+        Gravitational acceleration (m/s^2).
+    bowl_triangles, impeller_triangles : int
+        Triangle counts asked of the built-in meshes.
+    fill_gap : float
+        Fill lattice spacing as a multiple of the diameter (> 1).
+    fill_jitter : float
+        Random displacement of the fill as a fraction (0..1) of the free space in each lattice cell.
+    fill_footprint : {"circle", "square"}
+        Shape of the fill block in plan.
+    seed : int
+        Seed of the fill's jitter.
+    normal_force : {"native", "custom"}
+        "native": DemForce computes the same linear spring as the editable CustomNonbondedForce,
+        "custom", in one pass and about 30x faster on Reference.
+    wall_velocity : {"reference_point", "contact_point"}
+        Where a moving element's velocity is taken (the paper: its reference point).
+    damping : {"predicted", "half_step"}
+        The velocity the dashpots are fed.
+    bridge_volume : float
+        A wet bed: liquid volume of each pendular bridge, between granules and with the walls (m^3; 0:
+        dry, the paper's).
+    surface_tension : float
+        The binder's surface tension (N/m; default water's 0.072).
+    contact_angle_deg : float
+        The binder's contact angle on the granules (degrees, in [0, 90); default 0).
+    liquid_viscosity : float
+        The binder's dynamic viscosity for the bridges' viscous force (Pa s; 0: none).
     """
     name: str = "paper"
     # --- Table 2
@@ -88,6 +145,10 @@ class MiproParameters:
     normal_force: str = "native"
     wall_velocity: str = "reference_point"
     damping: str = "predicted"
+    bridge_volume: float = 0.0
+    surface_tension: float = 0.072
+    contact_angle_deg: float = 0.0
+    liquid_viscosity: float = 0.0
 
     def __post_init__(self):
         # One rule for every input (openmmdem.units): counts are integers, quantities are numbers
@@ -106,6 +167,11 @@ class MiproParameters:
                           ("jog_rpm", "rpm")):
             put(key, quantity(getattr(self, key), key, kind, minimum=0.0))
         put("rpm", quantity(self.rpm, "rpm", "rpm"))
+        put("bridge_volume", quantity(self.bridge_volume, "bridge_volume", "volume", minimum=0.0))
+        put("surface_tension", quantity(self.surface_tension, "surface_tension", "surface_tension", positive=True))
+        put("contact_angle_deg", quantity(self.contact_angle_deg, "contact_angle_deg (degrees)", minimum=0.0,
+                                          maximum=90.0, exclusive_max=True))
+        put("liquid_viscosity", quantity(self.liquid_viscosity, "liquid_viscosity", "viscosity", minimum=0.0))
         put("restitution", quantity(self.restitution, "restitution", minimum=0.0, exclusive_min=True,
                                     maximum=1.0))
         put("n_particles", count(self.n_particles, "n_particles", minimum=1))
@@ -136,6 +202,9 @@ class MiproParameters:
         for key in TABLE2_KEYS:
             if key not in ("n_particles", "rpm") and getattr(self, key) != getattr(p, key):
                 out.append(f"{key.replace('_', ' ')} {getattr(self, key):g} instead of {getattr(p, key):g}")
+        if self.bridge_volume > 0:
+            out.append(f"a wet bed (liquid bridges of {self.bridge_volume:g} m^3, gamma {self.surface_tension:g} N/m, "
+                       f"contact angle {self.contact_angle_deg:g} deg) instead of the paper's dry one")
         if self.rpm != p.rpm:
             out.append(f"{self.rpm:g} RPM instead of {p.rpm:g}")
         if (self.jog_angle_deg, self.jog_rpm) != (p.jog_angle_deg, p.jog_rpm):
@@ -151,8 +220,29 @@ class MiproParameters:
                        f"(paper preset: {p.settle_speed:g} m/s, {p.settle_max:g} s)")
         return tuple(out)
 
+    @property
+    def liquid_bridge(self):
+        """The granules' :class:`~openmmdem.LiquidBridge`, or None for a dry bed."""
+        if self.bridge_volume <= 0:
+            return None
+        from ..bridges import LiquidBridge
+
+        return LiquidBridge(self.bridge_volume, self.surface_tension, math.radians(self.contact_angle_deg),
+                            self.liquid_viscosity)
+
     def steps(self, seconds):
-        """Whole time steps in ``seconds`` (rounded)."""
+        """Whole time steps in a duration (rounded).
+
+        Parameters
+        ----------
+        seconds : float
+            The duration (s).
+
+        Returns
+        -------
+        int
+            Steps of :attr:`timestep`.
+        """
         return int(round(seconds / self.timestep))
 
     @property
@@ -174,6 +264,7 @@ class MiproParameters:
 
     @property
     def particle_mass(self):
+        """Mass of one particle (kg)."""
         return 4.0 / 3.0 * math.pi * self.particle_radius ** 3 * self.particle_density
 
     @property
@@ -182,12 +273,29 @@ class MiproParameters:
         return self.timestep / math.sqrt(self.particle_mass / self.stiffness)
 
     def replace(self, **changes):
-        """A copy with ``changes`` (None values are ignored: "keep the preset's")."""
+        """A copy with some values changed.
+
+        Parameters
+        ----------
+        **changes
+            Fields to change, in this class's units (None values are ignored: "keep the preset's").
+
+        Returns
+        -------
+        MiproParameters
+            The copy (checked).
+        """
         changes = {k: v for k, v in changes.items() if v is not None}
         return dataclasses.replace(self, **changes)
 
     def to_dict(self):
-        """Plain JSON-able dict: every field plus the derived step counts and C."""
+        """Every field plus the derived step counts and C, as plain JSON.
+
+        Returns
+        -------
+        dict
+            The fields, with a ``units`` entry naming each one's unit.
+        """
         d = dataclasses.asdict(self)
         d["trades_away"] = list(self.trades_away)
         d.update(save_every_steps=self.save_steps, jog_steps=self.jog_steps, n_saves=self.n_saves,
@@ -196,7 +304,8 @@ class MiproParameters:
                       "stiffness": "N/m", "rpm": "rev/min", "duration": "s", "save_every": "s",
                       "jog_rpm": "rev/min", "jog_angle_deg": "deg", "settle_speed": "m/s",
                       "settle_max": "s", "settle_check": "s", "gravity": "m/s^2",
-                      "particle_mass": "kg"}
+                      "particle_mass": "kg", "bridge_volume": "m^3", "surface_tension": "N/m",
+                      "contact_angle_deg": "deg", "liquid_viscosity": "Pa s"}
         return d
 
 
