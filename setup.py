@@ -49,6 +49,9 @@ class CMakeBuild(build_ext):
             f"-DOPENMM_DIR={openmm_dir()}", f"-DSWIG_EXECUTABLE={tool('swig')}",
             f"-DPython3_EXECUTABLE={sys.executable}", f"-DCMAKE_INSTALL_PREFIX={package_dir}",
             "-DCMAKE_BUILD_TYPE=Release",
+            # The CUDA kernels only on request: they link OpenMM's CUDA platform (the openmm-cuda-13 wheel),
+            # which pip's isolated build environment lacks: OPENMMDEM_CUDA=1 pip install . --no-build-isolation
+            f"-DOPENMMDEM_CUDA={'ON' if os.environ.get('OPENMMDEM_CUDA', '0') not in ('', '0') else 'OFF'}",
         ])
         subprocess.check_call([cmake, "--build", build_dir, "-j", str(os.cpu_count() or 2)])
         subprocess.check_call([cmake, "--install", build_dir])

@@ -61,6 +61,47 @@ set_target_properties(OpenMMDemCPU PROPERTIES
     INSTALL_RPATH "$ORIGIN:$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib:$ORIGIN/../../../OpenMM.libs/lib/plugins"
     BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
 
+# GPU kernels on OpenMM's common compute layer (platforms/common), compiled into one library per GPU
+# platform.  The device sources are embedded as strings and compiled at run time by the platform.
+set(DEM_KERNEL_FILES "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc"
+                     "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DEM_KERNEL_FILES})
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc" DEM_ENGINE_SOURCE)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h" DEM_CONTACT_LAW_SOURCE)
+configure_file(platforms/common/src/CommonDemKernelSources.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/CommonDemKernelSources.cpp" @ONLY)
+set(DEM_COMMON_SOURCES platforms/common/src/CommonDemKernels.cpp "${CMAKE_CURRENT_BINARY_DIR}/CommonDemKernelSources.cpp")
+set(DEM_GPU_RPATH "$ORIGIN:$ORIGIN/..:$ORIGIN/../../../OpenMM.libs/lib:$ORIGIN/../../../OpenMM.libs/lib/plugins")
+
+# OpenCL: always built (the openmm wheel ships the OpenCL platform library and the common headers).
+find_library(OPENMM_OPENCL_LIBRARY OpenMMOpenCL PATHS "${OPENMM_DIR}/lib/plugins" "${OPENMM_DIR}/lib" NO_DEFAULT_PATH)
+if(OPENMM_OPENCL_LIBRARY)
+    add_library(OpenMMDemOpenCL SHARED ${DEM_COMMON_SOURCES} platforms/opencl/src/OpenCLDemKernelFactory.cpp)
+    target_include_directories(OpenMMDemOpenCL PRIVATE platforms/common/src engine)
+    target_link_libraries(OpenMMDemOpenCL PRIVATE OpenMMDemReference OpenMMDem ${OPENMM_OPENCL_LIBRARY} ${OPENMM_LIBRARY})
+    set_target_properties(OpenMMDemOpenCL PROPERTIES INSTALL_RPATH "${DEM_GPU_RPATH}"
+        BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
+    install(TARGETS OpenMMDemOpenCL LIBRARY DESTINATION lib/plugins)
+else()
+    message(WARNING "no libOpenMMOpenCL in ${OPENMM_DIR}: the OpenCL kernels are not built")
+endif()
+
+# CUDA: only on request (OPENMMDEM_CUDA=ON), against an OpenMM CUDA platform library (the openmm-cuda-13
+# or openmm-cuda-12 wheel installs it into OpenMM.libs).  No CUDA toolkit is needed to build it: OpenMM's
+# CUDA platform compiles the device code at run time (NVRTC).
+option(OPENMMDEM_CUDA "Build the CUDA kernels (needs OpenMM's CUDA platform in OPENMM_DIR)" OFF)
+if(OPENMMDEM_CUDA)
+    find_library(OPENMM_CUDA_LIBRARY OpenMMCUDA PATHS "${OPENMM_DIR}/lib/plugins" "${OPENMM_DIR}/lib" NO_DEFAULT_PATH)
+    if(NOT OPENMM_CUDA_LIBRARY OR NOT EXISTS "${OPENMM_DIR}/include/openmm/cuda/CudaPlatform.h")
+        message(FATAL_ERROR "OPENMMDEM_CUDA: no OpenMM CUDA platform in ${OPENMM_DIR} (pip install openmm-cuda-13==<openmm's version>)")
+    endif()
+    add_library(OpenMMDemCUDA SHARED ${DEM_COMMON_SOURCES} platforms/cuda/src/CudaDemKernelFactory.cpp)
+    target_include_directories(OpenMMDemCUDA PRIVATE platforms/common/src engine)
+    target_link_libraries(OpenMMDemCUDA PRIVATE OpenMMDemReference OpenMMDem ${OPENMM_CUDA_LIBRARY} ${OPENMM_LIBRARY})
+    set_target_properties(OpenMMDemCUDA PROPERTIES INSTALL_RPATH "${DEM_GPU_RPATH}"
+        BUILD_RPATH "${OPENMM_DIR}/lib;${OPENMM_DIR}/lib/plugins;${CMAKE_CURRENT_BINARY_DIR}")
+    install(TARGETS OpenMMDemCUDA LIBRARY DESTINATION lib/plugins)
+endif()
+
 install(TARGETS OpenMMDem LIBRARY DESTINATION lib)
 install(TARGETS OpenMMDemReference OpenMMDemCPU LIBRARY DESTINATION lib/plugins)
 
@@ -110,4 +151,13 @@ if(OPENMMDEM_BUILD_TESTS)
     target_link_libraries(TestContactLawsOpenCL PRIVATE ${CMAKE_DL_LIBS})
     add_test(NAME TestContactLawsOpenCL COMMAND TestContactLawsOpenCL)
     set_tests_properties(TestContactLawsOpenCL PROPERTIES SKIP_RETURN_CODE 77)
+    # The GPU kernels' device code compiled with nvcc as OpenMM's CUDA platform would (where nvcc exists).
+    find_program(NVCC_EXECUTABLE nvcc PATHS /usr/local/cuda/bin)
+    if(NVCC_EXECUTABLE)
+        add_test(NAME TestCudaKernelsCompile COMMAND "${CMAKE_COMMAND}" -DNVCC=${NVCC_EXECUTABLE}
+                 -DPRELUDE=${CMAKE_CURRENT_SOURCE_DIR}/tests/CudaCommonPrelude.h
+                 -DLAWS=${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h
+                 -DENGINE=${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc
+                 -DOUT=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/CheckCudaKernels.cmake)
+    endif()
 endif()

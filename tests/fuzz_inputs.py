@@ -184,7 +184,7 @@ TARGETS = {
                             lambda v: dem.Scene(rolling_model=v).rolling_model),
     "simulation.damping": ("damping", [(ACCEPT, "half_step"), (VALUE, "half"), (TYPE, None), (TYPE, 1)],
                            lambda v: _two().simulation(damping=v) and None),
-    "simulation.platform": ("platform", [(ACCEPT, "Reference"), (VALUE, "Abacus"), (VALUE, "OpenCL"),
+    "simulation.platform": ("platform", [(ACCEPT, "Reference"), (VALUE, "Abacus"),
                                          (VALUE, "reference"), (TYPE, None), (TYPE, 0)],
                             lambda v: _two().simulation(platform=v).platform_name),
     # contact laws

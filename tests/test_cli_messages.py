@@ -37,12 +37,17 @@ def test_warnings_are_one_clean_line(tmp_path):
     assert len(noted) == len(err), err                     # nothing else: no file, no source line
 
 
-def test_help_names_only_platforms_with_kernels(capsys):
-    assert set(cli.SUPPORTED_PLATFORMS) == set(SUPPORTED_PLATFORMS)
+def test_help_names_the_kernel_platforms_and_a_build_without_them_is_a_clear_error(capsys, monkeypatch):
+    from openmmdem import simulation
+
+    assert set(SUPPORTED_PLATFORMS) <= set(cli.SUPPORTED_PLATFORMS) == {"CPU", "Reference", "OpenCL", "CUDA"}
     assert cli.main(["mipro", "--help"]) == 0
     text = capsys.readouterr().out
-    assert "OpenCL" not in text and "CPU|Reference" in text
+    assert "CPU|Reference|OpenCL|CUDA" in text
     assert "50x" not in text and "Hours" not in text
-    assert cli.main(["mipro", "--platform", "OpenCL", "--dry-run"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "kernels for the CPU and Reference platforms only" in err[0]
+    if "OpenCL" in cli._platforms():
+        # OpenMM has the platform but (pretended here) this build has no kernels for it
+        monkeypatch.setattr(simulation, "SUPPORTED_PLATFORMS", ("Reference", "CPU"))
+        assert cli.main(["mipro", "--platform", "OpenCL", "--dry-run"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "kernels for the Reference and CPU platforms only, not OpenCL" in err[0]

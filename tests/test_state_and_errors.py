@@ -197,7 +197,7 @@ def test_one_particle_falls_freely():
 def test_a_platform_without_dem_kernels_is_a_clear_error(monkeypatch):
     from openmmdem import simulation
 
-    # pretend the CPU platform had no DEM kernels, as OpenCL has none
+    # pretend the CPU platform had no DEM kernels (as a platform this build has no library for)
     monkeypatch.setattr(simulation, "SUPPORTED_PLATFORMS", ("Reference",))
     with pytest.raises(ValueError, match="kernels for the Reference platforms only, not 'CPU'"):
         one_sphere_scene().simulation(platform="CPU")

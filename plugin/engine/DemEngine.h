@@ -114,6 +114,9 @@ public:
     void resetMeshLoadSums();
     const std::vector<double>& getInertia() const { return inertia; }
     const std::vector<double>& getRadii() const { return radius; }
+    /** The laws of every pair of materials (numMaterials^2, row-major), for the GPU kernels' tables. */
+    const std::vector<ContactLaws::DemContactParameters>& getPairLaws() const { return pairLaws; }
+    int getNumMaterials() const { return numMaterials; }
     DemContactStatistics getStatistics() const {
         DemContactStatistics s = stats;
         s.tangentialHistorySlots = (long long) (pairXi.size() + wallHistory.size());

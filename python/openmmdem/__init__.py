@@ -5,24 +5,11 @@ them, the C++ ``DemForce`` carries damping, friction with history, rolling frict
 walls, and ``DemIntegrator`` integrates translation and rotation and turns moving meshes.  Build scenes
 in SI units with :class:`Scene`; every OpenMM object underneath stays reachable.
 """
-import os as _os
+from . import platforms as _platforms
 
-import openmm as _openmm
-
-_LIB = _os.path.join(_os.path.dirname(__file__), "lib")
-
-
-def _load_platform_kernels():
-    # Reference kernels first: they also register on CPU, and the CPU library (multithreaded, on the CPU
-    # platform's thread pool) must come later, because the last registration wins.
-    for name in ("libOpenMMDemReference.so", "libOpenMMDemCPU.so"):
-        path = _os.path.join(_LIB, "plugins", name)
-        if not _os.path.exists(path):
-            raise ImportError(f"openmmdem's compiled plugin is missing ({path}); reinstall with 'pip install .'")
-        _openmm.Platform.loadPluginLibrary(path)
-
-
-_load_platform_kernels()
+# The platforms with DemForce/DemIntegrator kernels here: Reference and CPU always, OpenCL and CUDA
+# where they were built and OpenMM has the platform.
+KERNEL_PLATFORMS = _platforms.load()
 
 from .plugin import DemContactStatistics, DemForce, DemIntegrator  # noqa: E402
 from . import contact, units  # noqa: E402
@@ -32,7 +19,7 @@ from .scene import Scene  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["DemForce", "DemIntegrator", "DemContactStatistics", "Material", "Rotation", "Scene",
+__all__ = ["KERNEL_PLATFORMS", "DemForce", "DemIntegrator", "DemContactStatistics", "Material", "Rotation", "Scene",
            "Simulation", "contact", "units", "rotate_about_axis", "geometry", "analysis", "study"]
 
 # The larger subpackages load on first use (``dem.geometry.mipro_bowl()``, ``dem.analysis``,

@@ -24,9 +24,10 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-# The platforms with DemForce/DemIntegrator kernels (as openmmdem.simulation.SUPPORTED_PLATFORMS,
-# repeated here so that --help does not have to load the plugin).
-SUPPORTED_PLATFORMS = ("CPU", "Reference")
+# The platforms openmmdem can have DemForce/DemIntegrator kernels for (as openmmdem.platforms, repeated
+# here so that --help does not have to load the plugin); which of them this build has is checked when a
+# command runs (openmmdem.simulation.SUPPORTED_PLATFORMS).
+SUPPORTED_PLATFORMS = ("CPU", "Reference", "OpenCL", "CUDA")
 
 _EPILOG_MIPRO = """\
 presets (every entry of the paper's Table 2 is the same in both, except the number of particles):
@@ -189,9 +190,14 @@ def _check_platform(name, threads=None):
 
     if name not in _platforms():
         raise _BadArguments(f"unknown OpenMM platform {name!r}; openmmdem runs on {' and '.join(SUPPORTED_PLATFORMS)}")
-    if name not in SUPPORTED_PLATFORMS:
-        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
-                            f"not {name}")
+    from .simulation import SUPPORTED_PLATFORMS as built
+
+    if name not in built:
+        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(built)} platforms only, not {name}")
+    if name in ("OpenCL", "CUDA"):
+        # every command here runs a scene with triangle-mesh walls (bowl, impeller, floor)
+        raise _BadArguments(f"triangle-mesh walls are not implemented in the GPU kernels yet, so this command "
+                            f"cannot run on {name}; use the CPU platform")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
     if threads is not None:

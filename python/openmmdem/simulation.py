@@ -7,6 +7,7 @@ import numpy as np
 import openmm
 from openmm import unit
 
+from . import platforms as _platforms
 from .motion import ROTATION_CONVENTION
 from .plugin import DemForce, DemIntegrator
 from .units import InputTypeError, choice, count, from_openmm, quantity, thread_count, to_openmm
@@ -25,8 +26,9 @@ class CheckpointError(ValueError):
 _DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
 
 
-# Platforms with DemForce/DemIntegrator kernels (plugin/platforms/reference and cpu).
-SUPPORTED_PLATFORMS = ("Reference", "CPU")
+# Platforms with DemForce/DemIntegrator kernels here (plugin/platforms: Reference and CPU always, OpenCL
+# and CUDA where they were built and OpenMM has the platform).
+SUPPORTED_PLATFORMS = tuple(_platforms.KERNEL_PLATFORMS)
 
 
 def _platform(name):
@@ -37,7 +39,7 @@ def _platform(name):
         raise ValueError(f"unknown OpenMM platform {name!r}; the installed ones are {names}")
     if name not in SUPPORTED_PLATFORMS:
         raise ValueError(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
-                         f"not {name!r} (GPU kernels are not written yet)")
+                         f"not {name!r}" + (" (this build has no kernels for it)" if name in _platforms.GPU_PLATFORMS else ""))
     return openmm.Platform.getPlatformByName(name)
 
 
@@ -138,8 +140,10 @@ class Simulation:
         What to simulate.
     timestep : float, optional
         Time step in s (None: Eq. 14 with ``C``).
-    platform : {"Reference", "CPU"}
-        The OpenMM platform.
+    platform : {"Reference", "CPU", "OpenCL", "CUDA"}
+        The OpenMM platform (OpenCL and CUDA where openmmdem was built with their kernels:
+        ``openmmdem.KERNEL_PLATFORMS``; they run in mixed precision unless the ``Precision``
+        property says "double", and do not yet support triangle-mesh walls or a custom normal law).
     threads : int, optional
         CPU threads (CPU platform only).
     C : float
@@ -185,8 +189,22 @@ class Simulation:
             if "Threads" in props and int(props["Threads"]) != threads:
                 raise ValueError(f"threads = {threads} and properties['Threads'] = {props['Threads']!r} disagree")
             props["Threads"] = str(threads)
+        if platform in _platforms.GPU_PLATFORMS:
+            # Single precision loses the overlaps (differences of positions of order 1e7 nm): the GPU
+            # kernels run in mixed precision unless asked for double.
+            props.setdefault("Precision", "mixed")
         self.platform_name = platform
-        self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
+        try:
+            self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
+        except openmm.OpenMMException as exc:
+            if platform not in _platforms.GPU_PLATFORMS:
+                raise
+            if "GPU" in str(exc):   # a scene the GPU kernels do not run (yet): a bad choice of platform
+                raise ValueError(str(exc).strip()) from None
+            if "DemForce" in str(exc) or "DemIntegrator" in str(exc):
+                raise
+            raise RuntimeError(f"no usable {platform} device: OpenMM could not create a Context on the {platform} "
+                               f"platform ({str(exc).strip()})") from None
         self.context.setPositions(to_openmm(scene.positions, "length"))
         self.context.setVelocities(to_openmm(scene.velocities, "velocity"))
         self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())

@@ -1,0 +1,770 @@
+#include "CommonDemKernels.h"
+#include "CommonDemKernelSources.h"
+#include "openmmdem/internal/DemForceImpl.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/common/ContextSelector.h"
+#include "openmm/internal/ContextImpl.h"
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <istream>
+#include <map>
+#include <ostream>
+#include <sstream>
+
+using namespace OpenMMDem;
+using namespace OpenMM;
+using namespace OpenMMDem::ContactLaws;
+using std::vector;
+
+namespace {
+
+const int LawFields = 14;     // the fields of DemContactParameters the device reads (demLaw)
+const int ScanThreads = 256;
+const std::uint32_t GpuCheckpointMagic = 0x44454d47;   // "DEMG": the GPU engine's state (same platform only)
+
+/** The largest power of two p with p * bound <= 2^62: the fixed-point scale for sums bounded by `bound`. */
+double fixedPointScale(double bound) {
+    return std::ldexp(1.0, (int) std::floor(std::log2(std::ldexp(1.0, 62) / bound)));
+}
+
+template <class T> void writeArray(std::ostream& out, const ComputeArray& a) {
+    vector<T> v;
+    if (a.isInitialized() && a.getSize() > 0)
+        a.download(v);
+    std::uint64_t n = v.size();
+    out.write((const char*) &n, sizeof(n));
+    if (n > 0)
+        out.write((const char*) v.data(), sizeof(T) * n);
+}
+
+template <class T> void readArray(std::istream& in, ComputeArray& a) {
+    std::uint64_t n = 0;
+    in.read((char*) &n, sizeof(n));
+    if (!in || n != (a.isInitialized() ? a.getSize() : 0))
+        throw OpenMMException("DemIntegrator checkpoint does not match this System (or was written by another platform)");
+    vector<T> v(n);
+    if (n > 0) {
+        in.read((char*) v.data(), sizeof(T) * n);
+        a.upload(v);
+    }
+}
+
+template <class T> void writeValue(std::ostream& out, const T& x) { out.write((const char*) &x, sizeof(T)); }
+template <class T> void readValue(std::istream& in, T& x) { in.read((char*) &x, sizeof(T)); }
+
+} // namespace
+
+// ---------------------------------------------------------------- engine: set-up
+
+void CommonDemEngine::initialize(const System& system, const DemForce& force) {
+    ContextSelector selector(cc);
+    if (!cc.getUseDoublePrecision() && !cc.getUseMixedPrecision())
+        throw OpenMMException("DemForce on a GPU platform needs Precision 'mixed' or 'double': single precision loses the "
+                              "overlaps (differences of positions of order 1e7 nm)");
+    if (force.getNumMeshes() > 0)
+        throw OpenMMException("DemForce: triangle-mesh walls are not implemented in the GPU kernels yet; run scenes with "
+                              "meshes on the CPU or Reference platform");
+    if (!force.getNormalLaw().empty())
+        throw OpenMMException("DemForce: a custom normal law (setNormalLaw) is not implemented in the GPU kernels yet; "
+                              "use the CPU or Reference platform");
+    if (!force.getIncludeNormalSpring())
+        throw OpenMMException("DemForce: the GPU kernels need the DemForce to carry the normal spring "
+                              "(setIncludeNormalSpring(true)), as the only force of the System");
+    for (int i = 0; i < system.getNumForces(); i++)
+        if (dynamic_cast<const DemForce*>(&system.getForce(i)) == nullptr)
+            throw OpenMMException("DemForce on a GPU platform must be the System's only force (found " +
+                                  std::to_string(system.getNumForces()) + " forces)");
+    host.initialize(system, force);   // the CPU engine's checks and laws
+    mixedPrecision = !cc.getUseDoublePrecision();
+    numParticles = force.getNumParticles();
+    const int n = numParticles;
+    vector<double> r(n), m(n), ii(n), travel(n);
+    vector<int> mat(n);
+    maxRadius = 0.0;
+    double minRadius = INFINITY;
+    for (int i = 0; i < n; i++) {
+        force.getParticleParameters(i, r[i], mat[i]);
+        m[i] = system.getParticleMass(i);
+        ii[i] = 1.0 / host.getInertia()[i];
+        travel[i] = 0.25 * r[i] * r[i];
+        maxRadius = std::max(maxRadius, r[i]);
+        minRadius = std::min(minRadius, r[i]);
+    }
+    cutoff = force.getNeighborListFactor() * 2.0 * maxRadius;
+    skin = cutoff - 2.0 * maxRadius;
+    // A row holds the neighbours j > i within the cutoff: spheres of radius >= 0.9 r_min (a tenth of
+    // overlap allowed) whose centres lie within the cutoff fit in a ball of radius cutoff + 0.9 r_min.
+    double bound = std::ceil(std::pow((cutoff + 0.9 * minRadius) / (0.9 * minRadius), 3.0));
+    maxNeighbors = (int) std::max(1.0, std::min(bound, (double) std::max(n - 1, 1)));
+    numBuckets = 64;
+    while (numBuckets < 2 * n)
+        numBuckets *= 2;
+    radius.initialize<double>(cc, n, "demRadius");
+    mass.initialize<double>(cc, n, "demMass");
+    invInertia.initialize<double>(cc, n, "demInvInertia");
+    maxTravel2.initialize<double>(cc, n, "demMaxTravel2");
+    material.initialize<int>(cc, n, "demMaterial");
+    radius.upload(r);
+    mass.upload(m);
+    invInertia.upload(ii);
+    maxTravel2.upload(travel);
+    material.upload(mat);
+    setLaws(force);
+    for (int k = 0; k < 2; k++) {
+        neighbors[k].initialize<int>(cc, (size_t) n * maxNeighbors, "demNeighbors");
+        counts[k].initialize<int>(cc, n, "demCounts");
+        springs[k].initialize<mm_double4>(cc, (size_t) n * maxNeighbors, "demSprings");
+        cc.clearBuffer(counts[k]);
+        cc.clearBuffer(springs[k]);
+    }
+    xBuild.initialize<mm_double4>(cc, n, "demPositionsAtBuild");
+    cellOf.initialize<int>(cc, n, "demCellOf");
+    cellCount.initialize<int>(cc, numBuckets, "demCellCount");
+    cellStart.initialize<int>(cc, numBuckets + 1, "demCellStart");
+    cellFill.initialize<int>(cc, numBuckets, "demCellFill");
+    sorted.initialize<int>(cc, n, "demSorted");
+    contextForce.initialize<long long>(cc, 3 * n, "demContextForce");
+    contextTorque.initialize<long long>(cc, 3 * n, "demContextTorque");
+    rowEnergy.initialize<double>(cc, n, "demRowEnergy");
+    rowDissipation.initialize<double>(cc, 4 * n, "demRowDissipation");
+    rowContacts.initialize<int>(cc, n, "demRowContacts");
+    rowMaxOverlap.initialize<double>(cc, n, "demRowMaxOverlap");
+    status.initialize<int>(cc, 8, "demStatus");
+    for (ComputeArray* a : {&xBuild, &contextTorque, &rowEnergy, &rowDissipation, &rowContacts, &rowMaxOverlap, &status})
+        cc.clearBuffer(*a);
+    statusHost.assign(8, 0);
+    lastTorque = &contextTorque;
+
+    std::map<std::string, std::string> defines;
+    defines["NUM_PARTICLES"] = std::to_string(n);
+    defines["MAX_NEIGHBORS"] = std::to_string(maxNeighbors);
+    defines["NUM_BUCKETS"] = std::to_string(numBuckets);
+    defines["NUM_MATERIALS"] = std::to_string(host.getNumMaterials());
+    defines["LAW_FIELDS"] = std::to_string(LawFields);
+    defines["SCAN_THREADS"] = std::to_string(ScanThreads);
+    defines["DEM_PADDED_ATOMS"] = std::to_string(cc.getPaddedNumAtoms());
+    if (mixedPrecision)
+        defines["DEM_MIXED"] = "1";
+    // The laws with the device's types (ContactLawSource.h reads DEM_REAL and the rest when DEM_REAL is set).
+    std::string prelude = "#define DEM_REAL mixed\n#define DEM_REAL3 mixed3\n#define DEM_MAKE3(x, y, z) make_mixed3(x, y, z)\n"
+                          "#define DEM_FN DEVICE static inline\n#define DEM_SQRT(x) sqrt(x)\n#define DEM_FMAX(a, b) fmax(a, b)\n"
+                          "#define DEM_FMIN(a, b) fmin(a, b)\n#define DEM_X(v) (v).x\n#define DEM_Y(v) (v).y\n#define DEM_Z(v) (v).z\n";
+    ComputeProgram program = cc.compileProgram(prelude + CommonDemKernelSources::contactLawSource + CommonDemKernelSources::demEngine, defines);
+    cellsKernel = program->createKernel("demCells");
+    scanKernel = program->createKernel("demScan");
+    fillKernel = program->createKernel("demFill");
+    neighborsKernel = program->createKernel("demNeighbors");
+    pairKernel = program->createKernel("demPairForces");
+    addKernel = program->createKernel("demAddToContext");
+    inspectKernel = program->createKernel("demInspect");
+    firstKickKernel = program->createKernel("demFirstHalfKick");
+    secondKickKernel = program->createKernel("demSecondHalfKick");
+    listsBuilt = false;
+    neighborListBuilds = 0;
+}
+
+void CommonDemEngine::ensureArguments() {
+    // The Context's arrays (posq, velm, the force buffer) exist only once the platform has initialized its
+    // contexts, which the integrator kernel asks for after the forces were initialized.
+    if (!argumentsBound) {
+        bindArguments();
+        argumentsBound = true;
+    }
+}
+
+void CommonDemEngine::setLaws(const DemForce& force) {
+    const vector<DemContactParameters>& pairLaws = host.getPairLaws();
+    vector<double> table;
+    double forceBound = 0.0;
+    anyFriction = false;
+    for (const DemContactParameters& p : pairLaws) {
+        double fields[LawFields] = {(double) p.normalLaw, (double) p.dampingLaw, (double) p.tangentialLaw, (double) p.rollingLaw,
+                                    p.stiffness, p.tangentialStiffness, p.tangentialDampingRatio, p.youngsModulus, p.shearModulus,
+                                    p.restitution, p.zeta, p.friction, p.rollingFriction, (double) p.includeNormalSpring};
+        table.insert(table.end(), fields, fields + LawFields);
+        // The elastic force at an overlap of a whole radius: no contact of a stable run comes near it.
+        double delta = maxRadius;
+        double elastic = p.normalLaw == DEM_NORMAL_HERTZ ? 4.0 / 3.0 * p.youngsModulus * std::sqrt(0.5 * maxRadius) * std::pow(delta, 1.5)
+                                                          : p.stiffness * delta;
+        forceBound = std::max(forceBound, elastic);
+        anyFriction |= p.friction > 0.0;
+    }
+    if (!laws.isInitialized())
+        laws.initialize<double>(cc, table.size(), "demLaws");
+    laws.upload(table);
+    // Sums of up to 64 such contacts per particle fit the fixed-point range with room to spare.
+    forceBound = 64.0 * std::max(forceBound, 1e-300);
+    forceScale = fixedPointScale(forceBound);
+    torqueScale = fixedPointScale(forceBound * 2.0 * maxRadius);
+}
+
+void CommonDemEngine::updateParameters(const System& system, const DemForce& force) {
+    ContextSelector selector(cc);
+    host.updateParameters(system, force);   // the CPU engine's checks of what may change
+    const bool hadFriction = anyFriction;
+    const double oldForceScale = forceScale, oldTorqueScale = torqueScale;
+    setLaws(force);
+    // the fixed-point scales stay those the cached sums were made with
+    forceScale = oldForceScale;
+    torqueScale = oldTorqueScale;
+    if (anyFriction != hadFriction)
+        for (int k = 0; k < 2; k++)
+            cc.clearBuffer(springs[k]);
+}
+
+// ---------------------------------------------------------------- engine: list and evaluation
+
+const vector<int>& CommonDemEngine::readStatus() {
+    status.download(statusHost);
+    bool any = false;
+    for (int s : statusHost)
+        any |= s != 0;
+    if (any)
+        cc.clearBuffer(status);
+    return statusHost;
+}
+
+void CommonDemEngine::reportOverflow(const vector<int>& s) const {
+    if (s[3] & 2)
+        throw OpenMMException("DemForce: a particle has more than " + std::to_string(maxNeighbors) + " neighbours within the "
+                              "neighbour-list cutoff (the spheres overlap far more than a stable run allows): the simulation "
+                              "became unstable, or the input places particles inside one another");
+    if (s[3] & 1)
+        throw OpenMMException("DemForce: a contact force or torque exceeded the range of the GPU's fixed-point sums (" +
+                              std::to_string(std::ldexp(1.0, 63) / forceScale) + " kJ/mol/nm): the simulation became unstable; "
+                              "reduce the time step");
+}
+
+void CommonDemEngine::buildList() {
+    // Counting sort of the particles into hashed cells (count, prefix scan, fill), then one row per
+    // particle with the springs of the old list carried over by key.
+    const int next = 1 - current;
+    const double inverseCellSize = 1.0 / cutoff;
+    ArrayInterface& posq = cc.getPosq();
+    ArrayInterface& correction = mixedPrecision ? cc.getPosqCorrection() : cc.getPosq();
+    cc.clearBuffer(cellCount);
+    cc.clearBuffer(cellFill);
+    cellsKernel->setArg(0, posq);
+    cellsKernel->setArg(1, correction);
+    cellsKernel->setArg(4, inverseCellSize);
+    cellsKernel->execute(numParticles);
+    scanKernel->execute(ScanThreads, ScanThreads);
+    fillKernel->execute(numParticles);
+    neighborsKernel->setArg(0, posq);
+    neighborsKernel->setArg(1, correction);
+    neighborsKernel->setArg(5, inverseCellSize);
+    neighborsKernel->setArg(6, cutoff * cutoff);
+    neighborsKernel->setArg(7, skin);
+    neighborsKernel->setArg(8, neighbors[current]);
+    neighborsKernel->setArg(9, counts[current]);
+    neighborsKernel->setArg(10, springs[current]);
+    neighborsKernel->setArg(11, neighbors[next]);
+    neighborsKernel->setArg(12, counts[next]);
+    neighborsKernel->setArg(13, springs[next]);
+    neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
+    neighborsKernel->execute(numParticles);
+    current = next;
+    listsBuilt = true;
+    neighborListBuilds++;
+}
+
+void CommonDemEngine::bindArguments() {
+    // Every argument once, in kernel order; those that change are set again where they do.
+    ArrayInterface& posq = cc.getPosq();
+    ArrayInterface& correction = mixedPrecision ? cc.getPosqCorrection() : cc.getPosq();
+    cellsKernel->addArg(posq);
+    cellsKernel->addArg(correction);
+    cellsKernel->addArg(cellOf);
+    cellsKernel->addArg(cellCount);
+    cellsKernel->addArg(1.0);
+    scanKernel->addArg(cellCount);
+    scanKernel->addArg(cellStart);
+    fillKernel->addArg(cellOf);
+    fillKernel->addArg(cellStart);
+    fillKernel->addArg(cellFill);
+    fillKernel->addArg(sorted);
+    neighborsKernel->addArg(posq);
+    neighborsKernel->addArg(correction);
+    neighborsKernel->addArg(radius);
+    neighborsKernel->addArg(cellStart);
+    neighborsKernel->addArg(sorted);
+    neighborsKernel->addArg(1.0);
+    neighborsKernel->addArg(1.0);
+    neighborsKernel->addArg(1.0);
+    for (int k = 0; k < 2; k++) {
+        neighborsKernel->addArg(neighbors[k]);
+        neighborsKernel->addArg(counts[k]);
+        neighborsKernel->addArg(springs[k]);
+    }
+    neighborsKernel->addArg(xBuild);
+    neighborsKernel->addArg(status);
+    neighborsKernel->addArg(0);
+    // pair forces: 0 posq, 1 correction, 2-5 velocities and spins, ..., 11 neighbours, 12 counts, 13 springs,
+    // 14 force, 15 torque, ..., 21 historyDt, 22 guardDt, 23-24 scales, 25 history, 26 advance, 27-28 spins
+    pairKernel->addArg(posq);
+    pairKernel->addArg(correction);
+    for (int k = 0; k < 4; k++)
+        pairKernel->addArg(cc.getVelm());
+    pairKernel->addArg(radius);
+    pairKernel->addArg(mass);
+    pairKernel->addArg(invInertia);
+    pairKernel->addArg(material);
+    pairKernel->addArg(laws);
+    pairKernel->addArg(neighbors[0]);
+    pairKernel->addArg(counts[0]);
+    pairKernel->addArg(springs[0]);
+    pairKernel->addArg(contextForce);
+    pairKernel->addArg(contextTorque);
+    pairKernel->addArg(rowEnergy);
+    pairKernel->addArg(rowDissipation);
+    pairKernel->addArg(rowContacts);
+    pairKernel->addArg(rowMaxOverlap);
+    pairKernel->addArg(status);
+    pairKernel->addArg(0.0);
+    pairKernel->addArg(0.0);
+    pairKernel->addArg(forceScale);
+    pairKernel->addArg(torqueScale);
+    for (int k = 0; k < 4; k++)
+        pairKernel->addArg(0);
+    addKernel->addArg(contextForce);
+    addKernel->addArg(cc.getLongForceBuffer());
+    addKernel->addArg(1.0 / forceScale);
+    addKernel->addArg(status);
+    inspectKernel->addArg(posq);
+    inspectKernel->addArg(correction);
+    inspectKernel->addArg(cc.getVelm());
+    inspectKernel->addArg(cc.getVelm());
+    inspectKernel->addArg(xBuild);
+    inspectKernel->addArg(xBuild);
+    inspectKernel->addArg(xBuild);
+    inspectKernel->addArg(status);
+    inspectKernel->addArg(skin * skin);
+    inspectKernel->addArg(0);
+}
+
+void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeArray* vKept, bool compare) {
+    // demInspect: 0 posq, 1 correction, 2 velm, 3 spins, 4 xBuild, 5 xKept, 6 vKept, 7 status, 8 skin^2, 9 compare
+    inspectKernel->setArg(0, cc.getPosq());
+    inspectKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
+    inspectKernel->setArg(2, cc.getVelm());
+    inspectKernel->setArg(3, spins != nullptr ? (ArrayInterface&) *spins : cc.getVelm());  // (velocities checked twice)
+    inspectKernel->setArg(5, xKept != nullptr ? *xKept : xBuild);
+    inspectKernel->setArg(6, vKept != nullptr ? *vKept : xBuild);
+    inspectKernel->setArg(9, (int) compare);
+    inspectKernel->execute(numParticles);
+}
+
+void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArray& torque, bool stale) {
+    if (stale || !listsBuilt)
+        buildList();
+    ArrayInterface& velm = cc.getVelm();
+    pairKernel->setArg(0, cc.getPosq());
+    pairKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
+    pairKernel->setArg(2, velm);
+    pairKernel->setArg(3, in.dampingVelocities != nullptr ? (ArrayInterface&) *in.dampingVelocities : velm);
+    ComputeArray* dampingSpins = in.dampingSpins != nullptr ? in.dampingSpins : in.spins;
+    pairKernel->setArg(4, in.spins != nullptr ? (ArrayInterface&) *in.spins : velm);
+    pairKernel->setArg(5, dampingSpins != nullptr ? (ArrayInterface&) *dampingSpins : velm);
+    pairKernel->setArg(11, neighbors[current]);
+    pairKernel->setArg(12, counts[current]);
+    pairKernel->setArg(13, springs[current]);
+    pairKernel->setArg(14, force);
+    pairKernel->setArg(15, torque);
+    pairKernel->setArg(21, in.historyDt);
+    pairKernel->setArg(22, in.guardDt);
+    pairKernel->setArg(25, (int) anyFriction);
+    pairKernel->setArg(26, (int) (anyFriction && in.historyDt > 0.0));
+    pairKernel->setArg(27, (int) (in.spins != nullptr));
+    pairKernel->setArg(28, (int) (dampingSpins != nullptr));
+    pairKernel->execute(numParticles);
+    lastTorque = &torque;
+}
+
+double CommonDemEngine::sumEnergy() {
+    vector<double> e;
+    rowEnergy.download(e);
+    double sum = 0.0;
+    for (double x : e)
+        sum += x;
+    return sum;
+}
+
+double CommonDemEngine::computeForContext(bool includeForces, bool includeEnergy) {
+    ContextSelector selector(cc);
+    ensureArguments();
+    if (cc.getAtomsWereReordered())
+        throw OpenMMException("DemForce: the GPU platform reordered the particles, which the DEM kernels do not follow");
+    inspect(contextSpins, nullptr, nullptr, false);
+    const vector<int>& s = readStatus();
+    if (s[1] != 0)
+        throw OpenMMException("DemForce: particle " + std::to_string(numParticles - s[1]) +
+                              " has a non-finite position (the simulation became unstable: reduce the time step)");
+    bool stale = s[0] != 0;
+    cc.clearBuffer(contextForce);
+    cc.clearBuffer(contextTorque);
+    Inputs in;
+    in.spins = contextSpins;
+    in.guardDt = contextGuardDt;
+    evaluate(in, contextForce, contextTorque, stale);
+    if (includeForces) {
+        addKernel->execute(numParticles);
+    }
+    vector<int> after = readStatus();
+    reportOverflow(after);
+    if (after[3] & 4)
+        throw OpenMMException("DemForce: a contact force exceeds the range of the GPU platform's force buffer (OpenMM keeps "
+                              "forces in 64-bit fixed point, |F| < 2.1e9 kJ/mol/nm); the DEM engine's own sums are not affected, "
+                              "but State.getForces() cannot report them");
+    return includeEnergy ? sumEnergy() : 0.0;
+}
+
+DemContactStatistics CommonDemEngine::getStatistics() const {
+    ContextSelector selector(cc);
+    DemContactStatistics s;
+    s.neighborListBuilds = neighborListBuilds;
+    s.tangentialHistorySlots = anyFriction ? (long long) numParticles * maxNeighbors : 0;
+    vector<int> c;
+    vector<double> o, d;
+    rowContacts.download(c);
+    rowMaxOverlap.download(o);
+    rowDissipation.download(d);
+    for (int i = 0; i < numParticles; i++) {
+        s.pairContacts += c[i];
+        s.maxOverlap = std::max(s.maxOverlap, o[i]);
+        s.dissipatedNormalDamping += d[4 * i];
+        s.dissipatedTangentialDamping += d[4 * i + 1];
+        s.dissipatedSliding += d[4 * i + 2];
+        s.dissipatedRolling += d[4 * i + 3];
+    }
+    return s;
+}
+
+void CommonDemEngine::getTorques(vector<Vec3>& torques) const {
+    ContextSelector selector(cc);
+    vector<long long> t;
+    lastTorque->download(t);
+    torques.resize(numParticles);
+    for (int i = 0; i < numParticles; i++)
+        torques[i] = Vec3(t[3 * i] / torqueScale, t[3 * i + 1] / torqueScale, t[3 * i + 2] / torqueScale);
+}
+
+void CommonDemEngine::writeCheckpoint(std::ostream& out) const {
+    writeValue(out, current);
+    char built = listsBuilt;
+    writeValue(out, built);
+    writeValue(out, neighborListBuilds);
+    writeValue(out, committedSteps);
+    writeValue(out, forceScale);
+    writeValue(out, torqueScale);
+    writeArray<int>(out, neighbors[current]);
+    writeArray<int>(out, counts[current]);
+    writeArray<mm_double4>(out, springs[current]);
+    writeArray<mm_double4>(out, xBuild);
+    writeArray<double>(out, rowDissipation);
+}
+
+void CommonDemEngine::readCheckpoint(std::istream& in) {
+    char built = 0;
+    readValue(in, current);
+    readValue(in, built);
+    readValue(in, neighborListBuilds);
+    readValue(in, committedSteps);
+    readValue(in, forceScale);
+    readValue(in, torqueScale);
+    if (!in || current < 0 || current > 1)
+        throw OpenMMException("DemIntegrator checkpoint is corrupt or truncated");
+    listsBuilt = built != 0;
+    readArray<int>(in, neighbors[current]);
+    readArray<int>(in, counts[current]);
+    readArray<mm_double4>(in, springs[current]);
+    readArray<mm_double4>(in, xBuild);
+    readArray<double>(in, rowDissipation);
+    pairKernel->setArg(23, forceScale);
+    pairKernel->setArg(24, torqueScale);
+    addKernel->setArg(2, 1.0 / forceScale);
+}
+
+// ---------------------------------------------------------------- force kernel
+
+void CommonCalcDemForceKernel::initialize(const System& system, const DemForce& force) {
+    engine.initialize(system, force);
+}
+
+double CommonCalcDemForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
+    return engine.computeForContext(includeForces, includeEnergy);
+}
+
+void CommonCalcDemForceKernel::copyParametersToContext(ContextImpl& context, const DemForce& force) {
+    engine.updateParameters(context.getSystem(), force);
+}
+
+// ---------------------------------------------------------------- integrator kernel
+
+void CommonIntegrateDemStepKernel::initialize(ContextImpl& context, const DemIntegrator& integrator) {
+    ContextSelector selector(cc);
+    const System& system = context.getSystem();
+    engine = nullptr;
+    for (ForceImpl* impl : context.getForceImpls())
+        if (DemForceImpl* demImpl = dynamic_cast<DemForceImpl*>(impl))
+            if (CommonDemEngineOwner* owner = dynamic_cast<CommonDemEngineOwner*>(&demImpl->getKernel().getImpl()))
+                engine = &owner->getCommonEngine();
+    if (engine == nullptr)
+        throw OpenMMException("DemIntegrator on a GPU platform needs the System's DemForce (its only force)");
+    initializeContexts(system);   // what OpenMM's own integrator kernels do first
+    engine->ensureArguments();
+    const int n = system.getNumParticles();
+    masses.resize(n);
+    for (int i = 0; i < n; i++)
+        masses[i] = system.getParticleMass(i);
+    inertia = engine->host.getInertia();
+    radii = engine->host.getRadii();
+    spins.initialize<mm_double4>(cc, n, "demSpins");
+    predictedV.initialize<mm_double4>(cc, n, "demPredictedVelocities");
+    predictedW.initialize<mm_double4>(cc, n, "demPredictedSpins");
+    xKept.initialize<mm_double4>(cc, n, "demKeptPositions");
+    vKept.initialize<mm_double4>(cc, n, "demKeptVelocities");
+    wKept.initialize<mm_double4>(cc, n, "demKeptSpins");
+    force.initialize<long long>(cc, 3 * n, "demStepForce");
+    torque.initialize<long long>(cc, 3 * n, "demStepTorque");
+    for (ComputeArray* a : {&spins, &predictedV, &predictedW, &xKept, &vKept, &wKept, &force, &torque})
+        cc.clearBuffer(*a);
+    engine->contextSpins = &spins;
+    engine->contextGuardDt = integrator.getStepSize();
+    setKickArguments(engine->firstKickKernel, integrator);
+    setKickArguments(engine->secondKickKernel, integrator);
+    ComputeKernel& k = engine->secondKickKernel;
+    k->addArg(xKept);
+    k->addArg(vKept);
+    k->addArg(wKept);
+    k->addArg(engine->maxTravel2);
+    k->addArg(0);
+    forcesValid = false;
+    outputsZero = false;
+}
+
+void CommonIntegrateDemStepKernel::setKickArguments(ComputeKernel& k, const DemIntegrator& integrator) {
+    // 0 posq, 1 correction, 2 velm, 3 spins, 4 force, 5 torque, 6 1/I, 7-8 predicted, 9 xBuild, 10 status,
+    // 11 dt, 12-14 gravity, 15-16 inverse scales, 17 predicted, 18 skin^2 (11-18 are set at each call)
+    k->addArg(cc.getPosq());
+    k->addArg(engine->mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
+    k->addArg(cc.getVelm());
+    k->addArg(spins);
+    k->addArg(force);
+    k->addArg(torque);
+    k->addArg(engine->invInertia);
+    k->addArg(predictedV);
+    k->addArg(predictedW);
+    k->addArg(engine->xBuild);
+    k->addArg(engine->status);
+    for (int a = 0; a < 6; a++)
+        k->addArg(0.0);
+    k->addArg(0);
+    k->addArg(engine->skin * engine->skin);
+}
+
+void CommonIntegrateDemStepKernel::throwForStatus(ContextImpl& context, const vector<int>& s, double dt) {
+    const int n = engine->numParticles;
+    if (s[1] != 0) {
+        forcesValid = false;
+        throw OpenMMException("DemIntegrator: particle " + std::to_string(n - s[1]) + " has a non-finite position, velocity or "
+                              "angular velocity at step " + std::to_string(cc.getStepCount()) +
+                              " (the simulation became unstable: reduce the time step, or check the input)");
+    }
+    engine->reportOverflow(s);
+    if (s[2] != 0) {
+        const int i = n - s[2];
+        vector<mm_double4> v;
+        vKept.download(v);
+        double speed = std::sqrt(v[i].x * v[i].x + v[i].y * v[i].y + v[i].z * v[i].z);
+        double radius = radii[i];
+        std::ostringstream message;
+        message.precision(3);
+        message << "DemIntegrator: particle " << i << " moves " << speed * dt / radius << " of its radius per step at step "
+                << cc.getStepCount() << " (speed " << speed * 1e3 << " m/s): its contacts would be missed or crossed "
+                << "(tunnelling); use a time step below " << 0.1 * radius / speed * 1e-12 << " s, or find what launched it";
+        throw OpenMMException(message.str());
+    }
+}
+
+void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegrator& integrator, int steps) {
+    if (steps <= 0)
+        return;
+    ContextSelector selector(cc);
+    if (cc.getAtomsWereReordered())
+        throw OpenMMException("DemIntegrator: the GPU platform reordered the particles, which the DEM kernels do not follow");
+    const double dt = integrator.getStepSize();
+    const Vec3 g = integrator.getGravity();
+    const bool predicted = integrator.getDampingScheme() == DemIntegrator::DampingPredicted;
+    engine->contextGuardDt = dt;
+    for (ComputeKernel* k : {&engine->firstKickKernel, &engine->secondKickKernel}) {
+        (*k)->setArg(11, dt);
+        (*k)->setArg(12, g[0]);
+        (*k)->setArg(13, g[1]);
+        (*k)->setArg(14, g[2]);
+        (*k)->setArg(15, 1.0 / engine->forceScale);
+        (*k)->setArg(16, 1.0 / engine->torqueScale);
+        (*k)->setArg(17, (int) predicted);
+    }
+    bool stale = false;
+    if (!forcesValid || maybeChanged) {
+        // A state set from outside: checked, and compared with the one the cached forces belong to.
+        engine->inspect(&spins, &xKept, &vKept, forcesValid && maybeChanged);
+        const vector<int>& s = engine->readStatus();
+        if (s[1] != 0)
+            throwForStatus(context, s, dt);
+        if (forcesValid && maybeChanged)
+            forcesValid = s[4] == 0;
+        stale = s[0] != 0;
+    }
+    maybeChanged = false;
+    if (!forcesValid) {
+        cc.clearBuffer(force);
+        cc.clearBuffer(torque);
+        CommonDemEngine::Inputs outside;
+        outside.spins = &spins;
+        outside.guardDt = dt;
+        engine->evaluate(outside, force, torque, stale);
+        engine->reportOverflow(engine->readStatus());
+        outputsZero = false;
+    }
+    engine->firstKickKernel->execute(engine->numParticles);
+    CommonDemEngine::Inputs inStep;
+    inStep.spins = &spins;
+    inStep.historyDt = dt;
+    inStep.guardDt = dt;
+    if (predicted) {
+        inStep.dampingVelocities = &predictedV;
+        inStep.dampingSpins = &predictedW;
+    }
+    // One small download per step: the list's verdict for the coming evaluation and the checks of the
+    // step's end, read together (the second half kick also takes the next step's drift).
+    stale = engine->readStatus()[0] != 0;
+    for (int step = 0; step < steps; step++) {
+        const bool another = step + 1 < steps;
+        if (!outputsZero) {
+            cc.clearBuffer(force);
+            cc.clearBuffer(torque);
+        }
+        try {
+            engine->evaluate(inStep, force, torque, stale);
+        }
+        catch (...) {
+            forcesValid = false;
+            throw;
+        }
+        engine->committedSteps++;
+        engine->secondKickKernel->setArg(23, (int) another);
+        engine->secondKickKernel->execute(engine->numParticles);
+        outputsZero = another;
+        forcesValid = !another;
+        cc.setTime(cc.getTime() + dt);
+        cc.setStepCount(cc.getStepCount() + 1);
+        const vector<int>& s = engine->readStatus();
+        if (s[1] != 0 || s[2] != 0 || s[3] != 0) {
+            vector<int> kept = s;
+            if (another) {
+                // The next step's half kick has been taken: back to the end of this one.
+                vector<mm_double4> x, v, w;
+                xKept.download(x);
+                vKept.download(v);
+                wKept.download(w);
+                const int n = engine->numParticles;
+                vector<Vec3> positions(n), velocities(n);
+                for (int i = 0; i < n; i++) {
+                    positions[i] = Vec3(x[i].x, x[i].y, x[i].z);
+                    velocities[i] = Vec3(v[i].x, v[i].y, v[i].z);
+                }
+                context.setPositions(positions);
+                context.setVelocities(velocities);
+                spins.upload(w);
+                outputsZero = false;
+            }
+            forcesValid = false;
+            throwForStatus(context, kept, dt);
+        }
+        stale = s[0] != 0;
+    }
+}
+
+double CommonIntegrateDemStepKernel::computeKineticEnergy(ContextImpl& context, const DemIntegrator& integrator) {
+    ContextSelector selector(cc);
+    vector<mm_double4> v(cc.getVelm().getSize());
+    cc.getVelm().download(v.data());
+    double energy = 0.0;
+    for (size_t i = 0; i < masses.size(); i++)
+        energy += 0.5 * masses[i] * (v[i].x * v[i].x + v[i].y * v[i].y + v[i].z * v[i].z);
+    return energy;
+}
+
+double CommonIntegrateDemStepKernel::computeRotationalKineticEnergy(ContextImpl& context) {
+    vector<Vec3> w;
+    getAngularVelocities(w);
+    double energy = 0.0;
+    for (size_t i = 0; i < w.size(); i++)
+        energy += 0.5 * w[i].dot(w[i]) * inertia[i];
+    return energy;
+}
+
+void CommonIntegrateDemStepKernel::getAngularVelocities(vector<Vec3>& omega) const {
+    ContextSelector selector(cc);
+    vector<mm_double4> w;
+    spins.download(w);
+    omega.resize(w.size());
+    for (size_t i = 0; i < w.size(); i++)
+        omega[i] = Vec3(w[i].x, w[i].y, w[i].z);
+}
+
+void CommonIntegrateDemStepKernel::setAngularVelocities(const vector<Vec3>& omega) {
+    ContextSelector selector(cc);
+    vector<mm_double4> w(omega.size());
+    for (size_t i = 0; i < omega.size(); i++)
+        w[i] = mm_double4(omega[i][0], omega[i][1], omega[i][2], 0.0);
+    spins.upload(w);
+    forcesValid = false;
+}
+
+double CommonIntegrateDemStepKernel::getMeshAngle(int mesh) const {
+    throw OpenMMException("DemIntegrator: mesh " + std::to_string(mesh) + " does not exist (the System has no meshes)");
+}
+
+void CommonIntegrateDemStepKernel::setMeshAngle(int mesh, double angle) {
+    throw OpenMMException("DemIntegrator: mesh " + std::to_string(mesh) + " does not exist (the System has no meshes)");
+}
+
+void CommonIntegrateDemStepKernel::createCheckpoint(ContextImpl& context, std::ostream& out) const {
+    ContextSelector selector(cc);
+    writeValue(out, GpuCheckpointMagic);
+    char valid = forcesValid && !outputsZero;
+    writeValue(out, valid);
+    writeArray<mm_double4>(out, spins);
+    writeArray<long long>(out, force);
+    writeArray<long long>(out, torque);
+    writeArray<mm_double4>(out, xKept);
+    writeArray<mm_double4>(out, vKept);
+    engine->writeCheckpoint(out);
+}
+
+void CommonIntegrateDemStepKernel::loadCheckpoint(ContextImpl& context, std::istream& in) {
+    ContextSelector selector(cc);
+    std::uint32_t magic = 0;
+    readValue(in, magic);
+    if (!in || magic != GpuCheckpointMagic)
+        throw OpenMMException("This checkpoint was not written by a DemIntegrator Context on a GPU platform (checkpoints "
+                              "continue on the platform that wrote them)");
+    char valid = 0;
+    readValue(in, valid);
+    readArray<mm_double4>(in, spins);
+    readArray<long long>(in, force);
+    readArray<long long>(in, torque);
+    readArray<mm_double4>(in, xKept);
+    readArray<mm_double4>(in, vKept);
+    engine->readCheckpoint(in);
+    for (ComputeKernel* k : {&engine->firstKickKernel, &engine->secondKickKernel}) {
+        (*k)->setArg(15, 1.0 / engine->forceScale);
+        (*k)->setArg(16, 1.0 / engine->torqueScale);
+    }
+    forcesValid = valid != 0;
+    outputsZero = false;
+    maybeChanged = true;
+}

@@ -1,0 +1,144 @@
+#ifndef OPENMMDEM_COMMONDEMKERNELS_H_
+#define OPENMMDEM_COMMONDEMKERNELS_H_
+
+// DemForce and DemIntegrator kernels on OpenMM's common compute layer (ComputeContext, ComputeArray),
+// compiled once for each GPU platform library (OpenCL, CUDA).  The device code is
+// kernels/demEngine.cc, with the contact laws of ContactLawSource.h pasted before it.
+#include "openmmdem/DemKernels.h"
+#include "DemEngine.h"
+#include "openmm/common/ComputeArray.h"
+#include "openmm/common/ComputeContext.h"
+#include "openmm/common/ComputeKernel.h"
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace OpenMMDem {
+
+/**
+ * The device state of one DemForce and its DemIntegrator: particles, pair list, contact history,
+ * fixed-point force and torque sums, spins, and the kernels that use them.  The force kernel owns it;
+ * the integrator kernel reaches it through the System's DemForce.
+ *
+ * Precision: positions are OpenMM's posq (+ posqCorrection in mixed precision: about 48 bits), every
+ * velocity, spin, spring and contact quantity is double ("mixed"), forces and torques are summed in
+ * 64-bit fixed point with a scale chosen from the stiffest law (deterministic, order-independent).
+ */
+class CommonDemEngine {
+public:
+    CommonDemEngine(OpenMM::ComputeContext& cc) : cc(cc) {}
+    void initialize(const OpenMM::System& system, const DemForce& force);
+    void updateParameters(const OpenMM::System& system, const DemForce& force);
+    /** What one evaluation reads and where it writes; spins etc. may be null. */
+    struct Inputs {
+        OpenMM::ComputeArray* spins = nullptr;
+        OpenMM::ComputeArray* dampingVelocities = nullptr;   // null: the Context's velocities
+        OpenMM::ComputeArray* dampingSpins = nullptr;        // null: spins
+        double historyDt = 0.0, guardDt = 0.0;
+    };
+    /** Evaluate into (force, torque), which must be zero; rebuild the list first when stale is true. */
+    void evaluate(const Inputs& in, OpenMM::ComputeArray& force, OpenMM::ComputeArray& torque, bool stale);
+    /** Read the status flags (one small download); reset them on the device when any is set. */
+    const std::vector<int>& readStatus();
+    /** Throw for an overflow flag (a fixed-point sum or a row of the pair list). */
+    void reportOverflow(const std::vector<int>& status) const;
+    void buildList();
+    /** Bind the kernels' arguments (once the platform has initialized its contexts). */
+    void ensureArguments();
+    bool argumentsBound = false;
+    /** Check a state set from outside (see demInspect); compare it with (xKept, vKept) when asked. */
+    void inspect(OpenMM::ComputeArray* spins, OpenMM::ComputeArray* xKept, OpenMM::ComputeArray* vKept, bool compare);
+    double sumEnergy();
+    /** The Context's evaluation (getState): forces added to the Context's buffer. */
+    double computeForContext(bool includeForces, bool includeEnergy);
+    DemContactStatistics getStatistics() const;
+    void getTorques(std::vector<OpenMM::Vec3>& torques) const;
+    void writeCheckpoint(std::ostream& out) const;
+    void readCheckpoint(std::istream& in);
+    int numParticles = 0, maxNeighbors = 0, numBuckets = 0;
+    double forceScale = 1.0, torqueScale = 1.0, skin = 0.0, cutoff = 0.0, maxRadius = 0.0;
+    bool mixedPrecision = true, listsBuilt = false, anyFriction = false;
+    long long neighborListBuilds = 0, committedSteps = 0;
+    // the Context's evaluations use the integrator's spins (set by it) and its step for the rolling guard
+    OpenMM::ComputeArray* contextSpins = nullptr;
+    double contextGuardDt = 0.0;
+    OpenMM::ComputeContext& cc;
+    DemEngine host;   // the CPU engine, for the checks and the contact laws of set-up only
+    OpenMM::ComputeArray radius, mass, invInertia, maxTravel2, material, laws;
+    OpenMM::ComputeArray neighbors[2], counts[2], springs[2];   // current list = index `current`
+    int current = 0;
+    OpenMM::ComputeArray xBuild, cellOf, cellCount, cellStart, cellFill, sorted;
+    OpenMM::ComputeArray contextForce, contextTorque, rowEnergy, rowDissipation, rowContacts, rowMaxOverlap, status;
+    OpenMM::ComputeArray* lastTorque = nullptr;
+    OpenMM::ComputeKernel cellsKernel, scanKernel, fillKernel, neighborsKernel, pairKernel, addKernel, inspectKernel;
+    OpenMM::ComputeKernel firstKickKernel, secondKickKernel;
+    std::vector<int> statusHost;
+private:
+    void setLaws(const DemForce& force);
+    void bindArguments();
+};
+
+/** Implemented by the GPU DemForce kernels: the integrator finds the engine through it. */
+class CommonDemEngineOwner {
+public:
+    virtual CommonDemEngine& getCommonEngine() = 0;
+protected:
+    ~CommonDemEngineOwner() = default;
+};
+
+class CommonCalcDemForceKernel : public CalcDemForceKernel, public CommonDemEngineOwner {
+public:
+    CommonCalcDemForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc)
+        : CalcDemForceKernel(name, platform), engine(cc) {}
+    void initialize(const OpenMM::System& system, const DemForce& force);
+    double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
+    void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force);
+    DemContactStatistics getStatistics() const { return engine.getStatistics(); }
+    void getTorques(std::vector<OpenMM::Vec3>& torques) const { engine.getTorques(torques); }
+    void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces.clear();
+        torques.clear();
+    }
+    long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        forces.clear();
+        torques.clear();
+        return engine.committedSteps - loadSumsReset;
+    }
+    void resetMeshLoadSums() { loadSumsReset = engine.committedSteps; }
+    CommonDemEngine& getCommonEngine() override { return engine; }
+private:
+    CommonDemEngine engine;
+    long long loadSumsReset = 0;
+};
+
+class CommonIntegrateDemStepKernel : public IntegrateDemStepKernel {
+public:
+    /** initializeContexts: the platform's PlatformData::initializeContexts (allocates posq, velm, ...). */
+    CommonIntegrateDemStepKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc,
+                                 std::function<void(const OpenMM::System&)> initializeContexts)
+        : IntegrateDemStepKernel(name, platform), cc(cc), initializeContexts(initializeContexts) {}
+    void initialize(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    void execute(OpenMM::ContextImpl& context, const DemIntegrator& integrator, int steps);
+    double computeKineticEnergy(OpenMM::ContextImpl& context, const DemIntegrator& integrator);
+    double computeRotationalKineticEnergy(OpenMM::ContextImpl& context);
+    void getAngularVelocities(std::vector<OpenMM::Vec3>& omega) const;
+    void setAngularVelocities(const std::vector<OpenMM::Vec3>& omega);
+    double getMeshAngle(int mesh) const;
+    void setMeshAngle(int mesh, double angle);
+    void invalidateForces() { maybeChanged = true; }
+    void createCheckpoint(OpenMM::ContextImpl& context, std::ostream& stream) const;
+    void loadCheckpoint(OpenMM::ContextImpl& context, std::istream& stream);
+private:
+    void setKickArguments(OpenMM::ComputeKernel& kernel, const DemIntegrator& integrator);
+    void throwForStatus(OpenMM::ContextImpl& context, const std::vector<int>& s, double dt);
+    OpenMM::ComputeContext& cc;
+    std::function<void(const OpenMM::System&)> initializeContexts;
+    CommonDemEngine* engine = nullptr;
+    OpenMM::ComputeArray spins, predictedV, predictedW, xKept, vKept, wKept, force, torque;
+    std::vector<double> masses, inertia, radii;
+    bool forcesValid = false, maybeChanged = false, outputsZero = false;
+};
+
+} // namespace OpenMMDem
+
+#endif

@@ -1,0 +1,460 @@
+/*
+ * The DemForce and DemIntegrator kernels in OpenMM's common compute language (one source for OpenCL and
+ * CUDA).  ContactLawSource.h is pasted before this file, with DEM_REAL = mixed, so every contact law is
+ * the CPU engine's own text, evaluated in double precision (mixed and double Precision alike).
+ *
+ * Defines set by the host: NUM_PARTICLES, MAX_NEIGHBORS (capacity of a row of the pair list),
+ * NUM_BUCKETS (a power of two: cells of the hashed grid), NUM_MATERIALS, LAW_FIELDS, SCAN_THREADS,
+ * DEM_MIXED (positions are posq + posqCorrection).
+ *
+ * status[0]: the pair list must be rebuilt; [1]: N - (first particle with a non-finite state);
+ * [2]: N - (first particle that moves too far in a step); [3]: bits of an overflow (1: a fixed-point
+ * force or torque of this engine, 2: a row of the pair list, 4: the Context's force buffer);
+ * [4]: the state differs from the one the cached forces belong to.  Zero means "nothing"; the host
+ * resets the array only when it read something other than zeros.
+ */
+
+#ifdef __OPENCL_VERSION__
+#define DEM_ATOMIC_INC(p) atomic_inc(p)
+#define DEM_ATOMIC_MAX(p, v) atomic_max(p, v)
+#define DEM_ATOMIC_OR(p, v) atomic_or(p, v)
+#else
+#define DEM_ATOMIC_INC(p) atomicAdd(p, 1)
+#define DEM_ATOMIC_MAX(p, v) atomicMax(p, v)
+#define DEM_ATOMIC_OR(p, v) atomicOr(p, v)
+#endif
+
+DEVICE mixed3 demLoadPosition(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, int i) {
+    const real4 p = posq[i];
+#ifdef DEM_MIXED
+    const real4 c = posqCorrection[i];
+    return make_mixed3((mixed) p.x + (mixed) c.x, (mixed) p.y + (mixed) c.y, (mixed) p.z + (mixed) c.z);
+#else
+    return make_mixed3(p.x, p.y, p.z);
+#endif
+}
+
+DEVICE void demStorePosition(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT posqCorrection, int i, mixed3 x) {
+#ifdef DEM_MIXED
+    const real4 old = posq[i];
+    const real4 p = make_real4((real) x.x, (real) x.y, (real) x.z, old.w);
+    posq[i] = p;
+    posqCorrection[i] = make_real4((real) (x.x - (mixed) p.x), (real) (x.y - (mixed) p.y), (real) (x.z - (mixed) p.z), 0);
+#else
+    posq[i] = make_real4(x.x, x.y, x.z, posq[i].w);
+#endif
+}
+
+/** v * scale as 64-bit fixed point; out of range (or NaN): clamped, and bit `bit` of status[3] set. */
+DEVICE mm_long demToFixed(mixed v, mixed scale, GLOBAL int* RESTRICT status, int bit) {
+    mixed s = v * scale;
+    if (!(fabs(s) < (mixed) 9.0e18)) {
+        DEM_ATOMIC_OR(&status[3], bit);
+        s = s > 0 ? (mixed) 9.0e18 : s < 0 ? (mixed) -9.0e18 : (mixed) 0;
+    }
+    return (mm_long) s;
+}
+
+DEVICE mixed3 demFixed3(GLOBAL const mm_long* RESTRICT a, int i, mixed inverseScale) {
+    return make_mixed3((mixed) a[3 * i] * inverseScale, (mixed) a[3 * i + 1] * inverseScale, (mixed) a[3 * i + 2] * inverseScale);
+}
+
+DEVICE void demAddFixed3(GLOBAL mm_long* RESTRICT a, int i, mixed3 v, mixed scale, GLOBAL int* RESTRICT status) {
+    GLOBAL mm_ulong* RESTRICT u = (GLOBAL mm_ulong*) a;   /* two's complement: the sum of the signed values */
+    ATOMIC_ADD(&u[3 * i], (mm_ulong) demToFixed(v.x, scale, status, 1));
+    ATOMIC_ADD(&u[3 * i + 1], (mm_ulong) demToFixed(v.y, scale, status, 1));
+    ATOMIC_ADD(&u[3 * i + 2], (mm_ulong) demToFixed(v.z, scale, status, 1));
+}
+
+DEVICE int demFinite3(mixed3 v) {
+    const mixed s = v.x * v.x + v.y * v.y + v.z * v.z;
+    return s == s && s - s == 0;
+}
+
+/* ------------------------------------------------------------------ integrator */
+
+/** First half kick and drift of particle i (the CPU integrator's firstHalfKickAndDrift, term by term). */
+DEVICE void demKickAndDrift(int i, GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT posqCorrection, GLOBAL mixed4* RESTRICT velm,
+                            GLOBAL mixed4* RESTRICT spins, GLOBAL const mm_long* RESTRICT force, GLOBAL const mm_long* RESTRICT torque,
+                            GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
+                            GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed3 g,
+                            mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2) {
+    const mixed4 vm = velm[i];
+    const mixed3 f = demFixed3(force, i, forceInverseScale);
+    const mixed3 q = demFixed3(torque, i, torqueInverseScale);
+    const mixed3 a = make_mixed3(f.x * vm.w + g.x, f.y * vm.w + g.y, f.z * vm.w + g.z);
+    const mixed ii = invInertia[i];
+    const mixed3 alpha = make_mixed3(q.x * ii, q.y * ii, q.z * ii);
+    const mixed h = 0.5 * dt;
+    const mixed3 v = make_mixed3(vm.x + a.x * h, vm.y + a.y * h, vm.z + a.z * h);
+    const mixed4 w0 = spins[i];
+    const mixed3 w = make_mixed3(w0.x + alpha.x * h, w0.y + alpha.y * h, w0.z + alpha.z * h);
+    mixed3 x = demLoadPosition(posq, posqCorrection, i);
+    x = make_mixed3(x.x + v.x * dt, x.y + v.y * dt, x.z + v.z * dt);
+    velm[i] = make_mixed4(v.x, v.y, v.z, vm.w);
+    spins[i] = make_mixed4(w.x, w.y, w.z, 0);
+    demStorePosition(posq, posqCorrection, i, x);
+    if (predicted) {
+        predictedV[i] = make_mixed4(v.x + a.x * h, v.y + a.y * h, v.z + a.z * h, 0);
+        predictedW[i] = make_mixed4(w.x + alpha.x * h, w.y + alpha.y * h, w.z + alpha.z * h, 0);
+    }
+    /* The CPU engine rebuilds when 2 |x - x_build| >= skin (and on NaN). */
+    const mixed4 b = xBuild[i];
+    const mixed dx = x.x - b.x, dy = x.y - b.y, dz = x.z - b.z;
+    if (!(4 * (dx * dx + dy * dy + dz * dz) < skin2))
+        status[0] = 1;
+}
+
+KERNEL void demFirstHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT posqCorrection, GLOBAL mixed4* RESTRICT velm,
+                             GLOBAL mixed4* RESTRICT spins, GLOBAL const mm_long* RESTRICT force, GLOBAL const mm_long* RESTRICT torque,
+                             GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
+                             GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
+                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE)
+        demKickAndDrift(i, posq, posqCorrection, velm, spins, force, torque, invInertia, predictedV, predictedW, xBuild, status, dt,
+                        make_mixed3(gx, gy, gz), forceInverseScale, torqueInverseScale, predicted, skin2);
+}
+
+/**
+ * Second half kick; the state it leaves is kept (what the cached forces belong to) and checked.  When
+ * another step follows (another = 1), the next step's first half kick and drift are taken in the same
+ * pass and the forces and torques are cleared for its evaluation, as the CPU integrator does.
+ */
+KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT posqCorrection, GLOBAL mixed4* RESTRICT velm,
+                              GLOBAL mixed4* RESTRICT spins, GLOBAL mm_long* RESTRICT force, GLOBAL mm_long* RESTRICT torque,
+                              GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
+                              GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
+                              mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2,
+                              GLOBAL mixed4* RESTRICT xKept, GLOBAL mixed4* RESTRICT vKept, GLOBAL mixed4* RESTRICT wKept,
+                              GLOBAL const mixed* RESTRICT maxTravel2, int another) {
+    const mixed3 g = make_mixed3(gx, gy, gz);
+    const mixed h = 0.5 * dt;
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const mixed4 vm = velm[i];
+        const mixed3 f = demFixed3(force, i, forceInverseScale);
+        const mixed3 q = demFixed3(torque, i, torqueInverseScale);
+        const mixed3 v = make_mixed3(vm.x + (f.x * vm.w + g.x) * h, vm.y + (f.y * vm.w + g.y) * h, vm.z + (f.z * vm.w + g.z) * h);
+        const mixed c = invInertia[i] * 0.5 * dt;
+        const mixed4 w0 = spins[i];
+        const mixed3 w = make_mixed3(w0.x + q.x * c, w0.y + q.y * c, w0.z + q.z * c);
+        velm[i] = make_mixed4(v.x, v.y, v.z, vm.w);
+        spins[i] = make_mixed4(w.x, w.y, w.z, 0);
+        const mixed3 x = demLoadPosition(posq, posqCorrection, i);
+        xKept[i] = make_mixed4(x.x, x.y, x.z, 0);
+        vKept[i] = make_mixed4(v.x, v.y, v.z, 0);
+        if (!demFinite3(x) || !demFinite3(v) || !demFinite3(w))
+            DEM_ATOMIC_MAX(&status[1], NUM_PARTICLES - i);
+        if ((v.x * v.x + v.y * v.y + v.z * v.z) * dt * dt > maxTravel2[i])
+            DEM_ATOMIC_MAX(&status[2], NUM_PARTICLES - i);
+        if (another) {
+            wKept[i] = make_mixed4(w.x, w.y, w.z, 0);
+            demKickAndDrift(i, posq, posqCorrection, velm, spins, force, torque, invInertia, predictedV, predictedW, xBuild, status,
+                            dt, g, forceInverseScale, torqueInverseScale, predicted, skin2);
+            for (int k = 0; k < 3; k++) {
+                force[3 * i + k] = 0;
+                torque[3 * i + k] = 0;
+            }
+        }
+    }
+}
+
+/**
+ * Inspection of a state set from outside: non-finite values (status[1]), the displacement since the
+ * list build (status[0]) and, with compare = 1, whether it differs from the kept state (status[4]).
+ */
+KERNEL void demInspect(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const mixed4* RESTRICT velm,
+                       GLOBAL const mixed4* RESTRICT spins, GLOBAL const mixed4* RESTRICT xBuild, GLOBAL const mixed4* RESTRICT xKept,
+                       GLOBAL const mixed4* RESTRICT vKept, GLOBAL int* RESTRICT status, mixed skin2, int compare) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const mixed3 x = demLoadPosition(posq, posqCorrection, i);
+        const mixed4 vm = velm[i], w = spins[i];
+        const mixed3 v = make_mixed3(vm.x, vm.y, vm.z);
+        if (!demFinite3(x) || !demFinite3(v) || !demFinite3(make_mixed3(w.x, w.y, w.z)))
+            DEM_ATOMIC_MAX(&status[1], NUM_PARTICLES - i);
+        const mixed4 b = xBuild[i];
+        const mixed dx = x.x - b.x, dy = x.y - b.y, dz = x.z - b.z;
+        if (!(4 * (dx * dx + dy * dy + dz * dz) < skin2))
+            status[0] = 1;
+        if (compare) {
+            const mixed4 xk = xKept[i], vk = vKept[i];
+            if (x.x != xk.x || x.y != xk.y || x.z != xk.z || v.x != vk.x || v.y != vk.y || v.z != vk.z)
+                status[4] = 1;
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ pair list: hashed cells, counting sort */
+
+DEVICE int demBucket(int cx, int cy, int cz) {
+    const unsigned int h = ((unsigned int) cx * 73856093u) ^ ((unsigned int) cy * 19349663u) ^ ((unsigned int) cz * 83492791u);
+    return (int) (h & (unsigned int) (NUM_BUCKETS - 1));
+}
+
+DEVICE int demCellCoordinate(mixed x, mixed inverseCellSize) {
+    const mixed c = floor(x * inverseCellSize);
+    return c == c && fabs(c) < (mixed) 1.0e9 ? (int) c : 0;
+}
+
+KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL int* RESTRICT cellOf,
+                     GLOBAL int* RESTRICT cellCount, mixed inverseCellSize) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const mixed3 x = demLoadPosition(posq, posqCorrection, i);
+        const int b = demBucket(demCellCoordinate(x.x, inverseCellSize), demCellCoordinate(x.y, inverseCellSize),
+                                demCellCoordinate(x.z, inverseCellSize));
+        cellOf[i] = b;
+        DEM_ATOMIC_INC(&cellCount[b]);
+    }
+}
+
+/** Exclusive prefix sum of the bucket counts, by one work group of SCAN_THREADS threads. */
+KERNEL void demScan(GLOBAL const int* RESTRICT counts, GLOBAL int* RESTRICT start) {
+    LOCAL int partial[SCAN_THREADS];
+    const int t = LOCAL_ID;
+    const int chunk = (NUM_BUCKETS + SCAN_THREADS - 1) / SCAN_THREADS;
+    const int begin = min(t * chunk, NUM_BUCKETS), end = min(begin + chunk, NUM_BUCKETS);
+    int sum = 0;
+    for (int k = begin; k < end; k++)
+        sum += counts[k];
+    partial[t] = sum;
+    SYNC_THREADS;
+    if (t == 0) {
+        int run = 0;
+        for (int k = 0; k < SCAN_THREADS; k++) {
+            const int v = partial[k];
+            partial[k] = run;
+            run += v;
+        }
+        start[NUM_BUCKETS] = run;
+    }
+    SYNC_THREADS;
+    int run = partial[t];
+    for (int k = begin; k < end; k++) {
+        start[k] = run;
+        run += counts[k];
+    }
+}
+
+KERNEL void demFill(GLOBAL const int* RESTRICT cellOf, GLOBAL const int* RESTRICT cellStart, GLOBAL int* RESTRICT cellFill,
+                    GLOBAL int* RESTRICT sorted) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const int b = cellOf[i];
+        sorted[cellStart[b] + DEM_ATOMIC_INC(&cellFill[b])] = i;
+    }
+}
+
+/**
+ * The row of particle i: its neighbours j > i within the cutoff (and within r_i + r_j + skin), sorted,
+ * with the tangential springs of the old list carried over by key (a binary search of j in the old row).
+ */
+KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const mixed* RESTRICT radius,
+                         GLOBAL const int* RESTRICT cellStart, GLOBAL const int* RESTRICT sorted, mixed inverseCellSize, mixed cutoff2, mixed skin,
+                         GLOBAL const int* RESTRICT oldNeighbors, GLOBAL const int* RESTRICT oldCount, GLOBAL const mixed4* RESTRICT oldXi,
+                         GLOBAL int* RESTRICT neighbors, GLOBAL int* RESTRICT count, GLOBAL mixed4* RESTRICT xi,
+                         GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const mixed3 x = demLoadPosition(posq, posqCorrection, i);
+        const mixed ri = radius[i];
+        const int cx = demCellCoordinate(x.x, inverseCellSize), cy = demCellCoordinate(x.y, inverseCellSize),
+                  cz = demCellCoordinate(x.z, inverseCellSize);
+        GLOBAL int* row = &neighbors[i * MAX_NEIGHBORS];
+        int n = 0;
+        int visited[27];
+        int numVisited = 0;
+        for (int ox = -1; ox <= 1; ox++)
+            for (int oy = -1; oy <= 1; oy++)
+                for (int oz = -1; oz <= 1; oz++) {
+                    const int b = demBucket(cx + ox, cy + oy, cz + oz);
+                    /* two cells may share a bucket: visit each bucket once */
+                    int seen = 0;
+                    for (int k = 0; k < numVisited; k++)
+                        seen |= visited[k] == b;
+                    if (seen)
+                        continue;
+                    visited[numVisited++] = b;
+                    for (int k = cellStart[b]; k < cellStart[b + 1]; k++) {
+                        const int j = sorted[k];
+                        if (j <= i)
+                            continue;
+                        const mixed3 y = demLoadPosition(posq, posqCorrection, j);
+                        const mixed dx = x.x - y.x, dy = x.y - y.y, dz = x.z - y.z;
+                        const mixed d2 = dx * dx + dy * dy + dz * dz;
+                        const mixed reach = ri + radius[j] + skin;
+                        if (d2 < fmin(cutoff2, reach * reach)) {
+                            if (n < MAX_NEIGHBORS)
+                                row[n] = j;
+                            n++;
+                        }
+                    }
+                }
+        if (n > MAX_NEIGHBORS) {
+            DEM_ATOMIC_OR(&status[3], 2);
+            n = MAX_NEIGHBORS;
+        }
+        /* insertion sort: rows are short */
+        for (int k = 1; k < n; k++) {
+            const int v = row[k];
+            int m = k - 1;
+            while (m >= 0 && row[m] > v) {
+                row[m + 1] = row[m];
+                m--;
+            }
+            row[m + 1] = v;
+        }
+        count[i] = n;
+        xBuild[i] = make_mixed4(x.x, x.y, x.z, 0);
+        if (history) {
+            GLOBAL const int* old = &oldNeighbors[i * MAX_NEIGHBORS];
+            const int oldN = oldCount[i];
+            for (int k = 0; k < n; k++) {
+                const int j = row[k];
+                int lo = 0, hi = oldN;
+                while (lo < hi) {
+                    const int mid = (lo + hi) / 2;
+                    if (old[mid] < j)
+                        lo = mid + 1;
+                    else
+                        hi = mid;
+                }
+                /* xi.w is the entry's "active" flag: a spring is valid only while it is set */
+                xi[i * MAX_NEIGHBORS + k] = lo < oldN && old[lo] == j ? oldXi[i * MAX_NEIGHBORS + lo] : make_mixed4(0, 0, 0, 0);
+            }
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ pair contacts */
+
+DEVICE DemContactParameters demLaw(GLOBAL const mixed* RESTRICT laws, int index) {
+    GLOBAL const mixed* l = &laws[index * LAW_FIELDS];
+    DemContactParameters p;
+    p.normalLaw = (int) l[0];
+    p.dampingLaw = (int) l[1];
+    p.tangentialLaw = (int) l[2];
+    p.rollingLaw = (int) l[3];
+    p.stiffness = l[4];
+    p.tangentialStiffness = l[5];
+    p.tangentialDampingRatio = l[6];
+    p.youngsModulus = l[7];
+    p.shearModulus = l[8];
+    p.restitution = l[9];
+    p.zeta = l[10];
+    p.friction = l[11];
+    p.rollingFriction = l[12];
+    p.includeNormalSpring = (int) l[13];
+    return p;
+}
+
+DEVICE mixed3 demSpinAt(GLOBAL const mixed4* RESTRICT w, int i) {
+    const mixed4 a = w[i];
+    return make_mixed3(a.x, a.y, a.z);
+}
+
+/**
+ * One thread per row (particle i): the contacts with its neighbours j > i, the CPU engine's pair loop
+ * term by term.  The force and torque on i are summed in the thread and added once; those on j are added
+ * per contact.  Both go to 64-bit fixed-point buffers, so the sums do not depend on the order in which
+ * threads add them.  Energy, contact count and largest overlap are per row (written by one thread);
+ * with accumulate = 1 the dissipated energies are added to per-row running sums.
+ */
+KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
+                          GLOBAL const mixed4* RESTRICT vHistory, GLOBAL const mixed4* RESTRICT vDamping,
+                          GLOBAL const mixed4* RESTRICT wHistory, GLOBAL const mixed4* RESTRICT wDamping,
+                          GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed* RESTRICT mass, GLOBAL const mixed* RESTRICT invInertia,
+                          GLOBAL const int* RESTRICT material, GLOBAL const mixed* RESTRICT laws,
+                          GLOBAL const int* RESTRICT neighbors, GLOBAL const int* RESTRICT count, GLOBAL mixed4* RESTRICT xiStore,
+                          GLOBAL mm_long* RESTRICT force, GLOBAL mm_long* RESTRICT torque,
+                          GLOBAL mixed* RESTRICT rowEnergy, GLOBAL mixed* RESTRICT rowDissipation, GLOBAL int* RESTRICT rowContacts,
+                          GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
+                          mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, int history, int advance, int hasSpins,
+                          int hasDampingSpins) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
+        const mixed3 xi0 = demLoadPosition(posq, posqCorrection, i);
+        const mixed ri = radius[i], mi = mass[i];
+        const int n = count[i];
+        mixed3 fi = make_mixed3(0, 0, 0), ti = make_mixed3(0, 0, 0);
+        mixed energy = 0, normalDamping = 0, tangentialDamping = 0, sliding = 0, rolling = 0, maxOverlap = 0;
+        int contacts = 0;
+        for (int k = 0; k < n; k++) {
+            const int e = i * MAX_NEIGHBORS + k;
+            const int j = neighbors[e];
+            const mixed rj = radius[j];
+            const mixed3 y = demLoadPosition(posq, posqCorrection, j);
+            const mixed3 dx = make_mixed3(xi0.x - y.x, xi0.y - y.y, xi0.z - y.z);
+            const mixed d2 = dx.x * dx.x + dx.y * dx.y + dx.z * dx.z, sumR = ri + rj;
+            if (!(d2 < sumR * sumR)) {
+                if (advance)
+                    xiStore[e].w = 0;
+                continue;
+            }
+            const mixed d = sqrt(d2), inverseD = 1 / d;
+            DemContactInput s;
+            s.normal = make_mixed3(dx.x * inverseD, dx.y * inverseD, dx.z * inverseD);
+            s.overlap = sumR - d;
+            s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;
+            s.armJ = d - s.armI;
+            const mixed mj = mass[j];
+            s.effectiveMass = mi * mj / (mi + mj);
+            s.effectiveRadius = ri * rj / sumR;
+            s.circleDistance = d;
+            s.radiusI = ri;
+            s.radiusJ = rj;
+            s.rollingInverseInertia = invInertia[i] + invInertia[j];
+            const mixed3 nrm = s.normal;
+            const mixed4 vhi = vHistory[i], vhj = vHistory[j], vdi = vDamping[i], vdj = vDamping[j];
+            s.historyVelocity = make_mixed3(vhi.x - vhj.x, vhi.y - vhj.y, vhi.z - vhj.z);
+            s.dampingVelocity = make_mixed3(vdi.x - vdj.x, vdi.y - vdj.y, vdi.z - vdj.z);
+            s.relativeSpin = make_mixed3(0, 0, 0);
+            if (hasSpins) {
+                const mixed3 wi = demSpinAt(wHistory, i), wj = demSpinAt(wHistory, j);
+                s.historyVelocity = demSub(demAdd(s.historyVelocity, demCross(wi, demScale(nrm, -s.armI))), demCross(wj, demScale(nrm, s.armJ)));
+            }
+            if (hasDampingSpins) {
+                const mixed3 wi = demSpinAt(wDamping, i), wj = demSpinAt(wDamping, j);
+                s.dampingVelocity = demSub(demAdd(s.dampingVelocity, demCross(wi, demScale(nrm, -s.armI))), demCross(wj, demScale(nrm, s.armJ)));
+                s.relativeSpin = demSub(wi, wj);
+            }
+            const DemContactParameters p = demLaw(laws, material[i] * NUM_MATERIALS + material[j]);
+            mixed3 xi = make_mixed3(0, 0, 0);
+            if (history) {
+                const mixed4 stored = xiStore[e];
+                if (stored.w != 0)
+                    xi = make_mixed3(stored.x, stored.y, stored.z);
+            }
+            const DemContactOutput r = demEvaluateContact(&p, &s, &xi, historyDt, guardDt);
+            if (advance)
+                xiStore[e] = make_mixed4(xi.x, xi.y, xi.z, 1);
+            fi = demAdd(fi, r.forceOnI);
+            ti = demAdd(ti, r.torqueOnI);
+            demAddFixed3(force, j, demNeg(r.forceOnI), forceScale, status);
+            demAddFixed3(torque, j, r.torqueOnJ, torqueScale, status);
+            energy += r.energy;
+            normalDamping += r.normalDamping;
+            tangentialDamping += r.tangentialDamping;
+            sliding += r.sliding;
+            rolling += r.rolling;
+            maxOverlap = fmax(maxOverlap, s.overlap);
+            contacts++;
+        }
+        if (contacts > 0) {
+            demAddFixed3(force, i, fi, forceScale, status);
+            demAddFixed3(torque, i, ti, torqueScale, status);
+        }
+        rowEnergy[i] = energy;
+        rowContacts[i] = contacts;
+        rowMaxOverlap[i] = maxOverlap;
+        if (historyDt > 0) {
+            rowDissipation[4 * i] += normalDamping;
+            rowDissipation[4 * i + 1] += tangentialDamping;
+            rowDissipation[4 * i + 2] += sliding;
+            rowDissipation[4 * i + 3] += rolling;
+        }
+    }
+}
+
+/** Add this engine's forces to the Context's (OpenMM's fixed point, 2^32 per kJ/mol/nm). */
+KERNEL void demAddToContext(GLOBAL const mm_long* RESTRICT force, GLOBAL mm_long* RESTRICT contextForce, mixed forceInverseScale,
+                            GLOBAL int* RESTRICT status) {
+    for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE)
+        for (int k = 0; k < 3; k++)
+            contextForce[i + k * DEM_PADDED_ATOMS] += demToFixed((mixed) force[3 * i + k] * forceInverseScale, (mixed) 0x100000000, status, 4);
+}
