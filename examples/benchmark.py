@@ -201,8 +201,8 @@ def _step_with_progress(sim, seconds, what, chunk=500):
     return steps
 
 
-def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
-    """Time `steps` steps at 250 RPM; returns a dict for the table."""
+def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **variant):
+    """Time `steps` steps at 250 RPM; returns a dict for the table (`properties`: the platform's)."""
     x, v, w, angle, scale = bed
     n = len(x) * variant.get("tiles", 1) ** 2
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
@@ -213,7 +213,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
         with warnings.catch_warnings():
             # a stirred bed has particles in contact, some overlapping by more than 1 %: expected here
             warnings.filterwarnings("ignore", message=".*overlap initially.*")
-            sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
+            sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None,
+                                   properties=properties)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
     if variant.get("moving", True) and variant.get("walls", True):
@@ -288,6 +289,28 @@ def fmt_table(rows, yardstick):
     return "\n".join(out)
 
 
+def gpu_rows(args, sizes, steps, stir, bed_for, log):
+    """The GPU platform's rows: every size and precision (with --tiles, the first size tiled instead); each row
+    printed (and appended to --json) as soon as it is measured, so that a run cut short keeps what it did."""
+    rows = []
+    precisions = [p.strip() for p in args.precision.split(",")]
+    cases = [(sizes[0], args.tiles)] if args.tiles > 1 else [(n, 1) for n in sizes]
+    for n, tiles in cases:
+        bed = bed_for(n)
+        for precision in precisions:
+            r = run_case(bed, args.gpu, "native", None, steps, properties={"Precision": precision}, tiles=tiles)
+            r["precision"] = precision
+            rows.append(r)
+            print(f"{args.gpu} {precision}: N = {r['N']:>8} ({tiles}x{tiles} tiles of {n}), {steps} steps, "
+                  f"{1e6 * r['wall'] / steps:9.1f} us/step, {r['rate']:.3g} particle-steps/s, "
+                  f"{r['stats']['neighbor_list_builds']} list builds, {r['stats']['pair_contacts']} pair contacts, "
+                  f"{r['outside'] if r['outside'] is not None else '-'} outside the bowl", flush=True)
+            if args.json:
+                with open(args.json, "a") as f:
+                    f.write(json.dumps({k: v for k, v in r.items() if k != "stats"} | {"stats": dict(r["stats"])}) + "\n")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="4000,18000", help="comma-separated particle counts (default 4000,18000)")
@@ -318,6 +341,9 @@ def main(argv=None):
     ap.add_argument("--contact-models", action="store_true",
                     help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
                          "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
+    ap.add_argument("--gpu", default=None, metavar="OpenCL|CUDA",
+                    help="time only this GPU platform (beds settled on the CPU platform as usual), in each --precision")
+    ap.add_argument("--precision", default="mixed", help="comma-separated GPU precisions (mixed, double; default mixed)")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     args = ap.parse_args(argv)
@@ -340,6 +366,8 @@ def main(argv=None):
         bed = stirred_bed(n, args.cache, settle, stir_time, cores, log)
         return shuffled(bed) if args.shuffle else bed
 
+    if args.gpu:
+        return gpu_rows(args, sizes, steps, stir, bed_for, log)
     all_rows = []
     for stir_time in stirs:
         rows, yardstick = [], {}

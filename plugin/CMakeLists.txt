@@ -34,7 +34,7 @@ set_target_properties(OpenMMDem PROPERTIES INSTALL_RPATH "$ORIGIN:$ORIGIN/../../
                       BUILD_RPATH "${OPENMM_DIR}/lib")
 
 # The double-precision contact engine of the Reference and CPU platforms (engine/: one file per thing it
-# owns, see engine/DemEngine.h).  platforms/common is left for the shared GPU code, as in OpenMM.
+# owns, see engine/DemEngine.h).  The GPU kernels (platforms/common, opencl, cuda) follow below.
 set(DEM_ENGINE_SOURCES
     engine/DemEngine.cpp engine/DemMeshes.cpp engine/DemPairList.cpp engine/DemPairContacts.cpp
     engine/DemWallContacts.cpp engine/DemCheckpoint.cpp engine/DemContactModel.cpp)
@@ -64,9 +64,11 @@ set_target_properties(OpenMMDemCPU PROPERTIES
 # GPU kernels on OpenMM's common compute layer (platforms/common), compiled into one library per GPU
 # platform.  The device sources are embedded as strings and compiled at run time by the platform.
 set(DEM_KERNEL_FILES "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc"
+                     "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demWalls.cc"
                      "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h")
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DEM_KERNEL_FILES})
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc" DEM_ENGINE_SOURCE)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demWalls.cc" DEM_WALLS_SOURCE)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h" DEM_CONTACT_LAW_SOURCE)
 configure_file(platforms/common/src/CommonDemKernelSources.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/CommonDemKernelSources.cpp" @ONLY)
 set(DEM_COMMON_SOURCES platforms/common/src/CommonDemKernels.cpp "${CMAKE_CURRENT_BINARY_DIR}/CommonDemKernelSources.cpp")
@@ -157,7 +159,7 @@ if(OPENMMDEM_BUILD_TESTS)
         add_test(NAME TestCudaKernelsCompile COMMAND "${CMAKE_COMMAND}" -DNVCC=${NVCC_EXECUTABLE}
                  -DPRELUDE=${CMAKE_CURRENT_SOURCE_DIR}/tests/CudaCommonPrelude.h
                  -DLAWS=${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmmdem/internal/laws/ContactLawSource.h
-                 -DENGINE=${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc
+                 "-DENGINE=${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demEngine.cc;${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels/demWalls.cc"
                  -DOUT=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/CheckCudaKernels.cmake)
     endif()
 endif()

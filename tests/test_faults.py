@@ -88,8 +88,8 @@ def test_cli_errors_are_one_line_and_status_2(tmp_path, capsys):
              (["--out", str(a_file / "sub")], "cannot be created"),
              (["--threads", "100000"], "more than 4 times")]
     if "OpenCL" in cli._platforms():
-        # the GPU kernels have no triangle-mesh walls yet: the Mi-Pro bowl is refused in one line
-        cases.append((["--platform", "OpenCL"], "triangle-mesh walls are not implemented in the GPU kernels"))
+        # the GPU kernels have no custom spring force: refused in one line
+        cases.append((["--platform", "OpenCL", "--normal-force", "custom"], "the GPU kernels do not run"))
     for argv, words in cases:
         assert cli.main(["mipro", "--particles", "30", *argv] +
                         ([] if "--out" in argv else ["--out", str(tmp_path / "run")])) == 2, argv

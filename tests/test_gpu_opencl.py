@@ -10,6 +10,7 @@ precision force array: forces read through it agree to 1e-6 of the largest force
 the DEM kernels) to 1e-12.
 """
 import math
+import os
 
 import numpy as np
 import openmm
@@ -19,16 +20,20 @@ import openmmdem as dem
 from openmmdem import DemForce, DemIntegrator
 
 
+# The GPU platform under test: OpenCL (PoCL in CI); examples/gpu_device_check.sh runs the same tests on CUDA.
+GPU = os.environ.get("OPENMMDEM_TEST_GPU_PLATFORM", "OpenCL")
+
+
 def _opencl_device():
-    """None when the OpenCL platform can run a Context here, else why not."""
-    if "OpenCL" not in dem.KERNEL_PLATFORMS:
-        return "openmmdem was built without the OpenCL kernels, or OpenMM has no OpenCL platform"
+    """None when the GPU platform can run a Context here, else why not."""
+    if GPU not in dem.KERNEL_PLATFORMS:
+        return f"openmmdem was built without the {GPU} kernels, or OpenMM has no {GPU} platform"
     try:
         system = openmm.System()
         system.addParticle(1.0)
-        openmm.Context(system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName("OpenCL"))
+        openmm.Context(system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName(GPU))
     except Exception as exc:   # no device, no driver
-        return f"no OpenCL device: {str(exc).strip()}"
+        return f"no {GPU} device: {str(exc).strip()}"
     return None
 
 
@@ -108,9 +113,9 @@ def relative(a, b):
     return np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(np.asarray(b))), 1e-300)
 
 
-def test_the_opencl_kernels_are_loaded():
-    assert "OpenCL" in dem.KERNEL_PLATFORMS
-    assert "OpenCL" in dem.simulation.SUPPORTED_PLATFORMS
+def test_the_gpu_kernels_are_loaded():
+    assert GPU in dem.KERNEL_PLATFORMS
+    assert GPU in dem.simulation.SUPPORTED_PLATFORMS
 
 
 @pytest.mark.parametrize("model", ["linear", "hertz_fixed_arm"])
@@ -118,7 +123,7 @@ def test_forces_and_torques_on_a_frozen_configuration_match_reference(model):
     kw = dict(hertz=model != "linear", fixed_arm=model != "linear")
     state = compressed(**kw)
     ref = snapshot(*cluster("Reference", state=state, **kw))
-    gpu = snapshot(*cluster("OpenCL", properties=MIXED, state=state, **kw))
+    gpu = snapshot(*cluster(GPU, properties=MIXED, state=state, **kw))
     assert np.count_nonzero(np.abs(ref["f"]).sum(axis=1)) > 30   # contacts do exist
     assert relative(gpu["f"], ref["f"]) < 1e-6                   # OpenMM's single-precision State forces
     assert relative(gpu["t"], ref["t"]) < 1e-12
@@ -129,12 +134,12 @@ def test_forces_and_torques_on_a_frozen_configuration_match_reference(model):
 def test_a_short_trajectory_matches_reference(precision):
     """30 steps from the densest state: contacts made and broken, springs carried across list rebuilds."""
     runs = {}
-    for platform in ("Reference", "OpenCL"):
-        context, integrator, force = cluster(platform, properties={"Precision": precision} if platform == "OpenCL" else None,
+    for platform in ("Reference", GPU):
+        context, integrator, force = cluster(platform, properties={"Precision": precision} if platform == GPU else None,
                                              state=compressed())
         integrator.step(30)
         runs[platform] = snapshot(context, integrator, force), force.getContactStatistics(context)
-    (ref, sref), (gpu, sgpu) = runs["Reference"], runs["OpenCL"]
+    (ref, sref), (gpu, sgpu) = runs["Reference"], runs[GPU]
     assert sref.neighborListBuilds >= 3 and sref.pairContacts > 20
     assert sgpu.pairContacts == sref.pairContacts
     for key in ("x", "v", "w", "t"):
@@ -145,8 +150,8 @@ def test_a_short_trajectory_matches_reference(precision):
 
 
 def test_steps_in_one_call_equal_single_steps_exactly():
-    a = cluster("OpenCL", properties=MIXED)
-    b = cluster("OpenCL", properties=MIXED)
+    a = cluster(GPU, properties=MIXED)
+    b = cluster(GPU, properties=MIXED)
     a[1].step(40)
     for _ in range(40):
         b[1].step(1)
@@ -156,13 +161,13 @@ def test_steps_in_one_call_equal_single_steps_exactly():
 
 
 def test_checkpoint_round_trip_continues_exactly():
-    context, integrator, force = cluster("OpenCL", properties=MIXED)
+    context, integrator, force = cluster(GPU, properties=MIXED)
     integrator.step(60)
     saved = context.createCheckpoint()
     integrator.step(90)
     straight = snapshot(context, integrator, force)
     stats = force.getContactStatistics(context)
-    other = cluster("OpenCL", properties=MIXED, state=compressed())   # another state, overwritten by the checkpoint
+    other = cluster(GPU, properties=MIXED, state=compressed())   # another state, overwritten by the checkpoint
     other[0].loadCheckpoint(saved)
     other[1].step(90)
     resumed = snapshot(*other)
@@ -175,7 +180,7 @@ def test_checkpoint_round_trip_continues_exactly():
 
 def test_a_reference_checkpoint_is_refused_with_a_clear_error():
     ref = cluster("Reference")
-    gpu = cluster("OpenCL", properties=MIXED)
+    gpu = cluster(GPU, properties=MIXED)
     with pytest.raises(openmm.OpenMMException, match="[Pp]latform"):
         gpu[0].loadCheckpoint(ref[0].createCheckpoint())
 
@@ -199,7 +204,7 @@ def _restitution(context, integrator, e, phase, m, v_rel=2e-4):
     raise RuntimeError("the contact did not end")
 
 
-@pytest.mark.parametrize("platform", ["Reference", "OpenCL"])
+@pytest.mark.parametrize("platform", ["Reference", GPU])
 def test_restitution_matches_the_requested_value_averaged_over_contact_phases(platform):
     """Phase-averaged over 40 contact phases at C = dt / sqrt(m*/k) = 0.05, as on Reference."""
     e = 0.5
@@ -215,7 +220,7 @@ def test_restitution_matches_the_requested_value_averaged_over_contact_phases(pl
     system.addForce(force)
     integrator = DemIntegrator(dt)
     context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform),
-                             MIXED if platform == "OpenCL" else {})
+                             MIXED if platform == GPU else {})
     global DT
     saved, DT = DT, dt
     try:
@@ -235,25 +240,151 @@ def test_unsupported_scenes_are_clear_errors():
             force.addParticle(R, 0)
         setup(system, force)
         system.addForce(force)
-        return openmm.Context(system, DemIntegrator(DT), openmm.Platform.getPlatformByName("OpenCL"), properties)
+        return openmm.Context(system, DemIntegrator(DT), openmm.Platform.getPlatformByName(GPU), properties)
 
     with pytest.raises(openmm.OpenMMException, match="Precision 'mixed' or 'double'"):
         context_with(lambda s, f: None, {"Precision": "single"})
-    with pytest.raises(openmm.OpenMMException, match="triangle-mesh walls are not implemented in the GPU kernels"):
-        context_with(lambda s, f: f.addMeshFlat([0, 0, 0, 1e7, 0, 0, 0, 0, 1e7], [0, 1, 2], 0, STIFFNESS))
     with pytest.raises(openmm.OpenMMException, match="custom normal law"):
         context_with(lambda s, f: f.setNormalLaw("1e3*delta"))
     with pytest.raises(openmm.OpenMMException, match="only force"):
         context_with(lambda s, f: s.addForce(openmm.CustomExternalForce("0")))
 
 
+def test_forces_beyond_the_range_of_openmms_gpu_force_buffer_come_from_the_dem_kernels():
+    """Millimetre granules at k = 1e4 N/m push with about 1e11 kJ/mol/nm, beyond the +-2.1e9 that OpenMM's
+    fixed-point GPU force buffer holds: State.getForces() says so, DemForce.getContactForces() and
+    Simulation.forces give them."""
+    scene = dem.Scene(gravity=(0, -9.81, 0), stiffness=1e4)
+    material = dem.Material(density=1750.0, restitution=0.5, friction=0.3)
+    scene.add_particles([[0, 0.0, 0], [0, 1.95e-3, 0], [2.0e-3, 0.4e-3, 0]], radius=1e-3, material=material)
+    sims = {p: scene.simulation(timestep=1e-6, platform=p) for p in ("Reference", GPU)}
+    ref, gpu = sims["Reference"].forces, sims[GPU].forces
+    assert np.abs(ref).max() * 6.02214076e11 > 1e10       # N -> kJ/mol/nm: beyond the buffer's range
+    assert relative(gpu, ref) < 1e-12
+    with pytest.raises(openmm.OpenMMException, match="range of the GPU platform's force buffer"):
+        sims[GPU].context.getState(getForces=True)
+
+
 def test_simulation_runs_on_opencl_in_mixed_precision():
     scene = dem.Scene(gravity=(0, -9.81, 0))
     material = dem.Material(density=1750.0, restitution=0.5, friction=0.3)
     scene.add_particles([[0, 0.0, 0], [0, 2.05e-3, 0]], radius=1e-3, material=material)
-    sim = scene.simulation(timestep=1e-5, platform="OpenCL")
+    sim = scene.simulation(timestep=1e-5, platform=GPU)
     assert sim.context.getPlatform().getPropertyValue(sim.context, "Precision") == "mixed"
     ref = scene.simulation(timestep=1e-5, platform="Reference")
     sim.step(200)
     ref.step(200)
     np.testing.assert_allclose(sim.positions, ref.positions, rtol=0, atol=1e-12 * 2e-3)
+
+
+# ------------------------------------------------------------------ triangle-mesh walls
+
+def _pyramid(W=20 * R, H=10 * R):
+    """A square pyramid (convex edges and apex), normals out."""
+    v = np.array([[-W, 0, -W], [W, 0, -W], [W, 0, W], [-W, 0, W], [0, H, 0]])
+    return v, [[0, 4, 1], [1, 4, 2], [2, 4, 3], [3, 4, 0]]
+
+
+def _fan(centre, radius=8 * R):
+    """Six triangles around a vertex in a horizontal plane (normals +y): seams and a shared vertex."""
+    a = np.arange(6) * np.pi / 3
+    rim = np.column_stack([radius * np.cos(a), np.zeros(6), radius * np.sin(a)]) + centre
+    return np.vstack([centre, rim]), [[0, 1 + (k + 1) % 6, 1 + k] for k in range(6)]
+
+
+FAN_CENTRE = np.array([0.0, 0.0, 60 * R])
+
+
+def _wall_centres():
+    W, H = 20 * R, 10 * R
+    n = np.array([1.0, 2.0, 0.0]) / np.sqrt(5.0)        # normal of the +x face
+    en = np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)
+    return np.array([[0, H + 0.999 * R, 0],                                 # the apex: a vertex contact
+                     np.array([W / 2, H / 2, 0.3 * W]) + 0.999 * R * n,     # a face
+                     np.array([W / 2, H / 2, W / 2]) + 0.999 * R * en,      # a convex edge
+                     np.array([-W / 2, H / 2, -0.3 * W]) + 0.999 * R * np.array([-1.0, 2.0, 0.0]) / np.sqrt(5.0),
+                     FAN_CENTRE + [0, 0.999 * R, 0],                        # the fan's shared vertex (one plane)
+                     FAN_CENTRE + [4 * R * np.cos(np.pi / 3), 0.999 * R, 4 * R * np.sin(np.pi / 3)]])   # a seam
+
+
+def wall_scene(platform, rpm=30.0, properties=None, friction=0.3, rolling=0.05):
+    """Spheres on a turning pyramid (faces, convex edges, the apex) and on a static fan (seams, a shared
+    vertex), with friction and rolling friction; the walls' velocity taken at the contact point."""
+    system = openmm.System()
+    force = DemForce(STIFFNESS)
+    mat = force.addMaterial(0.7, friction, rolling)
+    v, f = _pyramid()
+    force.addMeshFlat(np.ravel(v).tolist(), np.ravel(f).astype(float).tolist(), mat, 2 * STIFFNESS)
+    force.setMeshRotationXYZ(0, 0, 0, 0, 0, 1, 0, rpm)
+    v, f = _fan(FAN_CENTRE)
+    force.addMeshFlat(np.ravel(v).tolist(), np.ravel(f).astype(float).tolist(), mat, 0)
+    # With the paper's choice (each element's velocity at its incentre) the wall velocity jumps across a
+    # ridge, where which of the two elements keeps the contact is decided by round-off.
+    force.setWallVelocityAtContactPoint(True)
+    centres = _wall_centres()
+    for _ in centres:
+        system.addParticle(MASS)
+        force.addParticle(R, mat)
+    system.addForce(force)
+    # strong gravity keeps the spheres pressed on the walls (each bounce lasts a few steps)
+    integrator = DemIntegrator(DT, 0, -1e-10, 0)
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform), properties or {})
+    context.setPositions(centres)
+    integrator.setAngularVelocitiesFlat(np.tile([0.0, 1e-9, 0.0], len(centres)))
+    return context, integrator, force
+
+
+def _wall_state(context, integrator, force):
+    s = snapshot(context, integrator, force)
+    loads = force.getMeshLoadsFlat(context)
+    stats = force.getContactStatistics(context)
+    s.update(mesh_force=np.array(loads[0]), mesh_torque=np.array(loads[1]), angle=integrator.getMeshAngle(0),
+             features=(stats.wallFaceContacts, stats.wallEdgeContacts, stats.wallVertexContacts),
+             dissipated=stats.dissipatedNormalDamping + stats.dissipatedTangentialDamping + stats.dissipatedSliding)
+    return s
+
+
+def test_wall_contacts_at_faces_edges_and_vertices_match_reference():
+    ref = _wall_state(*wall_scene("Reference"))
+    gpu = _wall_state(*wall_scene(GPU, properties=MIXED))
+    assert ref["features"] == (4, 1, 1)     # the fan's vertex and seam count as faces, as on Reference
+    assert gpu["features"] == ref["features"]
+    assert relative(gpu["f"], ref["f"]) < 1e-6
+    for key in ("t", "mesh_force", "mesh_torque"):
+        assert relative(gpu[key], ref[key]) < 1e-9, key
+
+
+def test_a_trajectory_on_turning_and_static_meshes_matches_reference():
+    runs = {}
+    for platform in ("Reference", GPU):
+        context, integrator, force = wall_scene(platform, properties=MIXED if platform == GPU else None)
+        integrator.step(60)
+        runs[platform] = _wall_state(context, integrator, force)
+    ref, gpu = runs["Reference"], runs[GPU]
+    assert ref["angle"] > 0 and gpu["angle"] == ref["angle"]    # n * omega * dt, counted alike
+    assert sum(ref["features"]) > 0 and gpu["features"] == ref["features"]
+    for key in ("x", "v"):
+        assert relative(gpu[key], ref[key]) < 1e-10, key
+    for key in ("w", "t", "mesh_force", "mesh_torque"):
+        assert relative(gpu[key], ref[key]) < 1e-8, key
+    assert gpu["dissipated"] == pytest.approx(ref["dissipated"], rel=1e-9)
+
+
+def test_checkpoint_with_turning_meshes_continues_exactly():
+    context, integrator, force = wall_scene(GPU, properties=MIXED)
+    integrator.step(20)
+    saved = context.createCheckpoint()
+    integrator.step(30)
+    straight = _wall_state(context, integrator, force)
+    sums = force.getMeshLoadSumsFlat(context)
+    other = wall_scene(GPU, properties=MIXED)
+    other[0].loadCheckpoint(saved)
+    other[1].step(30)
+    resumed = _wall_state(*other)
+    for key in ("x", "v", "w", "t", "mesh_force", "mesh_torque"):
+        np.testing.assert_array_equal(resumed[key], straight[key])
+    assert resumed["angle"] == straight["angle"]
+    again = other[2].getMeshLoadSumsFlat(other[0])
+    assert again[2] == sums[2] == 50
+    np.testing.assert_array_equal(np.array(again[0]), np.array(sums[0]))
+    np.testing.assert_array_equal(np.array(again[1]), np.array(sums[1]))

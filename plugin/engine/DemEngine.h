@@ -117,6 +117,29 @@ public:
     /** The laws of every pair of materials (numMaterials^2, row-major), for the GPU kernels' tables. */
     const std::vector<ContactLaws::DemContactParameters>& getPairLaws() const { return pairLaws; }
     int getNumMaterials() const { return numMaterials; }
+    /** The laws of every (mesh, particle material), numMaterials per mesh. */
+    const std::vector<ContactLaws::DemContactParameters>& getWallLaws() const { return wallLaws; }
+    int getNumMeshes() const { return (int) meshes.size(); }
+    /** What the GPU kernels copy of mesh m: its triangles, topology, elements at angle 0 and rotation. */
+    struct MeshView {
+        const std::vector<int>& triangles;
+        const std::vector<int>& edgeNeighbor;
+        const std::vector<int>& fanStart;
+        const std::vector<int>& fan;
+        const std::vector<TriangleGeometry::Element>& referenceElements;
+        int numVertices;
+        bool rotating;
+        OpenMM::Vec3 origin, axis;
+        double maxAxisDistance;
+    };
+    MeshView getMeshView(int m) const {
+        const Mesh& mesh = meshes[m];
+        return {mesh.triangles, mesh.edgeNeighbor, mesh.fanStart, mesh.fan, mesh.referenceElements, (int) mesh.reference.size(),
+                mesh.rotating, mesh.origin, mesh.axis, mesh.maxAxisDistance};
+    }
+    OpenMM::Vec3 getMeshAngularVelocity(int m, const std::map<std::string, double>& parameters) const {
+        return meshAngularVelocity(meshes[m], parameters);
+    }
     DemContactStatistics getStatistics() const {
         DemContactStatistics s = stats;
         s.tangentialHistorySlots = (long long) (pairXi.size() + wallHistory.size());

@@ -1,8 +1,12 @@
 # Compiles the GPU kernels' device code with nvcc (cmake -P; NVCC, PRELUDE, LAWS, ENGINE, OUT set by the
-# caller), in mixed and double precision, as OpenMM's CUDA platform would at run time.
+# caller; ENGINE: the kernel files, a list), in mixed and double precision, as OpenMM's CUDA platform would at run time.
 file(READ "${PRELUDE}" prelude)
 file(READ "${LAWS}" laws)
-file(READ "${ENGINE}" engine)
+set(engine "")
+foreach(file ${ENGINE})   # the kernel files, in program order
+    file(READ "${file}" text)
+    string(APPEND engine "${text}")
+endforeach()
 foreach(mode mixed double)
     set(define "")
     if(mode STREQUAL "double")

@@ -43,6 +43,11 @@ typedef double4 mixed4;
 #define LAW_FIELDS 14
 #define SCAN_THREADS 256
 #define DEM_PADDED_ATOMS 1024
+#define NUM_TRIANGLES 500
+#define NUM_MESHES 2
+#define MAX_WALL_CANDIDATES 64
+#define MAX_WALL_CONTACTS 8
+#define MAX_FOUND 16
 /* the laws' types, as CommonDemEngine::initialize sets them */
 #define DEM_REAL mixed
 #define DEM_REAL3 mixed3

@@ -194,10 +194,6 @@ def _check_platform(name, threads=None):
 
     if name not in built:
         raise _BadArguments(f"openmmdem has kernels for the {' and '.join(built)} platforms only, not {name}")
-    if name in ("OpenCL", "CUDA"):
-        # every command here runs a scene with triangle-mesh walls (bowl, impeller, floor)
-        raise _BadArguments(f"triangle-mesh walls are not implemented in the GPU kernels yet, so this command "
-                            f"cannot run on {name}; use the CPU platform")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
     if threads is not None:
@@ -262,6 +258,9 @@ def _mipro(a):
     for w in geometry.warnings:
         print(f"openmmdem {a.command}: warning: {w}", file=sys.stderr)
     _check_platform(a.platform, a.threads)
+    if a.platform in ("OpenCL", "CUDA") and params.normal_force == "custom":
+        raise _BadArguments("--normal-force custom adds a CustomNonbondedForce beside the DemForce, which the GPU "
+                            "kernels do not run; use --normal-force native there")
     if a.resume and not a.out:
         raise _BadArguments("--resume needs --out DIR (the run directory to continue)")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")

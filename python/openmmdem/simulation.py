@@ -143,7 +143,8 @@ class Simulation:
     platform : {"Reference", "CPU", "OpenCL", "CUDA"}
         The OpenMM platform (OpenCL and CUDA where openmmdem was built with their kernels:
         ``openmmdem.KERNEL_PLATFORMS``; they run in mixed precision unless the ``Precision``
-        property says "double", and do not yet support triangle-mesh walls or a custom normal law).
+        property says "double", and do not yet support a custom normal law or
+        ``normal_force="custom"``).
     threads : int, optional
         CPU threads (CPU platform only).
     C : float
@@ -283,8 +284,19 @@ class Simulation:
     @property
     def forces(self):
         """(N, 3) N: all forces on each particle at the current state (gravity excluded)."""
-        f = self._state(getForces=True).getForces(asNumpy=True)
-        return from_openmm(f.value_in_unit(unit.kilojoule_per_mole / unit.nanometer), "force")
+        return from_openmm(self.forces_openmm(), "force")
+
+    def forces_openmm(self, state=None):
+        """(N, 3) kJ/mol/nm: :attr:`forces` in OpenMM's units, from `state` (made with getForces) if given.
+
+        On the GPU platforms the DemForce is the only force and its forces come from the DEM kernels'
+        own double-precision sums (OpenMM's GPU force buffer holds at most 2.1e9 kJ/mol/nm, far less than
+        the contact forces of millimetre granules), so `state` is not used there.
+        """
+        if self.platform_name in _platforms.GPU_PLATFORMS:
+            return np.asarray(self.dem_force.getContactForcesFlat(self.context)).reshape(-1, 3)
+        f = (state if state is not None else self._state(getForces=True)).getForces(asNumpy=True)
+        return np.asarray(f.value_in_unit(unit.kilojoule_per_mole / unit.nanometer))
 
     @property
     def torques(self):
@@ -383,7 +395,7 @@ class Simulation:
     # ------------------------------------------------------------------ loads on the meshes
     def _mesh_loads(self):
         """(forces (M, 3) N, torques (M, 3) N m) on the meshes, evaluated at the current state."""
-        self._state(getForces=True)   # one evaluation of the current state, as for `forces`
+        self.forces_openmm()   # one evaluation of the current state, as for `forces`
         f, t = self.dem_force.getMeshLoadsFlat(self.context)
         return (from_openmm(np.asarray(f).reshape(-1, 3), "force"),
                 from_openmm(np.asarray(t).reshape(-1, 3), "torque"))

@@ -179,6 +179,10 @@ public:
             self->getMeshRotation(index, o, a, rpm);
             return Py_BuildValue("(ddddddd)", o[0], o[1], o[2], a[0], a[1], a[2], rpm);
         }
+        /** Forces in kJ/mol/nm of this DemForce in the current state, flat (see DemForce::getContactForces). */
+        PyObject* getContactForcesFlat(OpenMM::Context& context) const {
+            return flatList(self->getContactForces(context));
+        }
         /** Torques in kJ/mol of the last evaluation, flat. */
         PyObject* getTorquesFlat(OpenMM::Context& context) const {
             return flatList(self->getTorques(context));

@@ -2,7 +2,9 @@
 #include "openmmdem/DemKernels.h"
 #include "openmmdem/internal/DemForceImpl.h"
 #include "openmmdem/internal/NormalLawProgram.h"
+#include "openmm/Context.h"
 #include "openmm/OpenMMException.h"
+#include "openmm/State.h"
 #include "openmm/internal/AssertionUtilities.h"
 #include <cmath>
 #include <sstream>
@@ -256,6 +258,15 @@ std::vector<Vec3> DemForce::getTorques(Context& context) const {
     std::vector<Vec3> torques;
     impl.getKernel().getAs<CalcDemForceKernel>().getTorques(torques);
     return torques;
+}
+
+std::vector<Vec3> DemForce::getContactForces(Context& context) const {
+    DemForceImpl& impl = dynamic_cast<DemForceImpl&>(getImplInContext(context));
+    std::vector<Vec3> forces;
+    if (impl.getKernel().getAs<CalcDemForceKernel>().computeContactForces(getContextImpl(context), forces))
+        return forces;
+    // A platform whose force array holds any value: the Context's evaluation of this force's group.
+    return context.getState(State::Forces, false, 1 << getForceGroup()).getForces();
 }
 
 void DemForce::getMeshLoads(Context& context, std::vector<Vec3>& forces, std::vector<Vec3>& torques) const {

@@ -69,10 +69,11 @@ def read_frame(sim, time):
     -------
     Frame
     """
-    st = sim.context.getState(getPositions=True, getVelocities=True, getForces=True)
+    gpu = sim.platform_name in ("OpenCL", "CUDA")   # forces through the DEM kernels there (Simulation.forces_openmm)
+    st = sim.context.getState(getPositions=True, getVelocities=True, getForces=not gpu)
     pos = st.getPositions(asNumpy=True).value_in_unit(unit.nanometer)
     vel = st.getVelocities(asNumpy=True).value_in_unit(unit.nanometer / unit.picosecond)
-    frc = st.getForces(asNumpy=True).value_in_unit(unit.kilojoule_per_mole / unit.nanometer)
+    frc = sim.forces_openmm(st)
     return Frame(time=float(time), step=int(st.getStepCount()), state=st,
                  positions=from_openmm(pos, "length"), velocities=from_openmm(vel, "velocity"),
                  forces=from_openmm(frc, "force"), angular_velocities=sim.angular_velocities,

@@ -165,6 +165,13 @@ public:
     /** Torques (kJ/mol) of the last force evaluation in a Context. */
     std::vector<OpenMM::Vec3> getTorques(OpenMM::Context& context) const;
     /**
+     * The forces (kJ/mol/nm) this DemForce exerts in the Context's current state, in double precision.
+     * On the Reference and CPU platforms they are what State.getForces() reports for the DemForce's force
+     * group; on the GPU platforms they come from the DEM kernels' own sums, which hold forces beyond the
+     * +-2.1e9 kJ/mol/nm that OpenMM's fixed-point force buffer (and so State.getForces()) can.
+     */
+    std::vector<OpenMM::Vec3> getContactForces(OpenMM::Context& context) const;
+    /**
      * The loads the particles exert on each mesh in the last force evaluation in a Context, in world
      * axes: forces in kJ/mol/nm, and torques in kJ/mol about each mesh's rotation origin (the world
      * origin for a static mesh), the reactions of the rolling-friction couples included.

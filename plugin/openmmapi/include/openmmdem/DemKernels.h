@@ -23,6 +23,11 @@ public:
     virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force) = 0;
     virtual DemContactStatistics getStatistics() const = 0;
     virtual void getTorques(std::vector<OpenMM::Vec3>& torques) const = 0;
+    /**
+     * Evaluate the current state and give this force's forces in double precision, where the platform's
+     * own force array cannot hold them (the GPU platforms); false: read them from the Context instead.
+     */
+    virtual bool computeContactForces(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& forces) { return false; }
     /** The loads on the meshes of the last evaluation (see DemForce::getMeshLoads). */
     virtual void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const = 0;
     /** Their sums over the committed steps since the last reset; returns the number of steps. */

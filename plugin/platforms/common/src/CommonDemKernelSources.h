@@ -9,6 +9,7 @@ namespace OpenMMDem {
 namespace CommonDemKernelSources {
 extern const std::string contactLawSource;   // openmmapi/include/openmmdem/internal/laws/ContactLawSource.h
 extern const std::string demEngine;          // kernels/demEngine.cc
+extern const std::string demWalls;           // kernels/demWalls.cc
 }
 }
 

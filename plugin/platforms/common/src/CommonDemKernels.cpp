@@ -21,6 +21,13 @@ namespace {
 
 const int LawFields = 14;     // the fields of DemContactParameters the device reads (demLaw)
 const int ScanThreads = 256;
+const int MaxWallCandidates = 64;   // triangles within reach of one particle (more: an error, never a silent loss)
+const int MaxWallContacts = 8;      // springs kept per particle, as the CPU engine's
+const int MaxFound = 16;            // distinct wall contacts of one particle in one evaluation
+
+mm_double4 double4Of(const Vec3& v, double w = 0.0) {
+    return mm_double4(v[0], v[1], v[2], w);
+}
 const std::uint32_t GpuCheckpointMagic = 0x44454d47;   // "DEMG": the GPU engine's state (same platform only)
 
 /** The largest power of two p with p * bound <= 2^62: the fixed-point scale for sums bounded by `bound`. */
@@ -62,9 +69,6 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     if (!cc.getUseDoublePrecision() && !cc.getUseMixedPrecision())
         throw OpenMMException("DemForce on a GPU platform needs Precision 'mixed' or 'double': single precision loses the "
                               "overlaps (differences of positions of order 1e7 nm)");
-    if (force.getNumMeshes() > 0)
-        throw OpenMMException("DemForce: triangle-mesh walls are not implemented in the GPU kernels yet; run scenes with "
-                              "meshes on the CPU or Reference platform");
     if (!force.getNormalLaw().empty())
         throw OpenMMException("DemForce: a custom normal law (setNormalLaw) is not implemented in the GPU kernels yet; "
                               "use the CPU or Reference platform");
@@ -77,6 +81,7 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
                                   std::to_string(system.getNumForces()) + " forces)");
     host.initialize(system, force);   // the CPU engine's checks and laws
     mixedPrecision = !cc.getUseDoublePrecision();
+    wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
     numParticles = force.getNumParticles();
     const int n = numParticles;
     vector<double> r(n), m(n), ii(n), travel(n);
@@ -135,6 +140,7 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
         cc.clearBuffer(*a);
     statusHost.assign(8, 0);
     lastTorque = &contextTorque;
+    initializeMeshes();
 
     std::map<std::string, std::string> defines;
     defines["NUM_PARTICLES"] = std::to_string(n);
@@ -144,13 +150,19 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     defines["LAW_FIELDS"] = std::to_string(LawFields);
     defines["SCAN_THREADS"] = std::to_string(ScanThreads);
     defines["DEM_PADDED_ATOMS"] = std::to_string(cc.getPaddedNumAtoms());
+    defines["NUM_TRIANGLES"] = std::to_string(numTriangles);
+    defines["NUM_MESHES"] = std::to_string(numMeshes);
+    defines["MAX_WALL_CANDIDATES"] = std::to_string(MaxWallCandidates);
+    defines["MAX_WALL_CONTACTS"] = std::to_string(MaxWallContacts);
+    defines["MAX_FOUND"] = std::to_string(MaxFound);
     if (mixedPrecision)
         defines["DEM_MIXED"] = "1";
     // The laws with the device's types (ContactLawSource.h reads DEM_REAL and the rest when DEM_REAL is set).
     std::string prelude = "#define DEM_REAL mixed\n#define DEM_REAL3 mixed3\n#define DEM_MAKE3(x, y, z) make_mixed3(x, y, z)\n"
                           "#define DEM_FN DEVICE static inline\n#define DEM_SQRT(x) sqrt(x)\n#define DEM_FMAX(a, b) fmax(a, b)\n"
                           "#define DEM_FMIN(a, b) fmin(a, b)\n#define DEM_X(v) (v).x\n#define DEM_Y(v) (v).y\n#define DEM_Z(v) (v).z\n";
-    ComputeProgram program = cc.compileProgram(prelude + CommonDemKernelSources::contactLawSource + CommonDemKernelSources::demEngine, defines);
+    ComputeProgram program = cc.compileProgram(prelude + CommonDemKernelSources::contactLawSource + CommonDemKernelSources::demEngine +
+                                               CommonDemKernelSources::demWalls, defines);
     cellsKernel = program->createKernel("demCells");
     scanKernel = program->createKernel("demScan");
     fillKernel = program->createKernel("demFill");
@@ -160,6 +172,11 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     inspectKernel = program->createKernel("demInspect");
     firstKickKernel = program->createKernel("demFirstHalfKick");
     secondKickKernel = program->createKernel("demSecondHalfKick");
+    if (numMeshes > 0) {
+        turnKernel = program->createKernel("demTurnElements");
+        wallCandidatesKernel = program->createKernel("demWallCandidates");
+        wallKernel = program->createKernel("demWallForces");
+    }
     listsBuilt = false;
     neighborListBuilds = 0;
 }
@@ -171,6 +188,90 @@ void CommonDemEngine::ensureArguments() {
         bindArguments();
         argumentsBound = true;
     }
+}
+
+void CommonDemEngine::initializeMeshes() {
+    // The meshes of the host engine (its topology and elements at angle 0), all triangles in (mesh,
+    // triangle) order with their vertices, edge neighbours and vertex fans renumbered to that order.
+    numMeshes = host.getNumMeshes();
+    vector<mm_double4> reference, frame;
+    vector<int> triMesh, triVertices, neighbors, fanStarts(1, 0), fans;
+    int triangleOffset = 0, vertexOffset = 0;
+    for (int m = 0; m < numMeshes; m++) {
+        DemEngine::MeshView mesh = host.getMeshView(m);
+        const int tris = (int) mesh.triangles.size() / 3;
+        for (int t = 0; t < tris; t++) {
+            const TriangleGeometry::Element& e = mesh.referenceElements[t];
+            reference.push_back(double4Of(e.normal));
+            reference.push_back(double4Of(e.reference));
+            for (int k = 0; k < 3; k++)
+                reference.push_back(double4Of(e.node[k]));
+            for (int k = 0; k < 3; k++)
+                reference.push_back(double4Of(e.side[k]));
+            for (int k = 0; k < 3; k++)
+                reference.push_back(double4Of(e.edgeNormal[k]));
+            triMesh.push_back(m);
+            for (int k = 0; k < 3; k++) {
+                triVertices.push_back(vertexOffset + mesh.triangles[3 * t + k]);
+                int other = mesh.edgeNeighbor[3 * t + k];
+                neighbors.push_back(other < 0 ? -1 : triangleOffset + other);
+            }
+        }
+        for (int v = 0; v < mesh.numVertices; v++)
+            fanStarts.push_back((int) fans.size() + mesh.fanStart[v + 1] - mesh.fanStart[v]);
+        for (int f : mesh.fan)
+            fans.push_back(triangleOffset + f);
+        frame.push_back(double4Of(mesh.origin, mesh.maxAxisDistance));
+        frame.push_back(double4Of(mesh.axis, mesh.rotating ? 1.0 : 0.0));
+        triangleOffset += tris;
+        vertexOffset += mesh.numVertices;
+    }
+    // the fan of vertex v: fans[fanStarts[v] .. fanStarts[v+1]) (CSR over all meshes' vertices)
+    numTriangles = triangleOffset;
+    elementsAngle.assign(numMeshes, 0.0);
+    angleAtBuild.assign(numMeshes, 0.0);
+    elementsValid.assign(numMeshes, 1);   // the elements start at angle 0, the reference
+    meshForceSum.assign(numMeshes, Vec3());
+    meshTorqueSum.assign(numMeshes, Vec3());
+    meshLoadSteps = 0;
+    meshMotionHost.assign(numMeshes, mm_double4(1.0, 0.0, 0.0, 0.0));
+    meshOmegaHost.assign(numMeshes, mm_double4(0.0, 0.0, 0.0, 0.0));
+    if (numMeshes == 0)
+        return;
+    const int n = numParticles;
+    referenceElements.initialize<mm_double4>(cc, reference.size(), "demReferenceElements");
+    elements.initialize<mm_double4>(cc, reference.size(), "demElements");
+    referenceElements.upload(reference);
+    elements.upload(reference);
+    triangleMesh.initialize<int>(cc, triMesh.size(), "demTriangleMesh");
+    triangleMesh.upload(triMesh);
+    triangleVertices.initialize<int>(cc, triVertices.size(), "demTriangleVertices");
+    triangleVertices.upload(triVertices);
+    edgeNeighbor.initialize<int>(cc, neighbors.size(), "demEdgeNeighbor");
+    edgeNeighbor.upload(neighbors);
+    fanStart.initialize<int>(cc, fanStarts.size(), "demFanStart");
+    fanStart.upload(fanStarts);
+    fan.initialize<int>(cc, std::max<size_t>(fans.size(), 1), "demFan");
+    if (!fans.empty())
+        fan.upload(fans);
+    meshFrame.initialize<mm_double4>(cc, frame.size(), "demMeshFrame");
+    meshFrame.upload(frame);
+    meshMotion.initialize<mm_double4>(cc, numMeshes, "demMeshMotion");
+    meshMotion.upload(meshMotionHost);
+    meshOmega.initialize<mm_double4>(cc, numMeshes, "demMeshOmega");
+    meshOmega.upload(meshOmegaHost);
+    wallCandidates.initialize<int>(cc, (size_t) n * MaxWallCandidates, "demWallCandidates");
+    wallCandidateCount.initialize<int>(cc, n, "demWallCandidateCount");
+    meshLoad.initialize<long long>(cc, 6 * numMeshes, "demMeshLoad");
+    rowWall.initialize<int>(cc, 4 * n, "demRowWall");
+    for (int k = 0; k < 2; k++) {
+        wallA[k].initialize<mm_double4>(cc, (size_t) n * MaxWallContacts, "demWallSpringsA");
+        wallB[k].initialize<mm_double4>(cc, (size_t) n * MaxWallContacts, "demWallSpringsB");
+        wallCount[k].initialize<int>(cc, n, "demWallCount");
+    }
+    for (ComputeArray* a : {&wallCandidateCount, &meshLoad, &rowWall, &wallA[0], &wallA[1], &wallB[0], &wallB[1], &wallCount[0], &wallCount[1]})
+        cc.clearBuffer(*a);
+    wallCurrent = 0;
 }
 
 void CommonDemEngine::setLaws(const DemForce& force) {
@@ -193,10 +294,38 @@ void CommonDemEngine::setLaws(const DemForce& force) {
     if (!laws.isInitialized())
         laws.initialize<double>(cc, table.size(), "demLaws");
     laws.upload(table);
+    vector<double> wallTable;
+    for (const DemContactParameters& p : host.getWallLaws()) {
+        double fields[LawFields] = {(double) p.normalLaw, (double) p.dampingLaw, (double) p.tangentialLaw, (double) p.rollingLaw,
+                                    p.stiffness, p.tangentialStiffness, p.tangentialDampingRatio, p.youngsModulus, p.shearModulus,
+                                    p.restitution, p.zeta, p.friction, p.rollingFriction, (double) p.includeNormalSpring};
+        wallTable.insert(wallTable.end(), fields, fields + LawFields);
+        double elastic = p.normalLaw == DEM_NORMAL_HERTZ ? 4.0 / 3.0 * p.youngsModulus * std::sqrt(maxRadius) * std::pow(maxRadius, 1.5)
+                                                          : p.stiffness * maxRadius;
+        forceBound = std::max(forceBound, elastic);
+    }
+    if (!wallTable.empty()) {
+        if (!wallLaws.isInitialized())
+            wallLaws.initialize<double>(cc, wallTable.size(), "demWallLaws");
+        wallLaws.upload(wallTable);
+    }
     // Sums of up to 64 such contacts per particle fit the fixed-point range with room to spare.
     forceBound = 64.0 * std::max(forceBound, 1e-300);
     forceScale = fixedPointScale(forceBound);
     torqueScale = fixedPointScale(forceBound * 2.0 * maxRadius);
+    // The loads on a mesh sum every particle's contacts; their torque arm reaches across the mesh.
+    double reach = maxRadius;
+    for (int m = 0; m < host.getNumMeshes(); m++) {
+        DemEngine::MeshView mesh = host.getMeshView(m);
+        for (const TriangleGeometry::Element& e : mesh.referenceElements)
+            for (int k = 0; k < 3; k++) {
+                Vec3 d = e.node[k] - (mesh.rotating ? mesh.origin : Vec3());
+                reach = std::max(reach, std::sqrt(d.dot(d)) + 2.0 * maxRadius);
+            }
+    }
+    const double total = forceBound * (double) std::max(numParticles, 1) / 8.0;   // 8 contacts per particle on average at most
+    meshForceScale = fixedPointScale(total);
+    meshTorqueScale = fixedPointScale(total * reach);
 }
 
 void CommonDemEngine::updateParameters(const System& system, const DemForce& force) {
@@ -230,6 +359,11 @@ void CommonDemEngine::reportOverflow(const vector<int>& s) const {
         throw OpenMMException("DemForce: a particle has more than " + std::to_string(maxNeighbors) + " neighbours within the "
                               "neighbour-list cutoff (the spheres overlap far more than a stable run allows): the simulation "
                               "became unstable, or the input places particles inside one another");
+    if (s[3] & 8)
+        throw OpenMMException("DemForce: a particle is within reach of more than " + std::to_string(MaxWallCandidates) +
+                              " triangles of the meshes; the GPU kernels need a coarser mesh there (or a smaller neighbour-list factor)");
+    if (s[3] & 16)
+        throw OpenMMException("DemForce: a particle touches more than " + std::to_string(MaxFound) + " distinct mesh elements at once");
     if (s[3] & 1)
         throw OpenMMException("DemForce: a contact force or torque exceeded the range of the GPU's fixed-point sums (" +
                               std::to_string(std::ldexp(1.0, 63) / forceScale) + " kJ/mol/nm): the simulation became unstable; "
@@ -265,8 +399,91 @@ void CommonDemEngine::buildList() {
     neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
     neighborsKernel->execute(numParticles);
     current = next;
+    if (numMeshes > 0) {
+        // demWallCandidates: 0 posq, 1 correction, ..., 7 the committed spring counts
+        wallCandidatesKernel->setArg(0, posq);
+        wallCandidatesKernel->setArg(1, correction);
+        wallCandidatesKernel->setArg(7, wallCount[wallCurrent]);
+        wallCandidatesKernel->execute(numParticles);
+        for (int m = 0; m < numMeshes; m++)
+            angleAtBuild[m] = host.getMeshAngle(m);
+    }
     listsBuilt = true;
     neighborListBuilds++;
+}
+
+void CommonDemEngine::prepareMeshes(const std::map<std::string, double>& parameters) {
+    if (numMeshes == 0)
+        return;
+    bool turn = false, spin = false;
+    for (int m = 0; m < numMeshes; m++) {
+        DemEngine::MeshView mesh = host.getMeshView(m);
+        const double angle = host.getMeshAngle(m);
+        // as DemEngine::prepareMeshElements and rotateMeshElements: turned from angle 0, only when it changed
+        const bool turnThis = mesh.rotating && !(elementsValid[m] && angle == elementsAngle[m]);
+        meshMotionHost[m] = mm_double4(std::cos(angle), -std::sin(angle), turnThis ? 1.0 : 0.0, 0.0);
+        turn |= turnThis;
+        elementsAngle[m] = angle;
+        elementsValid[m] = 1;
+        mm_double4 omega = double4Of(host.getMeshAngularVelocity(m, parameters), mesh.rotating ? 1.0 : 0.0);
+        if (omega.x != meshOmegaHost[m].x || omega.y != meshOmegaHost[m].y || omega.z != meshOmegaHost[m].z || omega.w != meshOmegaHost[m].w) {
+            meshOmegaHost[m] = omega;
+            spin = true;
+        }
+    }
+    if (turn) {
+        meshMotion.upload(meshMotionHost);
+        turnKernel->execute(numTriangles);
+    }
+    if (spin)
+        meshOmega.upload(meshOmegaHost);
+}
+
+double CommonDemEngine::rebuildThreshold2(const std::map<std::string, double>& parameters, bool nextStep, double dt) const {
+    // DemEngine::displacementNeedsRebuild: 2 maxDisp >= skin, or maxDisp + (travel of the mesh nodes) >= skin.
+    double threshold = 0.5 * skin;
+    for (int m = 0; m < numMeshes; m++) {
+        DemEngine::MeshView mesh = host.getMeshView(m);
+        if (!mesh.rotating)
+            continue;
+        double angle = host.getMeshAngle(m);
+        if (nextStep)   // the coming step's angle, as DemEngine::advanceMeshAngles will set it (rpm as now)
+            angle += 2.0 * M_PI * parameters.at(DemForce::getMeshRpmParameterName(m)) / 60.0 * 1e-12 * dt;
+        const double dTheta = std::fabs(angle - angleAtBuild[m]);
+        const double nodeTravel = (dTheta >= M_PI ? 2.0 : 2.0 * std::sin(0.5 * dTheta)) * mesh.maxAxisDistance;
+        threshold = std::min(threshold, skin - nodeTravel);
+    }
+    // Slightly below the exact value: a rebuild one step early changes nothing, one step late could miss a contact.
+    return threshold > 0.0 ? threshold * threshold * (1.0 - 1e-12) : -1.0;
+}
+
+void CommonDemEngine::commit() {
+    if (numMeshes == 0) {
+        meshLoadSteps++;
+        return;
+    }
+    vector<Vec3> f, t;
+    getMeshLoads(f, t);
+    for (int m = 0; m < numMeshes; m++) {
+        meshForceSum[m] += f[m];
+        meshTorqueSum[m] += t[m];
+    }
+    meshLoadSteps++;
+    wallCurrent = 1 - wallCurrent;
+}
+
+void CommonDemEngine::getMeshLoads(vector<Vec3>& forces, vector<Vec3>& torques) const {
+    forces.assign(numMeshes, Vec3());
+    torques.assign(numMeshes, Vec3());
+    if (numMeshes == 0)
+        return;
+    ContextSelector selector(cc);
+    vector<long long> load;
+    meshLoad.download(load);
+    for (int m = 0; m < numMeshes; m++) {
+        forces[m] = Vec3(load[6 * m] / meshForceScale, load[6 * m + 1] / meshForceScale, load[6 * m + 2] / meshForceScale);
+        torques[m] = Vec3(load[6 * m + 3] / meshTorqueScale, load[6 * m + 4] / meshTorqueScale, load[6 * m + 5] / meshTorqueScale);
+    }
 }
 
 void CommonDemEngine::bindArguments() {
@@ -331,6 +548,65 @@ void CommonDemEngine::bindArguments() {
     addKernel->addArg(cc.getLongForceBuffer());
     addKernel->addArg(1.0 / forceScale);
     addKernel->addArg(status);
+    if (numMeshes > 0) {
+        turnKernel->addArg(referenceElements);
+        turnKernel->addArg(elements);
+        turnKernel->addArg(triangleMesh);
+        turnKernel->addArg(meshFrame);
+        turnKernel->addArg(meshMotion);
+        wallCandidatesKernel->addArg(posq);
+        wallCandidatesKernel->addArg(correction);
+        wallCandidatesKernel->addArg(radius);
+        wallCandidatesKernel->addArg(elements);
+        wallCandidatesKernel->addArg(skin);
+        wallCandidatesKernel->addArg(wallCandidates);
+        wallCandidatesKernel->addArg(wallCandidateCount);
+        wallCandidatesKernel->addArg(wallCount[0]);
+        wallCandidatesKernel->addArg(status);
+        // demWallForces: 0-1 positions, 2-5 velocities and spins, 6-10 particles and laws, 11-18 meshes,
+        // 19-20 candidates, 21-23 committed springs, 24-26 trial springs, 27-29 force, torque, loads,
+        // 30-33 per row, 34 status, 35-40 dt and scales, 41-44 flags
+        wallKernel->addArg(posq);
+        wallKernel->addArg(correction);
+        for (int k = 0; k < 4; k++)
+            wallKernel->addArg(cc.getVelm());
+        wallKernel->addArg(radius);
+        wallKernel->addArg(mass);
+        wallKernel->addArg(invInertia);
+        wallKernel->addArg(material);
+        wallKernel->addArg(wallLaws);
+        wallKernel->addArg(elements);
+        wallKernel->addArg(triangleMesh);
+        wallKernel->addArg(triangleVertices);
+        wallKernel->addArg(edgeNeighbor);
+        wallKernel->addArg(fanStart);
+        wallKernel->addArg(fan);
+        wallKernel->addArg(meshFrame);
+        wallKernel->addArg(meshOmega);
+        wallKernel->addArg(wallCandidates);
+        wallKernel->addArg(wallCandidateCount);
+        for (int k = 0; k < 2; k++) {
+            wallKernel->addArg(wallA[k]);
+            wallKernel->addArg(wallB[k]);
+            wallKernel->addArg(wallCount[k]);
+        }
+        wallKernel->addArg(contextForce);
+        wallKernel->addArg(contextTorque);
+        wallKernel->addArg(meshLoad);
+        wallKernel->addArg(rowEnergy);
+        wallKernel->addArg(rowDissipation);
+        wallKernel->addArg(rowWall);
+        wallKernel->addArg(rowMaxOverlap);
+        wallKernel->addArg(status);
+        wallKernel->addArg(0.0);
+        wallKernel->addArg(0.0);
+        wallKernel->addArg(forceScale);
+        wallKernel->addArg(torqueScale);
+        wallKernel->addArg(meshForceScale);
+        wallKernel->addArg(meshTorqueScale);
+        for (int k = 0; k < 4; k++)
+            wallKernel->addArg(0);
+    }
     inspectKernel->addArg(posq);
     inspectKernel->addArg(correction);
     inspectKernel->addArg(cc.getVelm());
@@ -343,7 +619,7 @@ void CommonDemEngine::bindArguments() {
     inspectKernel->addArg(0);
 }
 
-void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeArray* vKept, bool compare) {
+void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeArray* vKept, bool compare, double threshold2) {
     // demInspect: 0 posq, 1 correction, 2 velm, 3 spins, 4 xBuild, 5 xKept, 6 vKept, 7 status, 8 skin^2, 9 compare
     inspectKernel->setArg(0, cc.getPosq());
     inspectKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
@@ -351,11 +627,14 @@ void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeA
     inspectKernel->setArg(3, spins != nullptr ? (ArrayInterface&) *spins : cc.getVelm());  // (velocities checked twice)
     inspectKernel->setArg(5, xKept != nullptr ? *xKept : xBuild);
     inspectKernel->setArg(6, vKept != nullptr ? *vKept : xBuild);
+    inspectKernel->setArg(8, threshold2);
     inspectKernel->setArg(9, (int) compare);
     inspectKernel->execute(numParticles);
 }
 
-void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArray& torque, bool stale) {
+void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArray& torque, bool stale,
+                               const std::map<std::string, double>& parameters) {
+    prepareMeshes(parameters);
     if (stale || !listsBuilt)
         buildList();
     ArrayInterface& velm = cc.getVelm();
@@ -378,6 +657,31 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
     pairKernel->setArg(27, (int) (in.spins != nullptr));
     pairKernel->setArg(28, (int) (dampingSpins != nullptr));
     pairKernel->execute(numParticles);
+    if (numMeshes > 0) {
+        cc.clearBuffer(meshLoad);
+        const int committed = wallCurrent, trial = 1 - wallCurrent;
+        wallKernel->setArg(0, cc.getPosq());
+        wallKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
+        wallKernel->setArg(2, velm);
+        wallKernel->setArg(3, in.dampingVelocities != nullptr ? (ArrayInterface&) *in.dampingVelocities : velm);
+        wallKernel->setArg(4, in.spins != nullptr ? (ArrayInterface&) *in.spins : velm);
+        wallKernel->setArg(5, dampingSpins != nullptr ? (ArrayInterface&) *dampingSpins : velm);
+        wallKernel->setArg(21, wallA[committed]);
+        wallKernel->setArg(22, wallB[committed]);
+        wallKernel->setArg(23, wallCount[committed]);
+        wallKernel->setArg(24, wallA[trial]);
+        wallKernel->setArg(25, wallB[trial]);
+        wallKernel->setArg(26, wallCount[trial]);
+        wallKernel->setArg(27, force);
+        wallKernel->setArg(28, torque);
+        wallKernel->setArg(35, in.historyDt);
+        wallKernel->setArg(36, in.guardDt);
+        wallKernel->setArg(41, (int) anyFriction);
+        wallKernel->setArg(42, (int) (in.spins != nullptr));
+        wallKernel->setArg(43, (int) (dampingSpins != nullptr));
+        wallKernel->setArg(44, (int) wallVelocityAtContactPoint);
+        wallKernel->execute(numParticles);
+    }
     lastTorque = &torque;
 }
 
@@ -390,12 +694,12 @@ double CommonDemEngine::sumEnergy() {
     return sum;
 }
 
-double CommonDemEngine::computeForContext(bool includeForces, bool includeEnergy) {
+double CommonDemEngine::computeForContext(bool includeForces, bool includeEnergy, const std::map<std::string, double>& parameters) {
     ContextSelector selector(cc);
     ensureArguments();
     if (cc.getAtomsWereReordered())
         throw OpenMMException("DemForce: the GPU platform reordered the particles, which the DEM kernels do not follow");
-    inspect(contextSpins, nullptr, nullptr, false);
+    inspect(contextSpins, nullptr, nullptr, false, rebuildThreshold2(parameters, false, 0.0));
     const vector<int>& s = readStatus();
     if (s[1] != 0)
         throw OpenMMException("DemForce: particle " + std::to_string(numParticles - s[1]) +
@@ -406,7 +710,7 @@ double CommonDemEngine::computeForContext(bool includeForces, bool includeEnergy
     Inputs in;
     in.spins = contextSpins;
     in.guardDt = contextGuardDt;
-    evaluate(in, contextForce, contextTorque, stale);
+    evaluate(in, contextForce, contextTorque, stale, parameters);
     if (includeForces) {
         addKernel->execute(numParticles);
     }
@@ -423,13 +727,22 @@ DemContactStatistics CommonDemEngine::getStatistics() const {
     ContextSelector selector(cc);
     DemContactStatistics s;
     s.neighborListBuilds = neighborListBuilds;
-    s.tangentialHistorySlots = anyFriction ? (long long) numParticles * maxNeighbors : 0;
+    s.tangentialHistorySlots = anyFriction ? (long long) numParticles * (maxNeighbors + (numMeshes > 0 ? MaxWallContacts : 0)) : 0;
     vector<int> c;
     vector<double> o, d;
     rowContacts.download(c);
     rowMaxOverlap.download(o);
     rowDissipation.download(d);
+    vector<int> walls;
+    if (numMeshes > 0)
+        rowWall.download(walls);
     for (int i = 0; i < numParticles; i++) {
+        if (numMeshes > 0) {
+            s.wallFaceContacts += walls[4 * i];
+            s.wallEdgeContacts += walls[4 * i + 1];
+            s.wallVertexContacts += walls[4 * i + 2];
+            s.duplicateWallContactsRemoved += walls[4 * i + 3];
+        }
         s.pairContacts += c[i];
         s.maxOverlap = std::max(s.maxOverlap, o[i]);
         s.dissipatedNormalDamping += d[4 * i];
@@ -454,7 +767,13 @@ void CommonDemEngine::writeCheckpoint(std::ostream& out) const {
     char built = listsBuilt;
     writeValue(out, built);
     writeValue(out, neighborListBuilds);
-    writeValue(out, committedSteps);
+    writeValue(out, meshLoadSteps);
+    writeValue(out, wallCurrent);
+    for (int m = 0; m < numMeshes; m++) {
+        writeValue(out, angleAtBuild[m]);
+        writeValue(out, meshForceSum[m]);
+        writeValue(out, meshTorqueSum[m]);
+    }
     writeValue(out, forceScale);
     writeValue(out, torqueScale);
     writeArray<int>(out, neighbors[current]);
@@ -462,6 +781,15 @@ void CommonDemEngine::writeCheckpoint(std::ostream& out) const {
     writeArray<mm_double4>(out, springs[current]);
     writeArray<mm_double4>(out, xBuild);
     writeArray<double>(out, rowDissipation);
+    if (numMeshes > 0) {
+        writeArray<int>(out, wallCandidates);
+        writeArray<int>(out, wallCandidateCount);
+        writeArray<mm_double4>(out, wallA[wallCurrent]);
+        writeArray<mm_double4>(out, wallB[wallCurrent]);
+        writeArray<int>(out, wallCount[wallCurrent]);
+        writeArray<int>(out, rowWall);
+    }
+    host.writeCheckpoint(out);   // the mesh angles (the host engine counts them, as on the CPU)
 }
 
 void CommonDemEngine::readCheckpoint(std::istream& in) {
@@ -469,7 +797,13 @@ void CommonDemEngine::readCheckpoint(std::istream& in) {
     readValue(in, current);
     readValue(in, built);
     readValue(in, neighborListBuilds);
-    readValue(in, committedSteps);
+    readValue(in, meshLoadSteps);
+    readValue(in, wallCurrent);
+    for (int m = 0; m < numMeshes; m++) {
+        readValue(in, angleAtBuild[m]);
+        readValue(in, meshForceSum[m]);
+        readValue(in, meshTorqueSum[m]);
+    }
     readValue(in, forceScale);
     readValue(in, torqueScale);
     if (!in || current < 0 || current > 1)
@@ -480,6 +814,18 @@ void CommonDemEngine::readCheckpoint(std::istream& in) {
     readArray<mm_double4>(in, springs[current]);
     readArray<mm_double4>(in, xBuild);
     readArray<double>(in, rowDissipation);
+    if (!in || wallCurrent < 0 || wallCurrent > 1)
+        throw OpenMMException("DemIntegrator checkpoint is corrupt or truncated");
+    if (numMeshes > 0) {
+        readArray<int>(in, wallCandidates);
+        readArray<int>(in, wallCandidateCount);
+        readArray<mm_double4>(in, wallA[wallCurrent]);
+        readArray<mm_double4>(in, wallB[wallCurrent]);
+        readArray<int>(in, wallCount[wallCurrent]);
+        readArray<int>(in, rowWall);
+    }
+    host.readCheckpoint(in);
+    elementsValid.assign(numMeshes, 0);   // turned again at the next evaluation
     pairKernel->setArg(23, forceScale);
     pairKernel->setArg(24, torqueScale);
     addKernel->setArg(2, 1.0 / forceScale);
@@ -492,7 +838,18 @@ void CommonCalcDemForceKernel::initialize(const System& system, const DemForce& 
 }
 
 double CommonCalcDemForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
-    return engine.computeForContext(includeForces, includeEnergy);
+    return engine.computeForContext(includeForces, includeEnergy, context.getParameters());
+}
+
+bool CommonCalcDemForceKernel::computeContactForces(ContextImpl& context, vector<Vec3>& forces) {
+    engine.computeForContext(false, false, context.getParameters());
+    ContextSelector selector(engine.cc);
+    vector<long long> f;
+    engine.contextForce.download(f);
+    forces.resize(engine.numParticles);
+    for (int i = 0; i < engine.numParticles; i++)
+        forces[i] = Vec3(f[3 * i] / engine.forceScale, f[3 * i + 1] / engine.forceScale, f[3 * i + 2] / engine.forceScale);
+    return true;
 }
 
 void CommonCalcDemForceKernel::copyParametersToContext(ContextImpl& context, const DemForce& force) {
@@ -560,7 +917,7 @@ void CommonIntegrateDemStepKernel::setKickArguments(ComputeKernel& k, const DemI
     for (int a = 0; a < 6; a++)
         k->addArg(0.0);
     k->addArg(0);
-    k->addArg(engine->skin * engine->skin);
+    k->addArg(0.25 * engine->skin * engine->skin);   // the rebuild threshold^2, set at each launch
 }
 
 void CommonIntegrateDemStepKernel::throwForStatus(ContextImpl& context, const vector<int>& s, double dt) {
@@ -609,7 +966,7 @@ void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegr
     bool stale = false;
     if (!forcesValid || maybeChanged) {
         // A state set from outside: checked, and compared with the one the cached forces belong to.
-        engine->inspect(&spins, &xKept, &vKept, forcesValid && maybeChanged);
+        engine->inspect(&spins, &xKept, &vKept, forcesValid && maybeChanged, engine->rebuildThreshold2(context.getParameters(), false, dt));
         const vector<int>& s = engine->readStatus();
         if (s[1] != 0)
             throwForStatus(context, s, dt);
@@ -624,10 +981,13 @@ void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegr
         CommonDemEngine::Inputs outside;
         outside.spins = &spins;
         outside.guardDt = dt;
-        engine->evaluate(outside, force, torque, stale);
+        engine->evaluate(outside, force, torque, stale, context.getParameters());
         engine->reportOverflow(engine->readStatus());
         outputsZero = false;
     }
+    // the kicks' drift flags a rebuild for the coming step's evaluation (its mesh angles)
+    engine->usedThreshold2 = engine->rebuildThreshold2(context.getParameters(), true, dt);
+    engine->firstKickKernel->setArg(18, engine->usedThreshold2);
     engine->firstKickKernel->execute(engine->numParticles);
     CommonDemEngine::Inputs inStep;
     inStep.spins = &spins;
@@ -646,15 +1006,22 @@ void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegr
             cc.clearBuffer(force);
             cc.clearBuffer(torque);
         }
+        engine->host.advanceMeshAngles(context.getParameters(), dt);
+        // a flag raised against a larger threshold than this step's (the rpm went up) cannot be trusted
+        stale |= engine->rebuildThreshold2(context.getParameters(), false, dt) < engine->usedThreshold2;
         try {
-            engine->evaluate(inStep, force, torque, stale);
+            engine->evaluate(inStep, force, torque, stale, context.getParameters());
         }
         catch (...) {
             forcesValid = false;
             throw;
         }
-        engine->committedSteps++;
+        engine->commit();
         engine->secondKickKernel->setArg(23, (int) another);
+        if (another) {
+            engine->usedThreshold2 = engine->rebuildThreshold2(context.getParameters(), true, dt);
+            engine->secondKickKernel->setArg(18, engine->usedThreshold2);
+        }
         engine->secondKickKernel->execute(engine->numParticles);
         outputsZero = another;
         forcesValid = !another;
@@ -725,11 +1092,12 @@ void CommonIntegrateDemStepKernel::setAngularVelocities(const vector<Vec3>& omeg
 }
 
 double CommonIntegrateDemStepKernel::getMeshAngle(int mesh) const {
-    throw OpenMMException("DemIntegrator: mesh " + std::to_string(mesh) + " does not exist (the System has no meshes)");
+    return engine->host.getMeshAngle(mesh);
 }
 
 void CommonIntegrateDemStepKernel::setMeshAngle(int mesh, double angle) {
-    throw OpenMMException("DemIntegrator: mesh " + std::to_string(mesh) + " does not exist (the System has no meshes)");
+    engine->host.setMeshAngle(mesh, angle);
+    forcesValid = false;
 }
 
 void CommonIntegrateDemStepKernel::createCheckpoint(ContextImpl& context, std::ostream& out) const {

@@ -10,6 +10,7 @@
 #include "openmm/common/ComputeContext.h"
 #include "openmm/common/ComputeKernel.h"
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -37,7 +38,8 @@ public:
         double historyDt = 0.0, guardDt = 0.0;
     };
     /** Evaluate into (force, torque), which must be zero; rebuild the list first when stale is true. */
-    void evaluate(const Inputs& in, OpenMM::ComputeArray& force, OpenMM::ComputeArray& torque, bool stale);
+    void evaluate(const Inputs& in, OpenMM::ComputeArray& force, OpenMM::ComputeArray& torque, bool stale,
+                  const std::map<std::string, double>& parameters);
     /** Read the status flags (one small download); reset them on the device when any is set. */
     const std::vector<int>& readStatus();
     /** Throw for an overflow flag (a fixed-point sum or a row of the pair list). */
@@ -47,18 +49,19 @@ public:
     void ensureArguments();
     bool argumentsBound = false;
     /** Check a state set from outside (see demInspect); compare it with (xKept, vKept) when asked. */
-    void inspect(OpenMM::ComputeArray* spins, OpenMM::ComputeArray* xKept, OpenMM::ComputeArray* vKept, bool compare);
+    void inspect(OpenMM::ComputeArray* spins, OpenMM::ComputeArray* xKept, OpenMM::ComputeArray* vKept, bool compare,
+                 double threshold2);
     double sumEnergy();
     /** The Context's evaluation (getState): forces added to the Context's buffer. */
-    double computeForContext(bool includeForces, bool includeEnergy);
+    double computeForContext(bool includeForces, bool includeEnergy, const std::map<std::string, double>& parameters);
     DemContactStatistics getStatistics() const;
     void getTorques(std::vector<OpenMM::Vec3>& torques) const;
     void writeCheckpoint(std::ostream& out) const;
     void readCheckpoint(std::istream& in);
     int numParticles = 0, maxNeighbors = 0, numBuckets = 0;
     double forceScale = 1.0, torqueScale = 1.0, skin = 0.0, cutoff = 0.0, maxRadius = 0.0;
-    bool mixedPrecision = true, listsBuilt = false, anyFriction = false;
-    long long neighborListBuilds = 0, committedSteps = 0;
+    bool mixedPrecision = true, listsBuilt = false, anyFriction = false, wallVelocityAtContactPoint = false;
+    long long neighborListBuilds = 0, meshLoadSteps = 0;
     // the Context's evaluations use the integrator's spins (set by it) and its step for the rolling guard
     OpenMM::ComputeArray* contextSpins = nullptr;
     double contextGuardDt = 0.0;
@@ -70,12 +73,35 @@ public:
     OpenMM::ComputeArray xBuild, cellOf, cellCount, cellStart, cellFill, sorted;
     OpenMM::ComputeArray contextForce, contextTorque, rowEnergy, rowDissipation, rowContacts, rowMaxOverlap, status;
     OpenMM::ComputeArray* lastTorque = nullptr;
+    // triangle-mesh walls (kernels/demWalls.cc); springs of the committed contacts = index wallCurrent
+    int numMeshes = 0, numTriangles = 0, wallCurrent = 0;
+    double meshForceScale = 1.0, meshTorqueScale = 1.0, usedThreshold2 = 0.0;
+    std::vector<double> elementsAngle, angleAtBuild;
+    std::vector<char> elementsValid;
+    std::vector<OpenMM::Vec3> meshForceSum, meshTorqueSum;
+    OpenMM::ComputeArray referenceElements, elements, triangleMesh, triangleVertices, edgeNeighbor, fanStart, fan;
+    OpenMM::ComputeArray meshFrame, meshMotion, meshOmega, wallLaws, wallCandidates, wallCandidateCount, meshLoad, rowWall;
+    OpenMM::ComputeArray wallA[2], wallB[2], wallCount[2];
+    OpenMM::ComputeKernel turnKernel, wallCandidatesKernel, wallKernel;
+    std::vector<OpenMM::mm_double4> meshMotionHost, meshOmegaHost;
+    /** Turn the elements of the rotating meshes to the host engine's angles and set their angular velocities. */
+    void prepareMeshes(const std::map<std::string, double>& parameters);
+    /**
+     * The square of the displacement since the list build that calls for a rebuild (the CPU engine's
+     * criterion with the mesh nodes' travel); with nextStep, for the angles of the coming step (dt).
+     * Negative: rebuild whatever the particles did.
+     */
+    double rebuildThreshold2(const std::map<std::string, double>& parameters, bool nextStep, double dt) const;
+    /** After a step's own evaluation: the wall springs and the loads on the meshes of that evaluation count. */
+    void commit();
+    void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const;
     OpenMM::ComputeKernel cellsKernel, scanKernel, fillKernel, neighborsKernel, pairKernel, addKernel, inspectKernel;
     OpenMM::ComputeKernel firstKickKernel, secondKickKernel;
     std::vector<int> statusHost;
 private:
     void setLaws(const DemForce& force);
     void bindArguments();
+    void initializeMeshes();
 };
 
 /** Implemented by the GPU DemForce kernels: the integrator finds the engine through it. */
@@ -95,20 +121,23 @@ public:
     void copyParametersToContext(OpenMM::ContextImpl& context, const DemForce& force);
     DemContactStatistics getStatistics() const { return engine.getStatistics(); }
     void getTorques(std::vector<OpenMM::Vec3>& torques) const { engine.getTorques(torques); }
+    bool computeContactForces(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& forces);
     void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
-        forces.clear();
-        torques.clear();
+        engine.getMeshLoads(forces, torques);
     }
     long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
-        forces.clear();
-        torques.clear();
-        return engine.committedSteps - loadSumsReset;
+        forces = engine.meshForceSum;
+        torques = engine.meshTorqueSum;
+        return engine.meshLoadSteps;
     }
-    void resetMeshLoadSums() { loadSumsReset = engine.committedSteps; }
+    void resetMeshLoadSums() {
+        engine.meshForceSum.assign(engine.numMeshes, OpenMM::Vec3());
+        engine.meshTorqueSum.assign(engine.numMeshes, OpenMM::Vec3());
+        engine.meshLoadSteps = 0;
+    }
     CommonDemEngine& getCommonEngine() override { return engine; }
 private:
     CommonDemEngine engine;
-    long long loadSumsReset = 0;
 };
 
 class CommonIntegrateDemStepKernel : public IntegrateDemStepKernel {

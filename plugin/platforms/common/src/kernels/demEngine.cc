@@ -78,7 +78,7 @@ DEVICE void demKickAndDrift(int i, GLOBAL real4* RESTRICT posq, GLOBAL real4* RE
                             GLOBAL mixed4* RESTRICT spins, GLOBAL const mm_long* RESTRICT force, GLOBAL const mm_long* RESTRICT torque,
                             GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
                             GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed3 g,
-                            mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2) {
+                            mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2) {
     const mixed4 vm = velm[i];
     const mixed3 f = demFixed3(force, i, forceInverseScale);
     const mixed3 q = demFixed3(torque, i, torqueInverseScale);
@@ -98,10 +98,11 @@ DEVICE void demKickAndDrift(int i, GLOBAL real4* RESTRICT posq, GLOBAL real4* RE
         predictedV[i] = make_mixed4(v.x + a.x * h, v.y + a.y * h, v.z + a.z * h, 0);
         predictedW[i] = make_mixed4(w.x + alpha.x * h, w.y + alpha.y * h, w.z + alpha.z * h, 0);
     }
-    /* The CPU engine rebuilds when 2 |x - x_build| >= skin (and on NaN). */
+    /* The CPU engine's criterion (2 |x - x_build| >= skin, with the mesh nodes' travel; and on NaN), as a
+       threshold on |x - x_build|^2 that the host computes (rebuildThreshold2). */
     const mixed4 b = xBuild[i];
     const mixed dx = x.x - b.x, dy = x.y - b.y, dz = x.z - b.z;
-    if (!(4 * (dx * dx + dy * dy + dz * dz) < skin2))
+    if (!(dx * dx + dy * dy + dz * dz < threshold2))
         status[0] = 1;
 }
 
@@ -109,10 +110,10 @@ KERNEL void demFirstHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT
                              GLOBAL mixed4* RESTRICT spins, GLOBAL const mm_long* RESTRICT force, GLOBAL const mm_long* RESTRICT torque,
                              GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
                              GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
-                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2) {
+                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE)
         demKickAndDrift(i, posq, posqCorrection, velm, spins, force, torque, invInertia, predictedV, predictedW, xBuild, status, dt,
-                        make_mixed3(gx, gy, gz), forceInverseScale, torqueInverseScale, predicted, skin2);
+                        make_mixed3(gx, gy, gz), forceInverseScale, torqueInverseScale, predicted, threshold2);
 }
 
 /**
@@ -124,7 +125,7 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
                               GLOBAL mixed4* RESTRICT spins, GLOBAL mm_long* RESTRICT force, GLOBAL mm_long* RESTRICT torque,
                               GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
                               GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
-                              mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed skin2,
+                              mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2,
                               GLOBAL mixed4* RESTRICT xKept, GLOBAL mixed4* RESTRICT vKept, GLOBAL mixed4* RESTRICT wKept,
                               GLOBAL const mixed* RESTRICT maxTravel2, int another) {
     const mixed3 g = make_mixed3(gx, gy, gz);
@@ -149,7 +150,7 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
         if (another) {
             wKept[i] = make_mixed4(w.x, w.y, w.z, 0);
             demKickAndDrift(i, posq, posqCorrection, velm, spins, force, torque, invInertia, predictedV, predictedW, xBuild, status,
-                            dt, g, forceInverseScale, torqueInverseScale, predicted, skin2);
+                            dt, g, forceInverseScale, torqueInverseScale, predicted, threshold2);
             for (int k = 0; k < 3; k++) {
                 force[3 * i + k] = 0;
                 torque[3 * i + k] = 0;
@@ -164,7 +165,7 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
  */
 KERNEL void demInspect(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const mixed4* RESTRICT velm,
                        GLOBAL const mixed4* RESTRICT spins, GLOBAL const mixed4* RESTRICT xBuild, GLOBAL const mixed4* RESTRICT xKept,
-                       GLOBAL const mixed4* RESTRICT vKept, GLOBAL int* RESTRICT status, mixed skin2, int compare) {
+                       GLOBAL const mixed4* RESTRICT vKept, GLOBAL int* RESTRICT status, mixed threshold2, int compare) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed4 vm = velm[i], w = spins[i];
@@ -173,7 +174,7 @@ KERNEL void demInspect(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RE
             DEM_ATOMIC_MAX(&status[1], NUM_PARTICLES - i);
         const mixed4 b = xBuild[i];
         const mixed dx = x.x - b.x, dy = x.y - b.y, dz = x.z - b.z;
-        if (!(4 * (dx * dx + dy * dy + dz * dz) < skin2))
+        if (!(dx * dx + dy * dy + dz * dz < threshold2))
             status[0] = 1;
         if (compare) {
             const mixed4 xk = xKept[i], vk = vKept[i];
