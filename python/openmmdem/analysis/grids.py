@@ -24,9 +24,21 @@ def _n_cells(length, size):
 
 @dataclass(frozen=True)
 class HorizontalGrid:
-    """``n_slabs`` slabs of ``slab_height`` m from the floor (y = 0), each cut into square
-    x-z cells of ``cell_size`` m covering the bowl (|x|, |z| <= ``radius``, centred on the
-    axis).  Paper: 12 slabs of 4.5 mm, 4.5 mm cells (3 and 6 mm were also tried)."""
+    """Horizontal slabs of square x-z cells covering the bowl (Figs. 9 and 12).
+
+    Paper: 12 slabs of 4.5 mm, 4.5 mm cells (3 and 6 mm were also tried).
+
+    Parameters
+    ----------
+    cell_size : float
+        Side of the square cells (m).
+    slab_height : float
+        Height of each slab (m), from the floor at y = 0.
+    n_slabs : int
+        Number of slabs.
+    radius : float
+        The cells cover ``|x|, |z| <= radius`` (m), centred on the axis.
+    """
     cell_size: float = 4.5e-3
     slab_height: float = 4.5e-3
     n_slabs: int = 12
@@ -34,6 +46,7 @@ class HorizontalGrid:
 
     @property
     def n_xz(self):
+        """Cells along x and along z."""
         return _n_cells(2.0 * self.radius, self.cell_size)
 
     @property
@@ -43,12 +56,14 @@ class HorizontalGrid:
 
     @property
     def x_edges(self):
+        """Cell edges along x (and z), m, centred on the axis."""
         return (np.arange(self.n_xz + 1) - self.n_xz / 2.0) * self.cell_size
 
     z_edges = x_edges
 
     @property
     def y_edges(self):
+        """Slab edges (m) from the floor."""
         return np.arange(self.n_slabs + 1) * self.slab_height
 
     @staticmethod
@@ -57,16 +72,29 @@ class HorizontalGrid:
 
     @property
     def x_centres(self):
+        """Cell centres along x (and z), m."""
         return self._centres(self.x_edges)
 
     z_centres = x_centres
 
     @property
     def y_centres(self):
+        """Slab centres (m)."""
         return self._centres(self.y_edges)
 
     def flat_index(self, positions):
-        """Cell number (...,) of each centre, -1 outside the grid."""
+        """The cell number of each centre.
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) int64 flat cell numbers into :attr:`shape`, -1 outside the grid.
+        """
         p = np.asarray(positions)
         n = self.n_xz
         ix = np.floor(p[..., 0] / self.cell_size + n / 2.0).astype(np.int64)
@@ -76,7 +104,13 @@ class HorizontalGrid:
         return np.where(ok, (iy * n + ix) * n + iz, -1)
 
     def cell_bounds(self):
-        """Lower and upper corners (S, X, Z, 3) m of every cell."""
+        """Lower and upper corners of every cell.
+
+        Returns
+        -------
+        lo, hi : numpy.ndarray
+            (S, X, Z, 3) corners (m).
+        """
         y, x, z = np.meshgrid(self.y_edges[:-1], self.x_edges[:-1], self.z_edges[:-1], indexing="ij")
         lo = np.stack([x, y, z], axis=-1)
         return lo, lo + np.array([self.cell_size, self.slab_height, self.cell_size])
@@ -84,15 +118,30 @@ class HorizontalGrid:
 
 @dataclass(frozen=True)
 class VerticalGrid:
-    """Wedge sections of ``wedge_deg`` degrees, each a grid of (radius, height) cells.
+    """Wedge sections, each a grid of (radius, height) cells (Figs. 10 and 13).
 
     The paper cuts the bowl into 36 wedges of 10 degrees and, by the impeller's three-fold
-    symmetry, shows one third of them.  Here the blade-frame angle is folded modulo
-    ``fold_deg`` (120 by default), so each of the ``fold_deg / wedge_deg`` wedges pools its
-    three symmetric copies; ``fold_deg=360`` keeps all 36 apart.  Wedge k holds centres
-    between ``k*wedge_deg`` and ``(k+1)*wedge_deg`` degrees *behind* the blade at blade-frame
-    angle ``blade_angle`` (rad; behind = against the rotation, as the paper's "0-10 degrees
-    behind one of the impeller's blades")."""
+    symmetry, shows one third of them.  Here the blade-frame angle is folded modulo ``fold_deg``,
+    so each of the ``fold_deg / wedge_deg`` wedges pools its symmetric copies; ``fold_deg=360``
+    keeps all of them apart.  Wedge k holds centres between ``k*wedge_deg`` and
+    ``(k+1)*wedge_deg`` degrees *behind* the blade (against the rotation, as the paper's "0-10
+    degrees behind one of the impeller's blades").
+
+    Parameters
+    ----------
+    wedge_deg : float
+        Angle of each wedge (degrees).
+    fold_deg : float
+        The angle folded over (degrees; one blade pitch, 360 / blades).
+    radial_size, height_size : float
+        Radial and vertical size of the cells (m).
+    radius, height : float
+        The bowl's radius and height the cells cover (m).
+    blade_angle : float
+        Blade-frame polar angle (rad) of the blade the wedges are measured from.
+    sense : float
+        The impeller's :attr:`~openmmdem.analysis.ImpellerMotion.sense`: which side is "behind".
+    """
     wedge_deg: float = 10.0
     fold_deg: float = 120.0
     radial_size: float = 4.5e-3
@@ -104,6 +153,7 @@ class VerticalGrid:
 
     @property
     def n_wedges(self):
+        """Wedges in one fold, ``fold_deg / wedge_deg`` (a ValueError unless whole)."""
         n = self.fold_deg / self.wedge_deg
         if abs(n - round(n)) > 1e-9:
             raise ValueError("fold_deg must be a whole number of wedges")
@@ -122,10 +172,12 @@ class VerticalGrid:
 
     @property
     def r_edges(self):
+        """Radial cell edges (m) from the axis."""
         return np.arange(self.shape[1] + 1) * self.radial_size
 
     @property
     def y_edges(self):
+        """Cell edges in height (m) from the floor."""
         return np.arange(self.shape[2] + 1) * self.height_size
 
     @property
@@ -135,21 +187,45 @@ class VerticalGrid:
 
     @property
     def r_centres(self):
+        """Radial cell centres (m)."""
         e = self.r_edges
         return 0.5 * (e[1:] + e[:-1])
 
     @property
     def y_centres(self):
+        """Cell centres in height (m)."""
         e = self.y_edges
         return 0.5 * (e[1:] + e[:-1])
 
     def angle_behind(self, positions):
-        """Angle (rad) behind the blade, folded into [0, fold)."""
+        """The angle of each centre behind the blade, folded into [0, fold).
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) angles (rad).
+        """
         fold = math.radians(self.fold_deg)
         return np.mod(self.sense * (self.blade_angle - polar_angle(positions)), fold)
 
     def flat_index(self, positions):
-        """Cell number (...,) of each centre, -1 outside the grid."""
+        """The cell number of each centre.
+
+        Parameters
+        ----------
+        positions : (..., 3) array_like
+            Particle centres in the blade frame (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (...,) int64 flat cell numbers into :attr:`shape`, -1 outside the grid.
+        """
         w, nr, ny = self.shape
         iw = np.floor(self.angle_behind(positions) / math.radians(self.wedge_deg)).astype(np.int64)
         iw = np.minimum(iw, w - 1)  # guards the fold's rounding at exactly 120 degrees

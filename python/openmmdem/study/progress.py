@@ -13,11 +13,21 @@ _FORMAT = ("{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated "
 
 
 class Progress:
-    """Progress of one phase in simulated seconds.
+    """Progress of one phase in simulated seconds (a tqdm bar).
 
-    total : simulated seconds of the phase; n_particles : for the particle-steps rate;
-    enabled : True, False, or None (only on a terminal).  Use as a context manager, and call
-    :meth:`update` with the simulated time done so far (s) and the steps done so far.
+    Use as a context manager, and call :meth:`update` with the simulated time done so far (s) and
+    the steps done so far.
+
+    Parameters
+    ----------
+    total : float
+        Simulated seconds of the phase.
+    desc : str
+        The bar's label.
+    n_particles : int
+        For the particle-steps rate.
+    enabled : bool or None, optional
+        Show the bar (None: only on a terminal).
     """
 
     def __init__(self, total, desc, n_particles, enabled=None):
@@ -33,7 +43,15 @@ class Progress:
                              leave=True, dynamic_ncols=True, mininterval=0.5)
 
     def update(self, done, steps):
-        """``done``: simulated seconds of this phase so far; ``steps``: steps so far."""
+        """Show the progress so far.
+
+        Parameters
+        ----------
+        done : float
+            Simulated seconds of this phase so far.
+        steps : int
+            Steps so far (for the particle-steps rate).
+        """
         if self._bar is None:
             return
         wall = max(time.perf_counter() - self._t0, 1e-9)
@@ -43,6 +61,7 @@ class Progress:
         self._bar.refresh()
 
     def close(self):
+        """Close the bar (nothing when it is not shown)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
