@@ -26,7 +26,13 @@ def _openmm_platforms():
 
 
 def load():
-    """Load the kernel libraries that were built, for the platforms OpenMM has; return their names."""
+    """Load the kernel libraries that were built, for the platforms OpenMM has.
+
+    Returns
+    -------
+    tuple of str
+        The platforms that now have DemForce/DemIntegrator kernels, in load order.
+    """
     present = _openmm_platforms()
     for name, platform in _CPU_LIBRARIES:
         path = os.path.join(_PLUGINS, name)

@@ -317,11 +317,22 @@ class Simulation:
         return from_openmm(self.forces_openmm(), "force")
 
     def forces_openmm(self, state=None):
-        """(N, 3) kJ/mol/nm: :attr:`forces` in OpenMM's units, from `state` (made with getForces) if given.
+        """:attr:`forces` in OpenMM's units.
 
         On the GPU platforms the DemForce is the only force and its forces come from the DEM kernels'
         own double-precision sums (OpenMM's GPU force buffer holds at most 2.1e9 kJ/mol/nm, far less than
         the contact forces of millimetre granules), so `state` is not used there.
+
+        Parameters
+        ----------
+        state : openmm.State, optional
+            A State of the current positions made with ``getForces=True`` (Reference and CPU); without
+            it one is made.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 3) kJ/mol/nm.
         """
         if self.platform_name in _platforms.GPU_PLATFORMS:
             return np.asarray(self.dem_force.getContactForcesFlat(self.context)).reshape(-1, 3)
