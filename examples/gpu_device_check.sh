@@ -6,7 +6,7 @@
 #
 # Prepare the wheels once, on a machine with network access, in the repository root:
 #   echo /.whl/ >> .git/info/exclude
-#   for w in openmm==8.6.1 openmm-cuda-13==8.6.1 swig==4.4.1 trimesh rtree mdtraj; do
+#   for w in openmm==8.6.1 openmm-cuda-13==8.6.1 swig==4.5.1 trimesh rtree mdtraj; do
 #     python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
 #       --platform manylinux_2_34_x86_64 --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
 #       --platform manylinux2014_x86_64 -d .whl "$w"; done
@@ -26,6 +26,10 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/site:$PWD/python
 export PATH=/tmp/site/bin:$PATH
 omm=/tmp/site/OpenMM.libs
+# OpenMM's CUDA platform loads the CUDA runtime and NVRTC of the nvidia-* wheels of this Python
+for sp in $(python3 -c 'import site; print(" ".join(site.getsitepackages()))'); do
+    for lib in "$sp"/nvidia/*/lib; do [ -d "$lib" ] && export LD_LIBRARY_PATH="$lib:${LD_LIBRARY_PATH:-}"; done
+done
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 
 stamp "build (CMake, CUDA kernels on)"
@@ -35,7 +39,8 @@ cmake -S plugin -B /tmp/build -DOPENMM_DIR="$omm" -DOPENMMDEM_CUDA=ON -DOPENMMDE
 cmake --build /tmp/build -j 16 > "$OUT/build.log" 2>&1 || { tail -40 "$OUT/build.log"; exit 1; }
 cmake --install /tmp/build > /dev/null || exit 1
 python3 -c "import openmmdem, openmm; print('kernels for', openmmdem.KERNEL_PLATFORMS); \
-print('OpenMM platforms', [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())])" | tee "$OUT/platforms.txt"
+print('OpenMM platforms', [openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())]); \
+print('plugin load failures', openmm.Platform.getPluginLoadFailures())" | tee "$OUT/platforms.txt"
 
 stamp "GPU tests on CUDA (the OpenCL suite, its platform switched)"
 (cd /tmp && OPENMMDEM_TEST_GPU_PLATFORM=CUDA timeout 300 python3 -m pytest "$OLDPWD/tests/test_gpu_opencl.py" -q -p no:cacheprovider -x) \
