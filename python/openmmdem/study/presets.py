@@ -46,7 +46,7 @@ class MiproParameters:
     """One Mi-Pro run, SI units throughout (m, kg, s, N/m, RPM, degrees for the jog angle).
 
     Not in the paper: the rolling friction (0: the paper gives none), the fill, the mesh
-    resolutions and the force paths.
+    resolutions, the force paths and the liquid bridges of a wet bed (the paper's bed is dry).
 
     Parameters
     ----------
@@ -104,6 +104,15 @@ class MiproParameters:
         Where a moving element's velocity is taken (the paper: its reference point).
     damping : {"predicted", "half_step"}
         The velocity the dashpots are fed.
+    bridge_volume : float
+        A wet bed: liquid volume of each pendular bridge, between granules and with the walls (m^3; 0:
+        dry, the paper's).
+    surface_tension : float
+        The binder's surface tension (N/m; default water's 0.072).
+    contact_angle_deg : float
+        The binder's contact angle on the granules (degrees, in [0, 90); default 0).
+    liquid_viscosity : float
+        The binder's dynamic viscosity for the bridges' viscous force (Pa s; 0: none).
     """
     name: str = "paper"
     # --- Table 2
@@ -136,6 +145,10 @@ class MiproParameters:
     normal_force: str = "native"
     wall_velocity: str = "reference_point"
     damping: str = "predicted"
+    bridge_volume: float = 0.0
+    surface_tension: float = 0.072
+    contact_angle_deg: float = 0.0
+    liquid_viscosity: float = 0.0
 
     def __post_init__(self):
         # One rule for every input (openmmdem.units): counts are integers, quantities are numbers
@@ -154,6 +167,11 @@ class MiproParameters:
                           ("jog_rpm", "rpm")):
             put(key, quantity(getattr(self, key), key, kind, minimum=0.0))
         put("rpm", quantity(self.rpm, "rpm", "rpm"))
+        put("bridge_volume", quantity(self.bridge_volume, "bridge_volume", "volume", minimum=0.0))
+        put("surface_tension", quantity(self.surface_tension, "surface_tension", "surface_tension", positive=True))
+        put("contact_angle_deg", quantity(self.contact_angle_deg, "contact_angle_deg (degrees)", minimum=0.0,
+                                          maximum=90.0, exclusive_max=True))
+        put("liquid_viscosity", quantity(self.liquid_viscosity, "liquid_viscosity", "viscosity", minimum=0.0))
         put("restitution", quantity(self.restitution, "restitution", minimum=0.0, exclusive_min=True,
                                     maximum=1.0))
         put("n_particles", count(self.n_particles, "n_particles", minimum=1))
@@ -184,6 +202,9 @@ class MiproParameters:
         for key in TABLE2_KEYS:
             if key not in ("n_particles", "rpm") and getattr(self, key) != getattr(p, key):
                 out.append(f"{key.replace('_', ' ')} {getattr(self, key):g} instead of {getattr(p, key):g}")
+        if self.bridge_volume > 0:
+            out.append(f"a wet bed (liquid bridges of {self.bridge_volume:g} m^3, gamma {self.surface_tension:g} N/m, "
+                       f"contact angle {self.contact_angle_deg:g} deg) instead of the paper's dry one")
         if self.rpm != p.rpm:
             out.append(f"{self.rpm:g} RPM instead of {p.rpm:g}")
         if (self.jog_angle_deg, self.jog_rpm) != (p.jog_angle_deg, p.jog_rpm):
@@ -198,6 +219,16 @@ class MiproParameters:
             out.append(f"settle until the RMS speed is below {self.settle_speed:g} m/s or {self.settle_max:g} s "
                        f"(paper preset: {p.settle_speed:g} m/s, {p.settle_max:g} s)")
         return tuple(out)
+
+    @property
+    def liquid_bridge(self):
+        """The granules' :class:`~openmmdem.LiquidBridge`, or None for a dry bed."""
+        if self.bridge_volume <= 0:
+            return None
+        from ..bridges import LiquidBridge
+
+        return LiquidBridge(self.bridge_volume, self.surface_tension, math.radians(self.contact_angle_deg),
+                            self.liquid_viscosity)
 
     def steps(self, seconds):
         """Whole time steps in a duration (rounded).
@@ -273,7 +304,8 @@ class MiproParameters:
                       "stiffness": "N/m", "rpm": "rev/min", "duration": "s", "save_every": "s",
                       "jog_rpm": "rev/min", "jog_angle_deg": "deg", "settle_speed": "m/s",
                       "settle_max": "s", "settle_check": "s", "gravity": "m/s^2",
-                      "particle_mass": "kg"}
+                      "particle_mass": "kg", "bridge_volume": "m^3", "surface_tension": "N/m",
+                      "contact_angle_deg": "deg", "liquid_viscosity": "Pa s"}
         return d
 
 

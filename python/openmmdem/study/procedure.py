@@ -113,8 +113,9 @@ def build_scene(params: MiproParameters, geometry=None):
 
     geometry = _geometry(params, geometry)
     positions = fill_positions(params, geometry)
+    # the binder wets the granules; a granule's bridge also forms with the (dry) walls
     granule = Material(params.particle_density, params.restitution, params.friction_particle_particle,
-                       params.rolling_friction, name="granule")
+                       params.rolling_friction, name="granule", liquid_bridge=params.liquid_bridge)
     wall = Material(params.particle_density, params.restitution, params.friction_particle_geometry,
                     params.rolling_friction, name="wall")
     scene = Scene(stiffness=params.stiffness, gravity=tuple(params.gravity * geometry.gravity_direction),
@@ -663,6 +664,11 @@ def _final(sim, stats, stepper, n, wall, watch):
         d["final_kinetic_energy_J"] = sim.kinetic_energy
         d["final_rotational_kinetic_energy_J"] = sim.rotational_kinetic_energy
         d["final_time_s"] = sim.time
+        c = sim.contact_statistics
+        d["final_pair_contacts"] = c["pair_contacts"]
+        if "liquid_bridges" in c:   # a wet bed: its bridges (pairs and walls) and their energies
+            d["final_liquid_bridges"] = c["liquid_bridges"]
+            d["dissipated_energy_J"] = c["dissipated_energy"]
     except Exception as exc:  # pragma: no cover - a broken state still gets a summary
         d["final_state_error"] = str(exc)
     return d

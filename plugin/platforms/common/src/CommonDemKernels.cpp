@@ -79,7 +79,16 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
         if (dynamic_cast<const DemForce*>(&system.getForce(i)) == nullptr)
             throw OpenMMException("DemForce on a GPU platform must be the System's only force (found " +
                                   std::to_string(system.getNumForces()) + " forces)");
+    for (int i = 0; i < system.getNumParticles(); i++)
+        if (system.getParticleMass(i) == 0.0)
+            throw OpenMMException("DemForce: fixed particles (mass 0) are not implemented in the GPU kernels yet; use the "
+                                  "CPU or Reference platform");
     host.initialize(system, force);   // the CPU engine's checks and laws
+    for (const std::vector<DemContactParameters>* table : {&host.getPairLaws(), &host.getWallLaws()})
+        for (const DemContactParameters& p : *table)
+            if (p.cohesionLaw != DEM_COHESION_NONE)
+                throw OpenMMException("DemForce: liquid bridges (cohesion) are not implemented in the GPU kernels yet; use "
+                                      "the CPU or Reference platform");
     mixedPrecision = !cc.getUseDoublePrecision();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
     numParticles = force.getNumParticles();

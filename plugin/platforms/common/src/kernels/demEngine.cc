@@ -342,6 +342,13 @@ DEVICE DemContactParameters demLaw(GLOBAL const mixed* RESTRICT laws, int index)
     p.friction = l[11];
     p.rollingFriction = l[12];
     p.includeNormalSpring = (int) l[13];
+    /* no liquid bridges in the GPU kernels yet (CommonDemEngine::initialize refuses scenes with them) */
+    p.cohesionLaw = DEM_COHESION_NONE;
+    p.bridgeVolume = 0;
+    p.bridgeForceScale = 0;
+    p.ruptureDistance = 0;
+    p.bridgeViscosity = 0;
+    p.minimumSeparationRatio = 0;
     return p;
 }
 
