@@ -24,9 +24,10 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-# The platforms with DemForce/DemIntegrator kernels (as openmmdem.simulation.SUPPORTED_PLATFORMS,
-# repeated here so that --help does not have to load the plugin).
-SUPPORTED_PLATFORMS = ("CPU", "Reference")
+# The platforms openmmdem can have DemForce/DemIntegrator kernels for (as openmmdem.platforms, repeated
+# here so that --help does not have to load the plugin); which of them this build has is checked when a
+# command runs (openmmdem.simulation.SUPPORTED_PLATFORMS).
+SUPPORTED_PLATFORMS = ("CPU", "Reference", "OpenCL", "CUDA")
 
 _EPILOG_MIPRO = """\
 presets (every entry of the paper's Table 2 is the same in both, except the number of particles):
@@ -209,9 +210,10 @@ def _check_platform(name, threads=None):
 
     if name not in _platforms():
         raise _BadArguments(f"unknown OpenMM platform {name!r}; openmmdem runs on {' and '.join(SUPPORTED_PLATFORMS)}")
-    if name not in SUPPORTED_PLATFORMS:
-        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
-                            f"not {name}")
+    from .simulation import SUPPORTED_PLATFORMS as built
+
+    if name not in built:
+        raise _BadArguments(f"openmmdem has kernels for the {' and '.join(built)} platforms only, not {name}")
     if threads is not None and name != "CPU":
         raise _BadArguments("--threads applies to the CPU platform only")
     if threads is not None:
@@ -281,6 +283,9 @@ def _mipro(a):
     for w in geometry.warnings:
         print(f"openmmdem {a.command}: warning: {w}", file=sys.stderr)
     _check_platform(a.platform, a.threads)
+    if a.platform in ("OpenCL", "CUDA") and params.normal_force == "custom":
+        raise _BadArguments("--normal-force custom adds a CustomNonbondedForce beside the DemForce, which the GPU "
+                            "kernels do not run; use --normal-force native there")
     if a.resume and not a.out:
         raise _BadArguments("--resume needs --out DIR (the run directory to continue)")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
