@@ -7,6 +7,7 @@ import numpy as np
 import openmm
 from openmm import unit
 
+from . import platforms as _platforms
 from .motion import ROTATION_CONVENTION
 from .plugin import DemForce, DemIntegrator
 from .units import InputTypeError, choice, count, from_openmm, quantity, thread_count, to_openmm
@@ -25,8 +26,9 @@ class CheckpointError(ValueError):
 _DAMPING = {"predicted": DemIntegrator.DampingPredicted, "half_step": DemIntegrator.DampingHalfStep}
 
 
-# Platforms with DemForce/DemIntegrator kernels (plugin/platforms/reference and cpu).
-SUPPORTED_PLATFORMS = ("Reference", "CPU")
+# Platforms with DemForce/DemIntegrator kernels here (plugin/platforms: Reference and CPU always, OpenCL
+# and CUDA where they were built and OpenMM has the platform).
+SUPPORTED_PLATFORMS = tuple(_platforms.KERNEL_PLATFORMS)
 
 
 def _platform(name):
@@ -37,7 +39,7 @@ def _platform(name):
         raise ValueError(f"unknown OpenMM platform {name!r}; the installed ones are {names}")
     if name not in SUPPORTED_PLATFORMS:
         raise ValueError(f"openmmdem has kernels for the {' and '.join(SUPPORTED_PLATFORMS)} platforms only, "
-                         f"not {name!r} (GPU kernels are not written yet)")
+                         f"not {name!r}" + (" (this build has no kernels for it)" if name in _platforms.GPU_PLATFORMS else ""))
     return openmm.Platform.getPlatformByName(name)
 
 
@@ -143,8 +145,11 @@ class Simulation:
         What to simulate.
     timestep : float, optional
         Time step in s (None: Eq. 14 with ``C``).
-    platform : {"Reference", "CPU"}
-        The OpenMM platform.
+    platform : {"Reference", "CPU", "OpenCL", "CUDA"}
+        The OpenMM platform (OpenCL and CUDA where openmmdem was built with their kernels:
+        ``openmmdem.KERNEL_PLATFORMS``; they run in mixed precision unless the ``Precision``
+        property says "double", and do not yet support a custom normal law or
+        ``normal_force="custom"``).
     threads : int, optional
         CPU threads (CPU platform only).
     C : float
@@ -196,8 +201,22 @@ class Simulation:
             if "Threads" in props and int(props["Threads"]) != threads:
                 raise ValueError(f"threads = {threads} and properties['Threads'] = {props['Threads']!r} disagree")
             props["Threads"] = str(threads)
+        if platform in _platforms.GPU_PLATFORMS:
+            # Single precision loses the overlaps (differences of positions of order 1e7 nm): the GPU
+            # kernels run in mixed precision unless asked for double.
+            props.setdefault("Precision", "mixed")
         self.platform_name = platform
-        self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
+        try:
+            self.context = openmm.Context(self.system, self.integrator, openmm_platform, props)
+        except openmm.OpenMMException as exc:
+            if platform not in _platforms.GPU_PLATFORMS:
+                raise
+            if "GPU" in str(exc):   # a scene the GPU kernels do not run (yet): a bad choice of platform
+                raise ValueError(str(exc).strip()) from None
+            if "DemForce" in str(exc) or "DemIntegrator" in str(exc):
+                raise
+            raise RuntimeError(f"no usable {platform} device: OpenMM could not create a Context on the {platform} "
+                               f"platform ({str(exc).strip()})") from None
         self.context.setPositions(to_openmm(scene.positions, "length"))
         self.context.setVelocities(to_openmm(scene.velocities, "velocity"))
         self.integrator.setAngularVelocitiesFlat(to_openmm(scene.angular_velocities, "angular_velocity").ravel())
@@ -300,8 +319,30 @@ class Simulation:
     @property
     def forces(self):
         """(N, 3) N: all forces on each particle at the current state (gravity excluded)."""
-        f = self._state(getForces=True).getForces(asNumpy=True)
-        return from_openmm(f.value_in_unit(unit.kilojoule_per_mole / unit.nanometer), "force")
+        return from_openmm(self.forces_openmm(), "force")
+
+    def forces_openmm(self, state=None):
+        """:attr:`forces` in OpenMM's units.
+
+        On the GPU platforms the DemForce is the only force and its forces come from the DEM kernels'
+        own double-precision sums (OpenMM's GPU force buffer holds at most 2.1e9 kJ/mol/nm, far less than
+        the contact forces of millimetre granules), so `state` is not used there.
+
+        Parameters
+        ----------
+        state : openmm.State, optional
+            A State of the current positions made with ``getForces=True`` (Reference and CPU); without
+            it one is made.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 3) kJ/mol/nm.
+        """
+        if self.platform_name in _platforms.GPU_PLATFORMS:
+            return np.asarray(self.dem_force.getContactForcesFlat(self.context)).reshape(-1, 3)
+        f = (state if state is not None else self._state(getForces=True)).getForces(asNumpy=True)
+        return np.asarray(f.value_in_unit(unit.kilojoule_per_mole / unit.nanometer))
 
     @property
     def torques(self):
@@ -401,7 +442,7 @@ class Simulation:
     # ------------------------------------------------------------------ loads on the meshes
     def _mesh_loads(self):
         """(forces (M, 3) N, torques (M, 3) N m) on the meshes, evaluated at the current state."""
-        self._state(getForces=True)   # one evaluation of the current state, as for `forces`
+        self.forces_openmm()   # one evaluation of the current state, as for `forces`
         f, t = self.dem_force.getMeshLoadsFlat(self.context)
         return (from_openmm(np.asarray(f).reshape(-1, 3), "force"),
                 from_openmm(np.asarray(t).reshape(-1, 3), "torque"))
