@@ -40,8 +40,6 @@ void DemEngine::computePairs(int begin, int end, const std::vector<Vec3>& xv, co
     const int* __restrict rowMat = rowMaterial.data();
     // whether the entry's pair is joined by a bridge now (the committed flag, or a touch that forms one)
     auto bridged = [&](int row, int jRow, int e, double d2, double sumR, bool touching) {
-        if (!touching && !bridge[e])
-            return false;   // most entries: no law to look up
         const double rupture = laws[rowMat[row] * materials + rowMat[jRow]].ruptureDistance;
         const double reach = sumR + rupture;
         return rupture > 0.0 && (touching || (bridge[e] && d2 <= reach * reach));
