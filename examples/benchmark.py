@@ -5,6 +5,8 @@ thread count, with the Reference platform in the same run as the yardstick and a
     python examples/benchmark.py --sizes 4000,18000,72000 --steps 400
     python examples/benchmark.py --shuffle            # particles numbered at random, as after a long run
     python examples/benchmark.py --stirred            # also the bed in its stirred state, 0.15 s after the start
+    python examples/benchmark.py --sizes 18000 --stirred --tiles 2 --contact-models --list-factors 1.2,1.5,2
+                                                      # the extra tables on the stirred state
     python examples/benchmark.py --quick              # small bed, few steps, < 60 s (the test suite runs it)
     python examples/benchmark.py --sizes 4000 --paths native --wet   # also the bed dry against wet (liquid bridges)
 
@@ -81,13 +83,14 @@ def tile_offsets(tiles, spacing=0.08):
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, liquid_bridge=None):
+               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, liquid_bridge=None,
+               neighbor_list_factor=1.5):
     """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
     own impeller (the same physics per particle at tiles**2 times the particles).  With
     contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
     hertz = contact_model == "hertz_mindlin"
     scene = dem.Scene(stiffness=None if hertz else 1e4, normal_force=normal_force, contact_model=contact_model,
-                      normal_law=normal_law)
+                      normal_law=normal_law, neighbor_list_factor=neighbor_list_factor)
     moduli = HERTZ_MODULI if hertz else {}
     granule = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                            name="granule", liquid_bridge=liquid_bridge, **moduli)
@@ -207,8 +210,8 @@ def _step_with_progress(sim, seconds, what, chunk=500):
 WET_BRIDGE = dict(volume=1e-11, surface_tension=0.072, contact_angle=0.0)
 
 
-def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
-    """Time `steps` steps at 250 RPM; returns a dict for the table."""
+def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **variant):
+    """Time `steps` steps at 250 RPM; returns a dict for the table (`properties`: the platform's)."""
     x, v, w, angle, scale = bed
     n = len(x) * variant.get("tiles", 1) ** 2
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
@@ -218,8 +221,9 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
         scene = make_scene(x, v, w, scale, RPM, path, impeller_angle=angle, **variant)
         with warnings.catch_warnings():
             # a stirred bed has particles in contact, some overlapping by more than 1 %: expected here
-            warnings.filterwarnings("ignore", message=".*overlap initially.*")
-            sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None)
+            warnings.filterwarnings("ignore", message=".*overlap.*initially.*")
+            sim = scene.simulation(timestep=DT, platform=platform, threads=threads if platform == "CPU" else None,
+                                   properties=properties)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
     if variant.get("moving", True) and variant.get("walls", True):
@@ -245,7 +249,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, **variant):
         per = 1e3 / p["evaluations"]
         row.update(build=(p["check_s"] + p["build_s"]) * per, pairs=p["pairs_s"] * per, walls=p["walls_s"] * per,
                    engine=p["total_s"] * per, builds=p["builds"], evaluations=p["evaluations"],
-                   engine_threads=p["threads"])
+                   engine_threads=p["threads"], near_builds=p.get("near_builds"), pair_entries=p.get("pair_entries"),
+                   near_entries=p.get("near_entries"))
         row["other"] = 1e3 * wall / steps - row["engine"]
     return row
 
@@ -294,6 +299,28 @@ def fmt_table(rows, yardstick):
     return "\n".join(out)
 
 
+def gpu_rows(args, sizes, steps, stir, bed_for, log):
+    """The GPU platform's rows: every size and precision (with --tiles, the first size tiled instead); each row
+    printed (and appended to --json) as soon as it is measured, so that a run cut short keeps what it did."""
+    rows = []
+    precisions = [p.strip() for p in args.precision.split(",")]
+    cases = [(sizes[0], args.tiles)] if args.tiles > 1 else [(n, 1) for n in sizes]
+    for n, tiles in cases:
+        bed = bed_for(n)
+        for precision in precisions:
+            r = run_case(bed, args.gpu, "native", None, steps, properties={"Precision": precision}, tiles=tiles)
+            r["precision"] = precision
+            rows.append(r)
+            print(f"{args.gpu} {precision}: N = {r['N']:>8} ({tiles}x{tiles} tiles of {n}), {steps} steps, "
+                  f"{1e6 * r['wall'] / steps:9.1f} us/step, {r['rate']:.3g} particle-steps/s, "
+                  f"{r['stats']['neighbor_list_builds']} list builds, {r['stats']['pair_contacts']} pair contacts, "
+                  f"{r['outside'] if r['outside'] is not None else '-'} outside the bowl", flush=True)
+            if args.json:
+                with open(args.json, "a") as f:
+                    f.write(json.dumps({k: v for k, v in r.items() if k != "stats"} | {"stats": dict(r["stats"])}) + "\n")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="4000,18000", help="comma-separated particle counts (default 4000,18000)")
@@ -324,6 +351,12 @@ def main(argv=None):
     ap.add_argument("--contact-models", action="store_true",
                     help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
                          "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
+    ap.add_argument("--list-factors", default=None,
+                    help="also time the first size with these comma-separated neighbour-list factors k_ab (the "
+                         "list's skin is (k_ab - 1) x the diameter; default 1.5), interleaved, fastest of --repeat")
+    ap.add_argument("--gpu", default=None, metavar="OpenCL|CUDA",
+                    help="time only this GPU platform (beds settled on the CPU platform as usual), in each --precision")
+    ap.add_argument("--precision", default="mixed", help="comma-separated GPU precisions (mixed, double; default mixed)")
     ap.add_argument("--omissions", action="store_true",
                     help="also time the first size with one term more or less (what modelling only what a scene needs buys)")
     ap.add_argument("--wet", action="store_true",
@@ -349,6 +382,8 @@ def main(argv=None):
         bed = stirred_bed(n, args.cache, settle, stir_time, cores, log)
         return shuffled(bed) if args.shuffle else bed
 
+    if args.gpu:
+        return gpu_rows(args, sizes, steps, stir, bed_for, log)
     all_rows = []
     for stir_time in stirs:
         rows, yardstick = [], {}
@@ -378,23 +413,30 @@ def main(argv=None):
             bed = bed_for(n)
             times = ", ".join(f"{t} threads {time_cnb_alone(bed, t, steps):.3f} ms/step" for t in threads)
             print(f"  N = {n}: {times}")
+    # The extra tables time the last state: the stirred one with --stirred.
+    extra_stir = stirs[-1]
     if args.tiles > 1 or args.quick:
         # The bed of the first size and tiles x tiles copies of it, each in its own bowl: every copy has the
         # same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
         # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
         k = args.tiles if args.tiles > 1 else 2
-        bed = bed_for(sizes[0])
-        print(f"\nThe bed of {sizes[0]} tiled in copies of its bowl (CPU native, {cores} threads, {steps} steps): "
-              f"ns per particle-step")
+        bed = bed_for(sizes[0], extra_stir)
+        print(f"\nThe bed of {sizes[0]} stirred for {extra_stir:g} s, tiled in copies of its bowl (CPU native, {cores} "
+              f"threads, {steps} steps" + (f", fastest of {args.repeat}" if args.repeat > 1 else "") + "): ns per particle-step")
+        tile_runs = {1: [], k: []}
+        for _ in range(max(1, args.repeat)):
+            for copies in (1, k):   # interleaved
+                tile_runs[copies].append(run_case(bed, "CPU", "native", cores, steps, tiles=copies))
         for copies in (1, k):
-            r = run_case(bed, "CPU", "native", cores, steps, tiles=copies)
+            r = max(tile_runs[copies], key=lambda row: row["rate"])
             print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  (build {r['build']:.3f}, "
                   f"pairs {r['pairs']:.3f}, walls {r['walls']:.3f}, other {r['other']:.3f} ms/step; "
                   f"{r['stats']['pair_contacts']} pair contacts, {r['builds']} builds)")
     if args.contact_models or args.quick:
-        bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
-        print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed "
-              f"at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the physics does)")
+        bed = stirred_bed(sizes[0], args.cache, settle, extra_stir, cores, log)
+        print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same bed stirred "
+              f"for {extra_stir:g} s at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the "
+              f"physics does)")
         runs = {label: [] for label, _ in CONTACT_MODELS}
         for _ in range(3):
             for label, variant in CONTACT_MODELS:
@@ -423,6 +465,21 @@ def main(argv=None):
                   f"{r.get('engine', float('nan')):6.3f} ms/step  contacts {st['pair_contacts']:>6} pairs "
                   f"{st['wall_face_contacts'] + st['wall_edge_contacts'] + st['wall_vertex_contacts']:>5} walls  "
                   f"history slots {st['tangential_history_slots']}")
+    if args.list_factors:
+        factors = [float(f) for f in args.list_factors.split(",")]
+        bed = bed_for(sizes[0], extra_stir)
+        print(f"\nNeighbour-list factor k_ab: N = {sizes[0]} stirred for {extra_stir:g} s, CPU native, {cores} threads, "
+              f"{steps} steps, interleaved, fastest of {max(1, args.repeat)} (the trajectory differs only in round-off: "
+              f"the list's cell order sets the order of the force sums)")
+        factor_runs = {f: [] for f in factors}
+        for _ in range(max(1, args.repeat)):
+            for f in factors:
+                factor_runs[f].append(run_case(bed, "CPU", "native", cores, steps, neighbor_list_factor=f))
+        for f in factors:
+            r = max(factor_runs[f], key=lambda row: row["rate"])
+            print(f"  k_ab = {f:<5g}{r['rate']:>11.3g} p-steps/s  build {r['build']:.3f} pairs {r['pairs']:.3f} walls "
+                  f"{r['walls']:.3f} other {r['other']:.3f} ms/step; {r['builds']} builds in {r['evaluations']} steps, "
+                  f"{r['pair_entries']} list entries, {r['near_entries']} near, {r['near_builds']} near-list builds")
     if args.wet:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nDry and wet: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same stirred bed, "
