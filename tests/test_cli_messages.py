@@ -40,10 +40,12 @@ def test_warnings_are_one_clean_line(tmp_path):
 def test_help_names_the_kernel_platforms_and_a_build_without_them_is_a_clear_error(capsys, monkeypatch):
     from openmmdem import simulation
 
-    assert set(SUPPORTED_PLATFORMS) <= set(cli.SUPPORTED_PLATFORMS) == {"CPU", "Reference", "OpenCL", "CUDA"}
+    # --help lists exactly the platforms this build has kernels for, CPU first
+    assert set(cli.SUPPORTED_PLATFORMS) == set(SUPPORTED_PLATFORMS) >= {"CPU", "Reference"}
     assert cli.main(["mipro", "--help"]) == 0
     text = capsys.readouterr().out
-    assert "CPU|Reference|OpenCL|CUDA" in text
+    assert "--platform " + "|".join(cli.SUPPORTED_PLATFORMS) + "\n" in text
+    assert cli.SUPPORTED_PLATFORMS[0] == "CPU"
     assert "50x" not in text and "Hours" not in text
     if "OpenCL" in cli._platforms():
         # OpenMM has the platform but (pretended here) this build has no kernels for it

@@ -24,17 +24,18 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-# The platforms openmmdem can have DemForce/DemIntegrator kernels for (as openmmdem.platforms, repeated
-# here so that --help does not have to load the plugin); which of them this build has is checked when a
-# command runs (openmmdem.simulation.SUPPORTED_PLATFORMS).
-SUPPORTED_PLATFORMS = ("CPU", "Reference", "OpenCL", "CUDA")
+from .platforms import ALL_KERNEL_PLATFORMS, KERNEL_PLATFORMS
+
+# The platforms this build has DemForce/DemIntegrator kernels for (importing the package loaded them),
+# in the order --help lists them.
+SUPPORTED_PLATFORMS = tuple(p for p in ALL_KERNEL_PLATFORMS if p in KERNEL_PLATFORMS)
 
 _EPILOG_MIPRO = """\
 presets (every entry of the paper's Table 2 is the same in both, except the number of particles):
   paper  Table 2 and section 3.5 exactly: 18,000 particles of r = 1 mm, rho = 1750 kg/m^3,
          e = 0.9, mu = 0.3 (particle-particle and particle-geometry), k = 1e4 N/m,
          dt = 5.41e-6 s, 250 RPM; settle, jog +-360 deg at 60 RPM, 10 s main run, a save every
-         1 ms.  About 3.3e10 particle-steps: 30-60 min on two cores (CPU platform).
+         1 ms.  About 3.3e10 particle-steps: about an hour on two cores (CPU platform).
   quick  (default) about 2 minutes on two cores (CPU platform).  It trades away:
 {quick}
 
