@@ -244,8 +244,6 @@ def test_unsupported_scenes_are_clear_errors():
 
     with pytest.raises(openmm.OpenMMException, match="Precision 'mixed' or 'double'"):
         context_with(lambda s, f: None, {"Precision": "single"})
-    with pytest.raises(openmm.OpenMMException, match="custom normal law"):
-        context_with(lambda s, f: f.setNormalLaw("1e3*delta"))
     with pytest.raises(openmm.OpenMMException, match="only force"):
         context_with(lambda s, f: s.addForce(openmm.CustomExternalForce("0")))
 

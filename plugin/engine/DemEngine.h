@@ -117,6 +117,10 @@ public:
     /** The laws of every pair of materials (numMaterials^2, row-major), for the GPU kernels' tables. */
     const std::vector<ContactLaws::DemContactParameters>& getPairLaws() const { return pairLaws; }
     int getNumMaterials() const { return numMaterials; }
+    /** How much further the pair list reaches for liquid bridges (the largest rupture distance; 0 when dry). */
+    double getPairBridgeReach() const { return pairBridgeReach; }
+    /** Per particle material: how much further the wall candidates reach for liquid bridges (0 when dry). */
+    const std::vector<double>& getWallBridgeReach() const { return wallBridgeReach; }
     /** The laws of every (mesh, particle material), numMaterials per mesh. */
     const std::vector<ContactLaws::DemContactParameters>& getWallLaws() const { return wallLaws; }
     int getNumMeshes() const { return (int) meshes.size(); }

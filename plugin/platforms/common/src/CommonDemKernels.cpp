@@ -3,10 +3,15 @@
 #include "openmmdem/internal/DemForceImpl.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/common/ContextSelector.h"
+#include "openmm/common/ExpressionUtilities.h"
+#include "lepton/Operation.h"
+#include "lepton/ParsedExpression.h"
+#include "lepton/Parser.h"
 #include "openmm/internal/ContextImpl.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <istream>
 #include <map>
 #include <ostream>
@@ -19,7 +24,7 @@ using std::vector;
 
 namespace {
 
-const int LawFields = 14;     // the fields of DemContactParameters the device reads (demLaw)
+const int LawFields = 20;     // the fields of DemContactParameters the device reads (demLaw)
 const int ScanThreads = 256;
 const int MaxWallCandidates = 64;   // triangles within reach of one particle (more: an error, never a silent loss)
 const int MaxWallContacts = 8;      // springs kept per particle, as the CPU engine's
@@ -69,9 +74,6 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     if (!cc.getUseDoublePrecision() && !cc.getUseMixedPrecision())
         throw OpenMMException("DemForce on a GPU platform needs Precision 'mixed' or 'double': single precision loses the "
                               "overlaps (differences of positions of order 1e7 nm)");
-    if (!force.getNormalLaw().empty())
-        throw OpenMMException("DemForce: a custom normal law (setNormalLaw) is not implemented in the GPU kernels yet; "
-                              "use the CPU or Reference platform");
     if (!force.getIncludeNormalSpring())
         throw OpenMMException("DemForce: the GPU kernels need the DemForce to carry the normal spring "
                               "(setIncludeNormalSpring(true)), as the only force of the System");
@@ -79,16 +81,14 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
         if (dynamic_cast<const DemForce*>(&system.getForce(i)) == nullptr)
             throw OpenMMException("DemForce on a GPU platform must be the System's only force (found " +
                                   std::to_string(system.getNumForces()) + " forces)");
-    for (int i = 0; i < system.getNumParticles(); i++)
-        if (system.getParticleMass(i) == 0.0)
-            throw OpenMMException("DemForce: fixed particles (mass 0) are not implemented in the GPU kernels yet; use the "
-                                  "CPU or Reference platform");
-    host.initialize(system, force);   // the CPU engine's checks and laws
-    for (const std::vector<DemContactParameters>* table : {&host.getPairLaws(), &host.getWallLaws()})
-        for (const DemContactParameters& p : *table)
-            if (p.cohesionLaw != DEM_COHESION_NONE)
-                throw OpenMMException("DemForce: liquid bridges (cohesion) are not implemented in the GPU kernels yet; use "
-                                      "the CPU or Reference platform");
+    host.initialize(system, force);   // the CPU engine's checks and laws (a user's normal law is parsed there)
+    normalLawExpression = force.getNormalLaw();
+    // Liquid bridges, as the CPU engine models them: only where the particles' materials have one.
+    pairBridgeReach = host.getPairBridgeReach();
+    anyBridge = pairBridgeReach > 0.0;
+    anyWallBridge = false;
+    for (double reach : host.getWallBridgeReach())
+        anyWallBridge |= reach > 0.0;
     mixedPrecision = !cc.getUseDoublePrecision();
     wallVelocityAtContactPoint = force.getWallVelocityAtContactPoint();
     numParticles = force.getNumParticles();
@@ -99,17 +99,19 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     double minRadius = INFINITY;
     for (int i = 0; i < n; i++) {
         force.getParticleParameters(i, r[i], mat[i]);
-        m[i] = system.getParticleMass(i);
-        ii[i] = 1.0 / host.getInertia()[i];
+        m[i] = system.getParticleMass(i);   // 0: a fixed particle
+        ii[i] = host.getInertia()[i] > 0.0 ? 1.0 / host.getInertia()[i] : 0.0;   // a fixed particle does not turn
         travel[i] = 0.25 * r[i] * r[i];
         maxRadius = std::max(maxRadius, r[i]);
         minRadius = std::min(minRadius, r[i]);
     }
     cutoff = force.getNeighborListFactor() * 2.0 * maxRadius;
     skin = cutoff - 2.0 * maxRadius;
-    // A row holds the neighbours j > i within the cutoff: spheres of radius >= 0.9 r_min (a tenth of
-    // overlap allowed) whose centres lie within the cutoff fit in a ball of radius cutoff + 0.9 r_min.
-    double bound = std::ceil(std::pow((cutoff + 0.9 * minRadius) / (0.9 * minRadius), 3.0));
+    // A row holds the neighbours j > i within the list's reach (the cutoff, + the rupture distance with
+    // liquid bridges): spheres of radius >= 0.9 r_min (a tenth of overlap allowed) whose centres lie within
+    // it fit in a ball of radius reach + 0.9 r_min.
+    const double listReach = cutoff + pairBridgeReach;
+    double bound = std::ceil(std::pow((listReach + 0.9 * minRadius) / (0.9 * minRadius), 3.0));
     maxNeighbors = (int) std::max(1.0, std::min(bound, (double) std::max(n - 1, 1)));
     numBuckets = 64;
     while (numBuckets < 2 * n)
@@ -125,6 +127,15 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     maxTravel2.upload(travel);
     material.upload(mat);
     setLaws(force);
+    keepWallHistory = (anyFriction || anyWallBridge) && host.getNumMeshes() > 0;   // as the CPU engine's
+    vector<double> wallReach = host.getWallBridgeReach();
+    wallReach.resize(std::max<size_t>(wallReach.size(), 1), 0.0);
+    wallBridgeReach.initialize<double>(cc, wallReach.size(), "demWallBridgeReach");
+    wallBridgeReach.upload(wallReach);
+    rowBridgeWork.initialize<double>(cc, 2 * n, "demRowBridgeWork");
+    rowBridges.initialize<int>(cc, n, "demRowBridges");
+    cc.clearBuffer(rowBridgeWork);
+    cc.clearBuffer(rowBridges);
     for (int k = 0; k < 2; k++) {
         neighbors[k].initialize<int>(cc, (size_t) n * maxNeighbors, "demNeighbors");
         counts[k].initialize<int>(cc, n, "demCounts");
@@ -170,7 +181,12 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     std::string prelude = "#define DEM_REAL mixed\n#define DEM_REAL3 mixed3\n#define DEM_MAKE3(x, y, z) make_mixed3(x, y, z)\n"
                           "#define DEM_FN DEVICE static inline\n#define DEM_SQRT(x) sqrt(x)\n#define DEM_FMAX(a, b) fmax(a, b)\n"
                           "#define DEM_FMIN(a, b) fmin(a, b)\n#define DEM_X(v) (v).x\n#define DEM_Y(v) (v).y\n#define DEM_Z(v) (v).z\n";
-    ComputeProgram program = cc.compileProgram(prelude + CommonDemKernelSources::contactLawSource + CommonDemKernelSources::demEngine +
+    std::string engineSource = CommonDemKernelSources::demEngine;
+    if (!normalLawExpression.empty()) {
+        defines["DEM_CUSTOM_NORMAL_LAW"] = "1";
+        engineSource = cc.replaceStrings(engineSource, {{"DEM_CUSTOM_NORMAL_LAW_CODE", customNormalLawSource()}});
+    }
+    ComputeProgram program = cc.compileProgram(prelude + CommonDemKernelSources::contactLawSource + engineSource +
                                                CommonDemKernelSources::demWalls, defines);
     cellsKernel = program->createKernel("demCells");
     scanKernel = program->createKernel("demScan");
@@ -188,6 +204,71 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     }
     listsBuilt = false;
     neighborListBuilds = 0;
+}
+
+namespace {
+
+/**
+ * A user's normal law for OpenMM's ExpressionUtilities, with everything in double precision: that code
+ * writes constants (and RECIP) in the platform's real type, which is single in mixed precision, so each
+ * constant becomes a variable bound to a double literal and each reciprocal a division.  Integral powers
+ * stay (they are products).
+ */
+Lepton::ExpressionTreeNode withDoubleConstants(const Lepton::ExpressionTreeNode& node,
+                                               vector<std::pair<Lepton::ExpressionTreeNode, std::string>>& constants,
+                                               const std::string& expression) {
+    using Lepton::ExpressionTreeNode;
+    using Lepton::Operation;
+    vector<ExpressionTreeNode> children;
+    for (const ExpressionTreeNode& child : node.getChildren())
+        children.push_back(withDoubleConstants(child, constants, expression));
+    auto constant = [&](double value) {
+        if (!std::isfinite(value))
+            throw OpenMMException("DemForce: the normal law '" + expression + "' has a non-finite constant; the GPU kernels "
+                                  "cannot evaluate it");
+        char text[64];
+        std::snprintf(text, sizeof(text), "((double) %.17g)", value);
+        ExpressionTreeNode variable(new Operation::Variable("demLawConstant" + std::to_string(constants.size())));
+        constants.push_back(std::make_pair(variable, std::string(text)));
+        return variable;
+    };
+    const Operation& op = node.getOperation();
+    switch (op.getId()) {
+    case Operation::CONSTANT:
+        return constant(dynamic_cast<const Operation::Constant&>(op).getValue());
+    case Operation::ADD_CONSTANT:
+        return ExpressionTreeNode(new Operation::Add(), constant(dynamic_cast<const Operation::AddConstant&>(op).getValue()), children[0]);
+    case Operation::MULTIPLY_CONSTANT:
+        return ExpressionTreeNode(new Operation::Multiply(), constant(dynamic_cast<const Operation::MultiplyConstant&>(op).getValue()),
+                                  children[0]);
+    case Operation::POWER_CONSTANT: {
+        const double exponent = dynamic_cast<const Operation::PowerConstant&>(op).getValue();
+        if (exponent > 0.0 && exponent == std::floor(exponent) && exponent < 64.0)
+            return ExpressionTreeNode(op.clone(), children);
+        return ExpressionTreeNode(new Operation::Power(), children[0], constant(exponent));
+    }
+    case Operation::RECIPROCAL:
+        return ExpressionTreeNode(new Operation::Divide(), constant(1.0), children[0]);
+    default:
+        return ExpressionTreeNode(op.clone(), children);
+    }
+}
+
+} // namespace
+
+std::string CommonDemEngine::customNormalLawSource() const {
+    // Parsed and simplified as the CPU engine's NormalLawProgram does (which has already checked its
+    // variables and functions), then made into statements that set lawForce (demCustomNormalLaw).
+    Lepton::ParsedExpression parsed = Lepton::Parser::parse(normalLawExpression).optimize();
+    vector<std::pair<Lepton::ExpressionTreeNode, std::string>> variables;
+    const Lepton::ExpressionTreeNode root = withDoubleConstants(parsed.getRootNode(), variables, normalLawExpression);
+    const char* names[][2] = {{"delta", "lawDelta"}, {"ddelta", "lawDdelta"}, {"R", "lawRadius"}, {"E", "lawYoungs"},
+                              {"G", "lawShear"}, {"m", "lawMass"}, {"e", "lawRestitution"}, {"beta", "lawBeta"}};
+    for (const auto& name : names)
+        variables.push_back(std::make_pair(Lepton::ExpressionTreeNode(new Lepton::Operation::Variable(name[0])), std::string(name[1])));
+    std::map<std::string, Lepton::ParsedExpression> expressions;
+    expressions["lawForce = "] = Lepton::ParsedExpression(root);
+    return cc.getExpressionUtilities().createExpressions(expressions, variables, {}, {}, "demLawTemp", "double");
 }
 
 void CommonDemEngine::ensureArguments() {
@@ -226,8 +307,9 @@ void CommonDemEngine::initializeMeshes() {
                 neighbors.push_back(other < 0 ? -1 : triangleOffset + other);
             }
         }
+        // (the host's fanStart is a prefix over this mesh's fans, from 0: offset by the fans of the meshes before)
         for (int v = 0; v < mesh.numVertices; v++)
-            fanStarts.push_back((int) fans.size() + mesh.fanStart[v + 1] - mesh.fanStart[v]);
+            fanStarts.push_back((int) fans.size() + mesh.fanStart[v + 1]);
         for (int f : mesh.fan)
             fans.push_back(triangleOffset + f);
         frame.push_back(double4Of(mesh.origin, mesh.maxAxisDistance));
@@ -283,20 +365,56 @@ void CommonDemEngine::initializeMeshes() {
     wallCurrent = 0;
 }
 
+namespace {
+
+/** The fields of one law as the device's table holds them (demLaw reads them in this order). */
+void appendLawFields(vector<double>& table, const DemContactParameters& p) {
+    const double fields[LawFields] = {(double) p.normalLaw, (double) p.dampingLaw, (double) p.tangentialLaw, (double) p.rollingLaw,
+                                      p.stiffness, p.tangentialStiffness, p.tangentialDampingRatio, p.youngsModulus, p.shearModulus,
+                                      p.restitution, p.zeta, p.friction, p.rollingFriction, (double) p.includeNormalSpring,
+                                      (double) p.cohesionLaw, p.bridgeVolume, p.bridgeForceScale, p.ruptureDistance,
+                                      p.bridgeViscosity, p.minimumSeparationRatio};
+    table.insert(table.end(), fields, fields + LawFields);
+}
+
+/**
+ * A user's normal law at an overlap of `delta` at rest, with the contact's effective radius and mass: a
+ * scale for the fixed-point sums (0 where it gives no finite value there).
+ */
+double customLawForce(const DemContactParameters& p, double delta, double effectiveRadius, double effectiveMass) {
+    if (p.normalLaw != DEM_NORMAL_CUSTOM || p.customLaw == nullptr)
+        return 0.0;
+    double v[NormalLawProgram::NumVariables];
+    v[NormalLawProgram::Delta] = delta;
+    v[NormalLawProgram::DeltaDot] = 0.0;
+    v[NormalLawProgram::Radius] = effectiveRadius;
+    v[NormalLawProgram::YoungsModulus] = p.youngsModulus;
+    v[NormalLawProgram::ShearModulus] = p.shearModulus;
+    v[NormalLawProgram::Mass] = effectiveMass;
+    v[NormalLawProgram::Restitution] = p.restitution;
+    v[NormalLawProgram::Beta] = -p.zeta;
+    const double f = std::fabs(p.customLaw->evaluate(v));
+    return std::isfinite(f) ? f : 0.0;
+}
+
+} // namespace
+
 void CommonDemEngine::setLaws(const DemForce& force) {
     const vector<DemContactParameters>& pairLaws = host.getPairLaws();
     vector<double> table;
-    double forceBound = 0.0;
+    double forceBound = 0.0, maxMass = 0.0;
+    for (size_t i = 0; i < host.getInertia().size(); i++)   // the heaviest particle's mass, from I = 2/5 m r^2
+        maxMass = std::max(maxMass, host.getInertia()[i] / (0.4 * host.getRadii()[i] * host.getRadii()[i]));
     anyFriction = false;
     for (const DemContactParameters& p : pairLaws) {
-        double fields[LawFields] = {(double) p.normalLaw, (double) p.dampingLaw, (double) p.tangentialLaw, (double) p.rollingLaw,
-                                    p.stiffness, p.tangentialStiffness, p.tangentialDampingRatio, p.youngsModulus, p.shearModulus,
-                                    p.restitution, p.zeta, p.friction, p.rollingFriction, (double) p.includeNormalSpring};
-        table.insert(table.end(), fields, fields + LawFields);
+        appendLawFields(table, p);
         // The elastic force at an overlap of a whole radius: no contact of a stable run comes near it.
         double delta = maxRadius;
         double elastic = p.normalLaw == DEM_NORMAL_HERTZ ? 4.0 / 3.0 * p.youngsModulus * std::sqrt(0.5 * maxRadius) * std::pow(delta, 1.5)
                                                           : p.stiffness * delta;
+        elastic = std::max(elastic, customLawForce(p, delta, 0.5 * maxRadius, 0.5 * maxMass));
+        // a liquid bridge's pull is at most its value at contact, 2 pi gamma cos(theta) 2 R*
+        elastic = std::max(elastic, p.bridgeForceScale * maxRadius);
         forceBound = std::max(forceBound, elastic);
         anyFriction |= p.friction > 0.0;
     }
@@ -305,12 +423,11 @@ void CommonDemEngine::setLaws(const DemForce& force) {
     laws.upload(table);
     vector<double> wallTable;
     for (const DemContactParameters& p : host.getWallLaws()) {
-        double fields[LawFields] = {(double) p.normalLaw, (double) p.dampingLaw, (double) p.tangentialLaw, (double) p.rollingLaw,
-                                    p.stiffness, p.tangentialStiffness, p.tangentialDampingRatio, p.youngsModulus, p.shearModulus,
-                                    p.restitution, p.zeta, p.friction, p.rollingFriction, (double) p.includeNormalSpring};
-        wallTable.insert(wallTable.end(), fields, fields + LawFields);
+        appendLawFields(wallTable, p);
         double elastic = p.normalLaw == DEM_NORMAL_HERTZ ? 4.0 / 3.0 * p.youngsModulus * std::sqrt(maxRadius) * std::pow(maxRadius, 1.5)
                                                           : p.stiffness * maxRadius;
+        elastic = std::max(elastic, customLawForce(p, maxRadius, maxRadius, maxMass));
+        elastic = std::max(elastic, p.bridgeForceScale * 2.0 * maxRadius);
         forceBound = std::max(forceBound, elastic);
     }
     if (!wallTable.empty()) {
@@ -346,9 +463,14 @@ void CommonDemEngine::updateParameters(const System& system, const DemForce& for
     // the fixed-point scales stay those the cached sums were made with
     forceScale = oldForceScale;
     torqueScale = oldTorqueScale;
-    if (anyFriction != hadFriction)
+    if (anyFriction != hadFriction) {
+        // the entries' springs share their slots with the bridges' flags, which a clear would lose
+        if (anyBridge || anyWallBridge)
+            throw OpenMMException("DemForce: in a scene with liquid bridges the GPU kernels cannot switch friction on or off "
+                                  "in a Context (updateParametersInContext); make a new Context");
         for (int k = 0; k < 2; k++)
             cc.clearBuffer(springs[k]);
+    }
 }
 
 // ---------------------------------------------------------------- engine: list and evaluation
@@ -364,6 +486,9 @@ const vector<int>& CommonDemEngine::readStatus() {
 }
 
 void CommonDemEngine::reportOverflow(const vector<int>& s) const {
+    if (s[3] & 32)   // first: its NaN also overflows the fixed-point sums
+        throw OpenMMException("DemForce: the normal law '" + normalLawExpression + "' gave NaN at a contact (the CPU and "
+                              "Reference platforms name the contact's delta, ddelta, R, E, G, m, e and beta)");
     if (s[3] & 2)
         throw OpenMMException("DemForce: a particle has more than " + std::to_string(maxNeighbors) + " neighbours within the "
                               "neighbour-list cutoff (the spheres overlap far more than a stable run allows): the simulation "
@@ -383,7 +508,9 @@ void CommonDemEngine::buildList() {
     // Counting sort of the particles into hashed cells (count, prefix scan, fill), then one row per
     // particle with the springs of the old list carried over by key.
     const int next = 1 - current;
-    const double inverseCellSize = 1.0 / cutoff;
+    // Liquid bridges hold across a gap up to their rupture distance: the list reaches that much further
+    // (cells, cutoff and per-pair reach alike, as the CPU engine's), so no bridge is lost between rebuilds.
+    const double inverseCellSize = 1.0 / (cutoff + pairBridgeReach);
     ArrayInterface& posq = cc.getPosq();
     ArrayInterface& correction = mixedPrecision ? cc.getPosqCorrection() : cc.getPosq();
     cc.clearBuffer(cellCount);
@@ -397,15 +524,15 @@ void CommonDemEngine::buildList() {
     neighborsKernel->setArg(0, posq);
     neighborsKernel->setArg(1, correction);
     neighborsKernel->setArg(5, inverseCellSize);
-    neighborsKernel->setArg(6, cutoff * cutoff);
-    neighborsKernel->setArg(7, skin);
+    neighborsKernel->setArg(6, (cutoff + pairBridgeReach) * (cutoff + pairBridgeReach));
+    neighborsKernel->setArg(7, skin + pairBridgeReach);
     neighborsKernel->setArg(8, neighbors[current]);
     neighborsKernel->setArg(9, counts[current]);
     neighborsKernel->setArg(10, springs[current]);
     neighborsKernel->setArg(11, neighbors[next]);
     neighborsKernel->setArg(12, counts[next]);
     neighborsKernel->setArg(13, springs[next]);
-    neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
+    neighborsKernel->setArg(16, (int) (listsBuilt && (anyFriction || anyBridge)));   // history to carry over
     neighborsKernel->execute(numParticles);
     current = next;
     if (numMeshes > 0) {
@@ -526,6 +653,7 @@ void CommonDemEngine::bindArguments() {
     neighborsKernel->addArg(xBuild);
     neighborsKernel->addArg(status);
     neighborsKernel->addArg(0);
+    neighborsKernel->addArg(mass);   // 17: two fixed particles are never listed
     // pair forces: 0 posq, 1 correction, 2-5 velocities and spins, ..., 11 neighbours, 12 counts, 13 springs,
     // 14 force, 15 torque, ..., 21 historyDt, 22 guardDt, 23-24 scales, 25 history, 26 advance, 27-28 spins
     pairKernel->addArg(posq);
@@ -553,6 +681,10 @@ void CommonDemEngine::bindArguments() {
     pairKernel->addArg(torqueScale);
     for (int k = 0; k < 4; k++)
         pairKernel->addArg(0);
+    // 29-31 liquid bridges: whether the scene has them, the bridges' work and count per row
+    pairKernel->addArg((int) anyBridge);
+    pairKernel->addArg(rowBridgeWork);
+    pairKernel->addArg(rowBridges);
     addKernel->addArg(contextForce);
     addKernel->addArg(cc.getLongForceBuffer());
     addKernel->addArg(1.0 / forceScale);
@@ -572,6 +704,9 @@ void CommonDemEngine::bindArguments() {
         wallCandidatesKernel->addArg(wallCandidateCount);
         wallCandidatesKernel->addArg(wallCount[0]);
         wallCandidatesKernel->addArg(status);
+        wallCandidatesKernel->addArg(wallBridgeReach);   // 9-11: the wall bridges' reach, fixed particles
+        wallCandidatesKernel->addArg(material);
+        wallCandidatesKernel->addArg(mass);
         // demWallForces: 0-1 positions, 2-5 velocities and spins, 6-10 particles and laws, 11-18 meshes,
         // 19-20 candidates, 21-23 committed springs, 24-26 trial springs, 27-29 force, torque, loads,
         // 30-33 per row, 34 status, 35-40 dt and scales, 41-44 flags
@@ -615,6 +750,11 @@ void CommonDemEngine::bindArguments() {
         wallKernel->addArg(meshTorqueScale);
         for (int k = 0; k < 4; k++)
             wallKernel->addArg(0);
+        // 45-48 liquid bridges to the walls
+        wallKernel->addArg((int) anyWallBridge);
+        wallKernel->addArg(wallBridgeReach);
+        wallKernel->addArg(rowBridgeWork);
+        wallKernel->addArg(rowBridges);
     }
     inspectKernel->addArg(posq);
     inspectKernel->addArg(correction);
@@ -662,7 +802,7 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
     pairKernel->setArg(21, in.historyDt);
     pairKernel->setArg(22, in.guardDt);
     pairKernel->setArg(25, (int) anyFriction);
-    pairKernel->setArg(26, (int) (anyFriction && in.historyDt > 0.0));
+    pairKernel->setArg(26, (int) (anyFriction && in.historyDt > 0.0));   // (the bridges advance with historyDt > 0)
     pairKernel->setArg(27, (int) (in.spins != nullptr));
     pairKernel->setArg(28, (int) (dampingSpins != nullptr));
     pairKernel->execute(numParticles);
@@ -685,7 +825,7 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
         wallKernel->setArg(28, torque);
         wallKernel->setArg(35, in.historyDt);
         wallKernel->setArg(36, in.guardDt);
-        wallKernel->setArg(41, (int) anyFriction);
+        wallKernel->setArg(41, (int) keepWallHistory);   // springs, or wall bridges
         wallKernel->setArg(42, (int) (in.spins != nullptr));
         wallKernel->setArg(43, (int) (dampingSpins != nullptr));
         wallKernel->setArg(44, (int) wallVelocityAtContactPoint);
@@ -759,6 +899,17 @@ DemContactStatistics CommonDemEngine::getStatistics() const {
         s.dissipatedSliding += d[4 * i + 2];
         s.dissipatedRolling += d[4 * i + 3];
     }
+    if (anyBridge || anyWallBridge) {
+        vector<double> work;
+        vector<int> bridges;
+        rowBridgeWork.download(work);
+        rowBridges.download(bridges);
+        for (int i = 0; i < numParticles; i++) {
+            s.liquidBridges += bridges[i];
+            s.dissipatedCapillary += work[2 * i];
+            s.dissipatedBridgeViscous += work[2 * i + 1];
+        }
+    }
     return s;
 }
 
@@ -798,6 +949,8 @@ void CommonDemEngine::writeCheckpoint(std::ostream& out) const {
         writeArray<int>(out, wallCount[wallCurrent]);
         writeArray<int>(out, rowWall);
     }
+    if (anyBridge || anyWallBridge)   // (the bridges' flags are in the springs' slots)
+        writeArray<double>(out, rowBridgeWork);
     host.writeCheckpoint(out);   // the mesh angles (the host engine counts them, as on the CPU)
 }
 
@@ -833,6 +986,8 @@ void CommonDemEngine::readCheckpoint(std::istream& in) {
         readArray<int>(in, wallCount[wallCurrent]);
         readArray<int>(in, rowWall);
     }
+    if (anyBridge || anyWallBridge)
+        readArray<double>(in, rowBridgeWork);
     host.readCheckpoint(in);
     elementsValid.assign(numMeshes, 0);   // turned again at the next evaluation
     pairKernel->setArg(23, forceScale);

@@ -61,6 +61,13 @@ public:
     int numParticles = 0, maxNeighbors = 0, numBuckets = 0;
     double forceScale = 1.0, torqueScale = 1.0, skin = 0.0, cutoff = 0.0, maxRadius = 0.0;
     bool mixedPrecision = true, listsBuilt = false, anyFriction = false, wallVelocityAtContactPoint = false;
+    // liquid bridges (as the CPU engine's): between particles, to the walls; how much further the pair list
+    // reaches; wall slots are kept for the springs or the wall bridges
+    bool anyBridge = false, anyWallBridge = false, keepWallHistory = false;
+    double pairBridgeReach = 0.0;
+    std::string normalLawExpression;   // a user's normal law (setNormalLaw), empty for the built-in laws
+    /** The statements of demCustomNormalLaw for the user's law, made by OpenMM's ExpressionUtilities. */
+    std::string customNormalLawSource() const;
     long long neighborListBuilds = 0, meshLoadSteps = 0;
     // the Context's evaluations use the integrator's spins (set by it) and its step for the rolling guard
     OpenMM::ComputeArray* contextSpins = nullptr;
@@ -72,6 +79,7 @@ public:
     int current = 0;
     OpenMM::ComputeArray xBuild, cellOf, cellCount, cellStart, cellFill, sorted;
     OpenMM::ComputeArray contextForce, contextTorque, rowEnergy, rowDissipation, rowContacts, rowMaxOverlap, status;
+    OpenMM::ComputeArray rowBridgeWork, rowBridges, wallBridgeReach;   // bridges' work (capillary, viscous) and count per row
     OpenMM::ComputeArray* lastTorque = nullptr;
     // triangle-mesh walls (kernels/demWalls.cc); springs of the committed contacts = index wallCurrent
     int numMeshes = 0, numTriangles = 0, wallCurrent = 0;

@@ -80,6 +80,17 @@ DEVICE void demKickAndDrift(int i, GLOBAL real4* RESTRICT posq, GLOBAL real4* RE
                             GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed3 g,
                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2) {
     const mixed4 vm = velm[i];
+    if (vm.w == 0) {
+        /* A fixed particle (mass 0, OpenMM's convention): no kick, no gravity, no spin, no drift; its
+           velocity and spin are held at zero, as the CPU integrator sets them at each step call. */
+        velm[i] = make_mixed4(0, 0, 0, 0);
+        spins[i] = make_mixed4(0, 0, 0, 0);
+        if (predicted) {
+            predictedV[i] = make_mixed4(0, 0, 0, 0);
+            predictedW[i] = make_mixed4(0, 0, 0, 0);
+        }
+        return;
+    }
     const mixed3 f = demFixed3(force, i, forceInverseScale);
     const mixed3 q = demFixed3(torque, i, torqueInverseScale);
     const mixed3 a = make_mixed3(f.x * vm.w + g.x, f.y * vm.w + g.y, f.z * vm.w + g.z);
@@ -134,10 +145,15 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
         const mixed4 vm = velm[i];
         const mixed3 f = demFixed3(force, i, forceInverseScale);
         const mixed3 q = demFixed3(torque, i, torqueInverseScale);
-        const mixed3 v = make_mixed3(vm.x + (f.x * vm.w + g.x) * h, vm.y + (f.y * vm.w + g.y) * h, vm.z + (f.z * vm.w + g.z) * h);
+        const int fixedParticle = vm.w == 0;   /* mass 0: held in place (demKickAndDrift) */
+        mixed3 v = make_mixed3(vm.x + (f.x * vm.w + g.x) * h, vm.y + (f.y * vm.w + g.y) * h, vm.z + (f.z * vm.w + g.z) * h);
         const mixed c = invInertia[i] * 0.5 * dt;
         const mixed4 w0 = spins[i];
-        const mixed3 w = make_mixed3(w0.x + q.x * c, w0.y + q.y * c, w0.z + q.z * c);
+        mixed3 w = make_mixed3(w0.x + q.x * c, w0.y + q.y * c, w0.z + q.z * c);
+        if (fixedParticle) {
+            v = make_mixed3(0, 0, 0);
+            w = make_mixed3(0, 0, 0);
+        }
         velm[i] = make_mixed4(v.x, v.y, v.z, vm.w);
         spins[i] = make_mixed4(w.x, w.y, w.z, 0);
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
@@ -245,16 +261,21 @@ KERNEL void demFill(GLOBAL const int* RESTRICT cellOf, GLOBAL const int* RESTRIC
 
 /**
  * The row of particle i: its neighbours j > i within the cutoff (and within r_i + r_j + skin), sorted,
- * with the tangential springs of the old list carried over by key (a binary search of j in the old row).
+ * with the contact history of the old list (tangential springs, liquid-bridge flags) carried over by key
+ * (a binary search of j in the old row).  With liquid bridges the host passes cutoff and skin grown by the
+ * largest rupture distance, as the CPU engine's list reaches.  Two fixed particles (mass 0) are never
+ * listed: they cannot move into or out of contact.
  */
 KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const mixed* RESTRICT radius,
                          GLOBAL const int* RESTRICT cellStart, GLOBAL const int* RESTRICT sorted, mixed inverseCellSize, mixed cutoff2, mixed skin,
                          GLOBAL const int* RESTRICT oldNeighbors, GLOBAL const int* RESTRICT oldCount, GLOBAL const mixed4* RESTRICT oldXi,
                          GLOBAL int* RESTRICT neighbors, GLOBAL int* RESTRICT count, GLOBAL mixed4* RESTRICT xi,
-                         GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history) {
+                         GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history,
+                         GLOBAL const mixed* RESTRICT mass) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed ri = radius[i];
+        const int fixedI = mass[i] == 0;
         const int cx = demCellCoordinate(x.x, inverseCellSize), cy = demCellCoordinate(x.y, inverseCellSize),
                   cz = demCellCoordinate(x.z, inverseCellSize);
         GLOBAL int* row = &neighbors[i * MAX_NEIGHBORS];
@@ -274,7 +295,7 @@ KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* 
                     visited[numVisited++] = b;
                     for (int k = cellStart[b]; k < cellStart[b + 1]; k++) {
                         const int j = sorted[k];
-                        if (j <= i)
+                        if (j <= i || (fixedI && mass[j] == 0))
                             continue;
                         const mixed3 y = demLoadPosition(posq, posqCorrection, j);
                         const mixed dx = x.x - y.x, dy = x.y - y.y, dz = x.z - y.z;
@@ -316,7 +337,7 @@ KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* 
                     else
                         hi = mid;
                 }
-                /* xi.w is the entry's "active" flag: a spring is valid only while it is set */
+                /* xi.w holds the entry's flags (demEntryFlags): its spring is valid, a liquid bridge joins the pair */
                 xi[i * MAX_NEIGHBORS + k] = lo < oldN && old[lo] == j ? oldXi[i * MAX_NEIGHBORS + lo] : make_mixed4(0, 0, 0, 0);
             }
         }
@@ -342,14 +363,73 @@ DEVICE DemContactParameters demLaw(GLOBAL const mixed* RESTRICT laws, int index)
     p.friction = l[11];
     p.rollingFriction = l[12];
     p.includeNormalSpring = (int) l[13];
-    /* no liquid bridges in the GPU kernels yet (CommonDemEngine::initialize refuses scenes with them) */
-    p.cohesionLaw = DEM_COHESION_NONE;
-    p.bridgeVolume = 0;
-    p.bridgeForceScale = 0;
-    p.ruptureDistance = 0;
-    p.bridgeViscosity = 0;
-    p.minimumSeparationRatio = 0;
+    p.cohesionLaw = (int) l[14];
+    p.bridgeVolume = l[15];
+    p.bridgeForceScale = l[16];
+    p.ruptureDistance = l[17];
+    p.bridgeViscosity = l[18];
+    p.minimumSeparationRatio = l[19];
     return p;
+}
+
+/* The flags of a pair-list entry, kept in the w of its spring (contact history, carried with it across
+   list rebuilds and checkpoints): bit 0, the spring is valid (the particles touched at the last committed
+   step); bit 1, a liquid bridge joins them (formed at a touch, held until the gap exceeds the rupture
+   distance).  A dry scene only ever stores 0 or 1. */
+#define DEM_ENTRY_SPRING 1
+#define DEM_ENTRY_BRIDGE 2
+
+DEVICE int demEntryFlags(mixed4 stored) {
+    return (int) stored.w;
+}
+
+DEVICE DemContactOutput demNoContact() {
+    DemContactOutput r;
+    r.forceOnI = make_mixed3(0, 0, 0);
+    r.torqueOnI = make_mixed3(0, 0, 0);
+    r.torqueOnJ = make_mixed3(0, 0, 0);
+    r.normalForce = 0;
+    r.energy = 0;
+    r.normalDamping = r.tangentialDamping = r.sliding = r.rolling = 0;
+    return r;
+}
+
+#ifdef DEM_CUSTOM_NORMAL_LAW
+/* The user's normal law (DemForce::setNormalLaw): the whole normal force from delta, ddelta (positive
+   approaching), R*, E*, G*, m*, e and beta, as the CPU engine's normalLawVariables gives them.  The body is
+   the Lepton expression made into code by OpenMM's ExpressionUtilities when the program is compiled
+   (CommonDemEngine::customNormalLawSource), every constant and temporary in double precision. */
+DEVICE mixed demCustomNormalLaw(const DemContactParameters* p, const DemContactInput* in) {
+    const double lawDelta = in->overlap;
+    const double lawDdelta = -demDot(in->dampingVelocity, in->normal);
+    const double lawRadius = in->effectiveRadius;
+    const double lawYoungs = p->youngsModulus;
+    const double lawShear = p->shearModulus;
+    const double lawMass = in->effectiveMass;
+    const double lawRestitution = p->restitution;
+    const double lawBeta = -p->zeta;
+    double lawForce = 0;
+    DEM_CUSTOM_NORMAL_LAW_CODE
+    return lawForce;
+}
+#endif
+
+/**
+ * One contact by the scene's laws (the CPU engine's evaluateContact): the built-in normal laws of
+ * ContactLawSource.h, or the user's law as the whole normal force (no dashpot; the Coulomb and rolling
+ * limits use its compressive value).  A user's law that gives NaN sets bit 32 of status[3].
+ */
+DEVICE DemContactOutput demContact(const DemContactParameters* p, const DemContactInput* in, mixed3* xi, mixed historyDt,
+                                   mixed guardDt, GLOBAL int* RESTRICT status) {
+#ifdef DEM_CUSTOM_NORMAL_LAW
+    if (p->normalLaw == DEM_NORMAL_CUSTOM) {
+        const DemContactOutput r = demEvaluateContactWith(p, in, demCustomNormalLaw(p, in), 0, 0, xi, historyDt, guardDt);
+        if (r.normalForce != r.normalForce)
+            DEM_ATOMIC_OR(&status[3], 32);
+        return r;
+    }
+#endif
+    return demEvaluateContact(p, in, xi, historyDt, guardDt);
 }
 
 DEVICE mixed3 demSpinAt(GLOBAL const mixed4* RESTRICT w, int i) {
@@ -363,6 +443,12 @@ DEVICE mixed3 demSpinAt(GLOBAL const mixed4* RESTRICT w, int i) {
  * per contact.  Both go to 64-bit fixed-point buffers, so the sums do not depend on the order in which
  * threads add them.  Energy, contact count and largest overlap are per row (written by one thread);
  * with accumulate = 1 the dissipated energies are added to per-row running sums.
+ *
+ * wet = 1 (a scene with liquid bridges, DemPairContacts.cpp's wet branch): an entry is evaluated while its
+ * particles touch or a bridge joins them; the in-step evaluation (historyDt > 0) updates the bridge flags
+ * in place, as it does the springs.  The bridge's pull is added to the contact's force and its work to
+ * rowBridgeWork (capillary, viscous); rowBridges counts the bridges of the row, touching or across a gap.
+ * A fixed particle (mass 0) is infinitely heavy, as a wall: m* is then the other particle's mass.
  */
 KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
                           GLOBAL const mixed4* RESTRICT vHistory, GLOBAL const mixed4* RESTRICT vDamping,
@@ -374,14 +460,16 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           GLOBAL mixed* RESTRICT rowEnergy, GLOBAL mixed* RESTRICT rowDissipation, GLOBAL int* RESTRICT rowContacts,
                           GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, int history, int advance, int hasSpins,
-                          int hasDampingSpins) {
+                          int hasDampingSpins, int wet, GLOBAL mixed* RESTRICT rowBridgeWork, GLOBAL int* RESTRICT rowBridges) {
+    const int advanceBridges = wet && historyDt > 0;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 xi0 = demLoadPosition(posq, posqCorrection, i);
         const mixed ri = radius[i], mi = mass[i];
         const int n = count[i];
         mixed3 fi = make_mixed3(0, 0, 0), ti = make_mixed3(0, 0, 0);
         mixed energy = 0, normalDamping = 0, tangentialDamping = 0, sliding = 0, rolling = 0, maxOverlap = 0;
-        int contacts = 0;
+        mixed capillary = 0, bridgeViscous = 0;
+        int contacts = 0, bridges = 0;
         for (int k = 0; k < n; k++) {
             const int e = i * MAX_NEIGHBORS + k;
             const int j = neighbors[e];
@@ -389,9 +477,17 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             const mixed3 y = demLoadPosition(posq, posqCorrection, j);
             const mixed3 dx = make_mixed3(xi0.x - y.x, xi0.y - y.y, xi0.z - y.z);
             const mixed d2 = dx.x * dx.x + dx.y * dx.y + dx.z * dx.z, sumR = ri + rj;
-            if (!(d2 < sumR * sumR)) {
-                if (advance)
-                    xiStore[e].w = 0;
+            const int touching = d2 < sumR * sumR;
+            int joined = 0;
+            if (wet) {
+                /* the committed bridge holds while the gap is within the rupture distance; a touch forms one */
+                const mixed rupture = laws[(material[i] * NUM_MATERIALS + material[j]) * LAW_FIELDS + 17];
+                const mixed reach = sumR + rupture;
+                joined = rupture > 0 && (touching || ((demEntryFlags(xiStore[e]) & DEM_ENTRY_BRIDGE) && d2 <= reach * reach));
+            }
+            if (!touching && !joined) {
+                if (advance || advanceBridges)
+                    xiStore[e] = make_mixed4(0, 0, 0, 0);
                 continue;
             }
             const mixed d = sqrt(d2), inverseD = 1 / d;
@@ -401,7 +497,7 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;
             s.armJ = d - s.armI;
             const mixed mj = mass[j];
-            s.effectiveMass = mi * mj / (mi + mj);
+            s.effectiveMass = mi == 0 || mj == 0 ? mi + mj : mi * mj / (mi + mj);
             s.effectiveRadius = ri * rj / sumR;
             s.circleDistance = d;
             s.radiusI = ri;
@@ -425,12 +521,21 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             mixed3 xi = make_mixed3(0, 0, 0);
             if (history) {
                 const mixed4 stored = xiStore[e];
-                if (stored.w != 0)
+                if (demEntryFlags(stored) & DEM_ENTRY_SPRING)
                     xi = make_mixed3(stored.x, stored.y, stored.z);
             }
-            const DemContactOutput r = demEvaluateContact(&p, &s, &xi, historyDt, guardDt);
-            if (advance)
-                xiStore[e] = make_mixed4(xi.x, xi.y, xi.z, 1);
+            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status) : demNoContact();
+            if (joined) {
+                const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
+                r.forceOnI = demAdd(r.forceOnI, demScale(s.normal, b.normalForce));
+                capillary += b.capillaryWork;
+                bridgeViscous += b.viscousWork;
+                bridges++;
+            }
+            /* the spring ends with the contact; a bridge across a gap keeps only its flag */
+            if (advance || advanceBridges)
+                xiStore[e] = touching && history ? make_mixed4(xi.x, xi.y, xi.z, DEM_ENTRY_SPRING + (joined ? DEM_ENTRY_BRIDGE : 0))
+                                                 : make_mixed4(0, 0, 0, joined ? DEM_ENTRY_BRIDGE : 0);
             fi = demAdd(fi, r.forceOnI);
             ti = demAdd(ti, r.torqueOnI);
             demAddFixed3(force, j, demNeg(r.forceOnI), forceScale, status);
@@ -441,9 +546,9 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             sliding += r.sliding;
             rolling += r.rolling;
             maxOverlap = fmax(maxOverlap, s.overlap);
-            contacts++;
+            contacts += touching;
         }
-        if (contacts > 0) {
+        if (contacts + bridges > 0) {
             demAddFixed3(force, i, fi, forceScale, status);
             demAddFixed3(torque, i, ti, torqueScale, status);
         }
@@ -455,6 +560,13 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             rowDissipation[4 * i + 1] += tangentialDamping;
             rowDissipation[4 * i + 2] += sliding;
             rowDissipation[4 * i + 3] += rolling;
+        }
+        if (wet) {
+            rowBridges[i] = bridges;
+            if (historyDt > 0) {
+                rowBridgeWork[2 * i] += capillary;
+                rowBridgeWork[2 * i + 1] += bridgeViscous;
+            }
         }
     }
 }

@@ -102,18 +102,20 @@ KERNEL void demTurnElements(GLOBAL const mixed4* RESTRICT referenceElements, GLO
 }
 
 /**
- * The wall candidates of each particle: every triangle within r_i + skin (a search over all triangles,
- * done at list builds only), in (mesh, triangle) order.  A particle without candidates drops its springs.
+ * The wall candidates of each particle: every triangle within r_i + skin (+ the rupture distance of its
+ * material's wall bridges, bridgeReach) (a search over all triangles, done at list builds only), in (mesh,
+ * triangle) order.  A particle without candidates drops its springs; a fixed particle (mass 0) has none.
  */
 KERNEL void demWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
                               GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
                               GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
-                              GLOBAL int* RESTRICT status) {
+                              GLOBAL int* RESTRICT status, GLOBAL const mixed* RESTRICT bridgeReach, GLOBAL const int* RESTRICT material,
+                              GLOBAL const mixed* RESTRICT mass) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
-        const mixed reach = radius[i] + skin;
+        const mixed reach = radius[i] + skin + bridgeReach[material[i]];
         int n = 0;
-        for (int t = 0; t < NUM_TRIANGLES; t++) {
+        for (int t = 0; t < NUM_TRIANGLES && mass[i] != 0; t++) {
             if (fabs(demPlaneDistance(elements, t, x)) >= reach)
                 continue;
             if (demClosestDistanceSquared(elements, t, x) < reach * reach) {
@@ -143,11 +145,13 @@ typedef struct {
  * seam rules for edges and vertices, and the merging of one contact point seen through two elements).
  * Returns their number; *dropped counts the contacts dropped as duplicates on connected parallel elements.
  */
-DEVICE int demFindWallContacts(int i, mixed3 x, mixed r, GLOBAL const mixed4* RESTRICT el, GLOBAL const int* RESTRICT candidates,
+DEVICE int demFindWallContacts(int i, mixed3 x, mixed radius, mixed r, GLOBAL const mixed4* RESTRICT el, GLOBAL const int* RESTRICT candidates,
                                int numCandidates, GLOBAL const int* RESTRICT triangleMesh, GLOBAL const int* RESTRICT triangleVertices,
                                GLOBAL const int* RESTRICT edgeNeighbor, GLOBAL const int* RESTRICT fanStart,
                                GLOBAL const int* RESTRICT fan, DemWallCandidate* found, int* dropped, GLOBAL int* RESTRICT status) {
-    const mixed r2 = r * r, tol2 = 1e-14 * r2;
+    /* r: the reach (the radius, or with wall bridges the radius + the rupture distance); the tolerances
+       scale with the radius, as the CPU engine's */
+    const mixed r2 = r * r, tol2 = 1e-14 * radius * radius;
     const mixed parallelCosine = 1 - 1.5e-7;
     int count = 0;
     for (int c = 0; c < numCandidates; c++) {
@@ -217,8 +221,23 @@ DEVICE int demFindWallContacts(int i, mixed3 x, mixed r, GLOBAL const mixed4* RE
  * Wall contacts of each particle (DemEngine::computeWalls): forces and torques on the particle, the loads
  * on the meshes (64-bit fixed point, per mesh: force, then torque about the mesh's rotation origin), and
  * the springs, matched from the committed ones (`oldA/oldB`, `wallCount`) into the trial ones.
- * Spring k of particle i: A = (normal, mesh), B = (xi, triangle).
+ * Spring k of particle i: A = (normal, mesh), B = (xi, triangle), the triangle stored as -(t + 1) when a
+ * liquid bridge joins the particle to the mesh there (demSlotTriangle, demSlotBridged).
+ *
+ * wet = 1 (wall bridges, DemWallContacts.cpp's wet branch): contacts are searched within the radius +
+ * the rupture distance of the particle's material (bridgeReach); one beyond the radius is kept only as a
+ * bridge whose committed slot (matched as the spring is: passed between elements) holds one and whose gap
+ * is within the rupture distance.  A fixed particle has no candidates (demWallCandidates).
  */
+DEVICE int demSlotTriangle(mixed4 b) {
+    const int t = (int) b.w;
+    return t >= 0 ? t : -t - 1;
+}
+
+DEVICE int demSlotBridged(mixed4 b) {
+    return b.w < 0;
+}
+
 KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
                           GLOBAL const mixed4* RESTRICT vHistory, GLOBAL const mixed4* RESTRICT vDamping,
                           GLOBAL const mixed4* RESTRICT wHistory, GLOBAL const mixed4* RESTRICT wDamping,
@@ -235,7 +254,9 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           GLOBAL mixed* RESTRICT rowEnergy, GLOBAL mixed* RESTRICT rowDissipation, GLOBAL int* RESTRICT rowWall,
                           GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, mixed meshForceScale,
-                          mixed meshTorqueScale, int history, int hasSpins, int hasDampingSpins, int atContactPoint) {
+                          mixed meshTorqueScale, int history, int hasSpins, int hasDampingSpins, int atContactPoint,
+                          int wet, GLOBAL const mixed* RESTRICT bridgeReach, GLOBAL mixed* RESTRICT rowBridgeWork,
+                          GLOBAL int* RESTRICT rowBridges) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         wallCountTrial[i] = 0;
         const int numCandidates = candidateCount[i];
@@ -247,7 +268,8 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
         const mixed ri = radius[i];
         DemWallCandidate found[MAX_FOUND];
         int dropped = 0;
-        const int n = demFindWallContacts(i, x, ri, el, candidates, numCandidates, triangleMesh, triangleVertices, edgeNeighbor,
+        const mixed reach = wet ? ri + bridgeReach[material[i]] : ri;
+        const int n = demFindWallContacts(i, x, ri, reach, el, candidates, numCandidates, triangleMesh, triangleVertices, edgeNeighbor,
                                           fanStart, fan, found, &dropped, status);
         int used[MAX_WALL_CONTACTS];
         for (int k = 0; k < MAX_WALL_CONTACTS; k++)
@@ -256,7 +278,8 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
         int trial = 0;
         mixed3 fi = make_mixed3(0, 0, 0), ti = make_mixed3(0, 0, 0);
         mixed energy = 0, normalDamping = 0, tangentialDamping = 0, sliding = 0, rolling = 0, maxOverlap = 0;
-        int face = 0, edge = 0, vertex = 0;
+        mixed capillary = 0, bridgeViscous = 0;
+        int face = 0, edge = 0, vertex = 0, bridges = 0;
         for (int c = 0; c < n; c++) {
             const int t = found[c].triangle, m = triangleMesh[t];
             const mixed dist = sqrt(found[c].distance2);
@@ -294,13 +317,13 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             const DemContactParameters p = demLaw(wallLaws, m * NUM_MATERIALS + material[i]);
             /* History: the same element, else the committed contact of this mesh whose normal is closest. */
             mixed3 xi = make_mixed3(0, 0, 0);
+            int match = -1, matchBridged = 0;
             if (history) {
-                int match = -1;
                 mixed best = 0.8;
                 for (int k = 0; k < committed; k++) {
                     const mixed4 a = oldA[i * MAX_WALL_CONTACTS + k], b = oldB[i * MAX_WALL_CONTACTS + k];
                     if (!used[k] && (int) a.w == m) {
-                        const mixed score = (int) b.w == t ? 2.0 : demDot(make_mixed3(a.x, a.y, a.z), nrm);
+                        const mixed score = demSlotTriangle(b) == t ? 2.0 : demDot(make_mixed3(a.x, a.y, a.z), nrm);
                         if (score > best) {
                             best = score;
                             match = k;
@@ -311,12 +334,30 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                     used[match] = 1;
                     const mixed4 b = oldB[i * MAX_WALL_CONTACTS + match];
                     xi = make_mixed3(b.x, b.y, b.z);
+                    matchBridged = demSlotBridged(b);
                 }
             }
-            const DemContactOutput r = demEvaluateContact(&p, &s, &xi, historyDt, guardDt);
+            const int touching = !wet || found[c].distance2 < ri * ri;
+            const int bridged = wet && p.cohesionLaw != DEM_COHESION_NONE &&
+                                (touching || (matchBridged && -s.overlap <= p.ruptureDistance));
+            if (!touching && !bridged) {
+                if (match >= 0)
+                    used[match] = 0;
+                continue;
+            }
+            if (!touching)
+                xi = make_mixed3(0, 0, 0);   /* the spring ends with the contact */
+            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status) : demNoContact();
+            if (bridged) {
+                const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
+                r.forceOnI = demAdd(r.forceOnI, demScale(nrm, b.normalForce));
+                capillary += b.capillaryWork;
+                bridgeViscous += b.viscousWork;
+                bridges++;
+            }
             if (history && trial < MAX_WALL_CONTACTS) {
                 newA[i * MAX_WALL_CONTACTS + trial] = make_mixed4(nrm.x, nrm.y, nrm.z, (mixed) m);
-                newB[i * MAX_WALL_CONTACTS + trial] = make_mixed4(xi.x, xi.y, xi.z, (mixed) t);
+                newB[i * MAX_WALL_CONTACTS + trial] = make_mixed4(xi.x, xi.y, xi.z, bridged ? (mixed) (-t - 1) : (mixed) t);
                 trial++;
             }
             fi = demAdd(fi, r.forceOnI);
@@ -331,6 +372,8 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             tangentialDamping += r.tangentialDamping;
             sliding += r.sliding;
             rolling += r.rolling;
+            if (!touching)
+                continue;   /* a bridge across a gap: no contact to count */
             const int feature = found[c].feature;
             face += feature == DEM_FACE;
             edge += feature >= DEM_EDGE0 && feature < DEM_VERTEX0;
@@ -354,6 +397,13 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             rowDissipation[4 * i + 2] += sliding;
             rowDissipation[4 * i + 3] += rolling;
             rowWall[4 * i + 3] += dropped;
+        }
+        if (wet) {
+            rowBridges[i] += bridges;
+            if (historyDt > 0) {
+                rowBridgeWork[2 * i] += capillary;
+                rowBridgeWork[2 * i + 1] += bridgeViscous;
+            }
         }
     }
 }
