@@ -230,9 +230,13 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
         for tile in range(variant.get("tiles", 1) ** 2):
             sim.integrator.setMeshAngle(2 * tile + 1, angle)   # the impellers where the stirring left them
     sim.step(warmup)
+    counted = sim.device_counters
     start = time.perf_counter()
     sim.step(steps)
     wall = time.perf_counter() - start
+    if counted is not None:   # a GPU platform: what the timed steps asked of the device, per step
+        after = sim.device_counters
+        counted = {k: (after[k] - counted[k]) / steps for k in after if k != "steps"}
     stats = sim.contact_statistics
     x_end = sim.positions
     outside = int(np.sum((np.hypot(x_end[:, 0], x_end[:, 2]) > 0.036 * scale + RADIUS) | (x_end[:, 1] < -RADIUS)))
@@ -243,7 +247,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
     os.remove(profile.name)
     p = lines[-1] if lines else None
     row = dict(N=n, platform=platform, path=path, threads=threads if platform == "CPU" else 1, steps=steps,
-               wall=wall, rate=n * steps / wall, stats=stats, outside=outside if variant.get("tiles", 1) == 1 else None)
+               wall=wall, rate=n * steps / wall, stats=stats, device_per_step=counted, outside=outside if variant.get("tiles", 1) == 1 else None)
     if p is not None:
         # The engine timed the warm-up steps too: per-evaluation means (one evaluation per step).
         per = 1e3 / p["evaluations"]
@@ -315,6 +319,9 @@ def gpu_rows(args, sizes, steps, stir, bed_for, log):
                   f"{1e6 * r['wall'] / steps:9.1f} us/step, {r['rate']:.3g} particle-steps/s, "
                   f"{r['stats']['neighbor_list_builds']} list builds, {r['stats']['pair_contacts']} pair contacts, "
                   f"{r['outside'] if r['outside'] is not None else '-'} outside the bowl", flush=True)
+            d = r["device_per_step"]
+            print(f"  per step: {d['launches']:.2f} launches, {d['clears']:.2f} clears, {d['uploads']:.3f} uploads, "
+                  f"{d['downloads']:.3f} downloads", flush=True)
             if args.json:
                 with open(args.json, "a") as f:
                     f.write(json.dumps({k: v for k, v in r.items() if k != "stats"} | {"stats": dict(r["stats"])}) + "\n")

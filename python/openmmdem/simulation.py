@@ -373,6 +373,23 @@ class Simulation:
                 "tangential_history_slots": s.tangentialHistorySlots,
                 **({"liquid_bridges": s.liquidBridges} if self.scene.has_liquid_bridges else {})}
 
+    @property
+    def device_counters(self):
+        """What the GPU kernels asked of the device since the Context was made (None on the CPU platforms).
+
+        Returns
+        -------
+        dict or None
+            ``"steps"`` (integrator steps), ``"launches"`` (kernel launches), ``"clears"`` (buffer clears),
+            ``"uploads"`` and ``"downloads"`` (copies between host and device): counts, from which the
+            launches and transfers per step follow.
+        """
+        if self.platform_name not in _platforms.GPU_PLATFORMS:
+            return None
+        s = self.dem_force.getContactStatistics(self.context)
+        return {"steps": s.deviceSteps, "launches": s.deviceLaunches, "clears": s.deviceClears,
+                "uploads": s.deviceUploads, "downloads": s.deviceDownloads}
+
     # ------------------------------------------------------------------ meshes
     def _mesh(self, mesh_index):
         n = self.dem_force.getNumMeshes()

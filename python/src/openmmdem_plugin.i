@@ -75,6 +75,7 @@ struct DemContactStatistics {
     double dissipatedNormalDamping, dissipatedTangentialDamping, dissipatedSliding, dissipatedRolling;
     int liquidBridges;
     double dissipatedCapillary, dissipatedBridgeViscous;
+    long long deviceSteps, deviceLaunches, deviceClears, deviceUploads, deviceDownloads;
 };
 
 class DemForce : public OpenMM::Force {

@@ -27,6 +27,9 @@ struct DemContactStatistics {
     int liquidBridges = 0;   // bridges (pairs and walls) in the last evaluation, touching or across a gap
     // the work of the bridges' capillary and viscous forces against the relative motion since the start
     double dissipatedCapillary = 0.0, dissipatedBridgeViscous = 0.0;
+    /** GPU platforms only (0 elsewhere), since the Context was made: DemIntegrator steps taken, kernel
+     * launches, buffer clears, host-to-device uploads and device-to-host downloads of the DEM kernels */
+    long long deviceSteps = 0, deviceLaunches = 0, deviceClears = 0, deviceUploads = 0, deviceDownloads = 0;
 };
 
 /**

@@ -144,12 +144,13 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     rowDissipation.initialize<double>(cc, 4 * n, "demRowDissipation");
     rowContacts.initialize<int>(cc, n, "demRowContacts");
     rowMaxOverlap.initialize<double>(cc, n, "demRowMaxOverlap");
-    status.initialize<int>(cc, 8, "demStatus");
+    status.initialize<int>(cc, StatusWords, "demStatus");
     for (ComputeArray* a : {&xBuild, &contextTorque, &rowEnergy, &rowDissipation, &rowContacts, &rowMaxOverlap, &status})
         cc.clearBuffer(*a);
-    statusHost.assign(8, 0);
+    statusHost.assign(StatusWords, 0);
     lastTorque = &contextTorque;
     initializeMeshes();
+    initializeDeviceSteps();
 
     std::map<std::string, std::string> defines;
     defines["NUM_PARTICLES"] = std::to_string(n);
@@ -355,11 +356,13 @@ void CommonDemEngine::updateParameters(const System& system, const DemForce& for
 
 const vector<int>& CommonDemEngine::readStatus() {
     status.download(statusHost);
+    counters.downloads++;
     bool any = false;
     for (int s : statusHost)
         any |= s != 0;
     if (any)
-        cc.clearBuffer(status);
+        clear(status);
+    absorbStatus(statusHost);
     return statusHost;
 }
 
@@ -379,73 +382,157 @@ void CommonDemEngine::reportOverflow(const vector<int>& s) const {
                               "reduce the time step");
 }
 
-void CommonDemEngine::buildList() {
+void CommonDemEngine::launchListBuild(bool force, int entry) {
     // Counting sort of the particles into hashed cells (count, prefix scan, fill), then one row per
-    // particle with the springs of the old list carried over by key.
-    const int next = 1 - current;
+    // particle with the springs of the list carried over by key, and the wall candidates.  Launched at
+    // every evaluation: the kernels return at once unless the device's verdict (demScan: the drift's
+    // flag, `force`, or meshes turning faster than the drift assumed) is to rebuild.  The new rows are
+    // made in list 1 and copied back into list 0, which the contacts read.
     const double inverseCellSize = 1.0 / cutoff;
     ArrayInterface& posq = cc.getPosq();
     ArrayInterface& correction = mixedPrecision ? cc.getPosqCorrection() : cc.getPosq();
-    cc.clearBuffer(cellCount);
-    cc.clearBuffer(cellFill);
     cellsKernel->setArg(0, posq);
     cellsKernel->setArg(1, correction);
     cellsKernel->setArg(4, inverseCellSize);
-    cellsKernel->execute(numParticles);
-    scanKernel->execute(ScanThreads, ScanThreads);
-    fillKernel->execute(numParticles);
+    cellsKernel->setArg(6, (int) force);
+    cellsKernel->setArg(7, entry);
+    launch(cellsKernel, numParticles);
+    scanKernel->setArg(3, (int) force);
+    scanKernel->setArg(4, entry);
+    launch(scanKernel, ScanThreads, ScanThreads);
+    launch(fillKernel, numParticles);
     neighborsKernel->setArg(0, posq);
     neighborsKernel->setArg(1, correction);
     neighborsKernel->setArg(5, inverseCellSize);
     neighborsKernel->setArg(6, cutoff * cutoff);
     neighborsKernel->setArg(7, skin);
-    neighborsKernel->setArg(8, neighbors[current]);
-    neighborsKernel->setArg(9, counts[current]);
-    neighborsKernel->setArg(10, springs[current]);
-    neighborsKernel->setArg(11, neighbors[next]);
-    neighborsKernel->setArg(12, counts[next]);
-    neighborsKernel->setArg(13, springs[next]);
     neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
-    neighborsKernel->execute(numParticles);
-    current = next;
+    launch(neighborsKernel, numParticles);
     if (numMeshes > 0) {
+        if (anyTurn(entry)) {
+            turnKernel->setArg(5, 2 * entry * numMeshes);
+            launch(turnKernel, numTriangles);
+        }
         // demWallCandidates: 0 posq, 1 correction, ..., 7 the committed spring counts
         wallCandidatesKernel->setArg(0, posq);
         wallCandidatesKernel->setArg(1, correction);
         wallCandidatesKernel->setArg(7, wallCount[wallCurrent]);
-        wallCandidatesKernel->execute(numParticles);
-        for (int m = 0; m < numMeshes; m++)
-            angleAtBuild[m] = host.getMeshAngle(m);
+        launch(wallCandidatesKernel, numParticles);
     }
     listsBuilt = true;
-    neighborListBuilds++;
 }
 
-void CommonDemEngine::prepareMeshes(const std::map<std::string, double>& parameters) {
-    if (numMeshes == 0)
-        return;
-    bool turn = false, spin = false;
+void CommonDemEngine::launch(ComputeKernel& kernel, int threads, int blockSize) {
+    kernel->execute(threads, blockSize);
+    counters.launches++;
+}
+
+void CommonDemEngine::clear(ArrayInterface& array) {
+    cc.clearBuffer(array);
+    counters.clears++;
+}
+
+void CommonDemEngine::initializeDeviceSteps() {
+    // The step table, the angles of the last build and the running sums of the loads on the meshes; with
+    // no meshes, one-element stand-ins, so that the kernels' arguments are always bound.
+    const int meshes = std::max(numMeshes, 1);
+    meshStepsHost.assign((size_t) 2 * (StepTableSize + 1) * meshes, mm_double4(1.0, 0.0, 0.0, 0.0));
+    estimateHost.assign(meshes, 0.0);
+    meshSteps.initialize<mm_double4>(cc, meshStepsHost.size(), "demMeshSteps");
+    meshSteps.upload(meshStepsHost);
+    buildAngle.initialize<double>(cc, meshes, "demBuildAngle");
+    meshLoadSpare.initialize<long long>(cc, 6 * meshes, "demMeshLoadSpare");
+    meshLoadSum.initialize<double>(cc, 6 * meshes, "demMeshLoadSum");
+    if (numMeshes == 0) {
+        meshFrame.initialize<mm_double4>(cc, 2, "demMeshFrame");
+        meshLoad.initialize<long long>(cc, 6, "demMeshLoad");
+        cc.clearBuffer(meshFrame);
+        cc.clearBuffer(meshLoad);
+    }
+    for (ComputeArray* a : {&buildAngle, &meshLoadSpare, &meshLoadSum, &cellCount, &cellFill})
+        cc.clearBuffer(*a);
+    loadCurrent = lastLoad = 0;
+    loadsZero = true;
+}
+
+void CommonDemEngine::fillStepEntry(int entry, const std::map<std::string, double>& parameters, double dt) {
+    // as DemEngine::prepareMeshElements and rotateMeshElements: turned from angle 0, only when it changed
     for (int m = 0; m < numMeshes; m++) {
         DemEngine::MeshView mesh = host.getMeshView(m);
         const double angle = host.getMeshAngle(m);
-        // as DemEngine::prepareMeshElements and rotateMeshElements: turned from angle 0, only when it changed
         const bool turnThis = mesh.rotating && !(elementsValid[m] && angle == elementsAngle[m]);
-        meshMotionHost[m] = mm_double4(std::cos(angle), -std::sin(angle), turnThis ? 1.0 : 0.0, 0.0);
-        turn |= turnThis;
         elementsAngle[m] = angle;
         elementsValid[m] = 1;
+        // the coming step's angle, as DemEngine::advanceMeshAngles will set it (rpm as now)
+        double estimate = angle;
+        if (mesh.rotating)
+            estimate += 2.0 * M_PI * parameters.at(DemForce::getMeshRpmParameterName(m)) / 60.0 * 1e-12 * dt;
+        const size_t k = 2 * ((size_t) entry * numMeshes + m);
+        meshStepsHost[k] = mm_double4(std::cos(angle), -std::sin(angle), turnThis ? 1.0 : 0.0, angle);
+        meshStepsHost[k + 1] = mm_double4(dt > 0.0 ? estimateHost[m] : angle, estimate, 0.0, 0.0);
+        if (dt > 0.0)
+            estimateHost[m] = estimate;
+    }
+}
+
+bool CommonDemEngine::anyTurn(int entry) const {
+    for (int m = 0; m < numMeshes; m++)
+        if (meshStepsHost[2 * ((size_t) entry * numMeshes + m)].z != 0.0)
+            return true;
+    return false;
+}
+
+void CommonDemEngine::uploadStepEntries(int first, int count) {
+    if (numMeshes == 0 || count <= 0)
+        return;
+    const int per = 2 * numMeshes;
+    meshSteps.uploadSubArray(&meshStepsHost[(size_t) first * per], first * per, count * per);
+    counters.uploads++;
+}
+
+void CommonDemEngine::updateMeshOmega(const std::map<std::string, double>& parameters) {
+    bool spin = false;
+    for (int m = 0; m < numMeshes; m++) {
+        DemEngine::MeshView mesh = host.getMeshView(m);
         mm_double4 omega = double4Of(host.getMeshAngularVelocity(m, parameters), mesh.rotating ? 1.0 : 0.0);
         if (omega.x != meshOmegaHost[m].x || omega.y != meshOmegaHost[m].y || omega.z != meshOmegaHost[m].z || omega.w != meshOmegaHost[m].w) {
             meshOmegaHost[m] = omega;
             spin = true;
         }
     }
-    if (turn) {
-        meshMotion.upload(meshMotionHost);
-        turnKernel->execute(numTriangles);
-    }
-    if (spin)
+    if (spin) {
         meshOmega.upload(meshOmegaHost);
+        counters.uploads++;
+    }
+}
+
+void CommonDemEngine::absorbStatus(const vector<int>& s) {
+    neighborListBuilds += s[5];
+    if (s[8] > 0)
+        for (int m = 0; m < numMeshes; m++)
+            angleAtBuild[m] = meshStepsHost[2 * ((size_t) (s[8] - 1) * numMeshes + m)].w;
+}
+
+void CommonDemEngine::syncMeshLoadSums() const {
+    meshForceSum.assign(numMeshes, Vec3());
+    meshTorqueSum.assign(numMeshes, Vec3());
+    if (numMeshes == 0)
+        return;
+    ContextSelector selector(cc);
+    vector<double> sum;
+    meshLoadSum.download(sum);
+    for (int m = 0; m < numMeshes; m++) {
+        meshForceSum[m] = Vec3(sum[6 * m], sum[6 * m + 1], sum[6 * m + 2]);
+        meshTorqueSum[m] = Vec3(sum[6 * m + 3], sum[6 * m + 4], sum[6 * m + 5]);
+    }
+}
+
+void CommonDemEngine::resetMeshLoadSums() {
+    ContextSelector selector(cc);
+    cc.clearBuffer(meshLoadSum);
+    meshForceSum.assign(numMeshes, Vec3());
+    meshTorqueSum.assign(numMeshes, Vec3());
+    meshLoadSteps = 0;
 }
 
 double CommonDemEngine::rebuildThreshold2(const std::map<std::string, double>& parameters, bool nextStep, double dt) const {
@@ -466,21 +553,6 @@ double CommonDemEngine::rebuildThreshold2(const std::map<std::string, double>& p
     return threshold > 0.0 ? threshold * threshold * (1.0 - 1e-12) : -1.0;
 }
 
-void CommonDemEngine::commit() {
-    if (numMeshes == 0) {
-        meshLoadSteps++;
-        return;
-    }
-    vector<Vec3> f, t;
-    getMeshLoads(f, t);
-    for (int m = 0; m < numMeshes; m++) {
-        meshForceSum[m] += f[m];
-        meshTorqueSum[m] += t[m];
-    }
-    meshLoadSteps++;
-    wallCurrent = 1 - wallCurrent;
-}
-
 void CommonDemEngine::getMeshLoads(vector<Vec3>& forces, vector<Vec3>& torques) const {
     forces.assign(numMeshes, Vec3());
     torques.assign(numMeshes, Vec3());
@@ -488,7 +560,7 @@ void CommonDemEngine::getMeshLoads(vector<Vec3>& forces, vector<Vec3>& torques) 
         return;
     ContextSelector selector(cc);
     vector<long long> load;
-    meshLoad.download(load);
+    loadBuffer(lastLoad).download(load);
     for (int m = 0; m < numMeshes; m++) {
         forces[m] = Vec3(load[6 * m] / meshForceScale, load[6 * m + 1] / meshForceScale, load[6 * m + 2] / meshForceScale);
         torques[m] = Vec3(load[6 * m + 3] / meshTorqueScale, load[6 * m + 4] / meshTorqueScale, load[6 * m + 5] / meshTorqueScale);
@@ -504,12 +576,29 @@ void CommonDemEngine::bindArguments() {
     cellsKernel->addArg(cellOf);
     cellsKernel->addArg(cellCount);
     cellsKernel->addArg(1.0);
+    // the device's rebuild verdict (demBuildNow): 5 status, 6 force, 7 entry, 8-10 tables, 11 skin
+    cellsKernel->addArg(status);
+    cellsKernel->addArg(0);
+    cellsKernel->addArg(0);
+    cellsKernel->addArg(meshSteps);
+    cellsKernel->addArg(buildAngle);
+    cellsKernel->addArg(meshFrame);
+    cellsKernel->addArg(skin);
     scanKernel->addArg(cellCount);
     scanKernel->addArg(cellStart);
+    scanKernel->addArg(status);
+    scanKernel->addArg(0);
+    scanKernel->addArg(0);
+    scanKernel->addArg(meshSteps);
+    scanKernel->addArg(buildAngle);
+    scanKernel->addArg(meshFrame);
+    scanKernel->addArg(skin);
+    scanKernel->addArg(cellFill);
     fillKernel->addArg(cellOf);
     fillKernel->addArg(cellStart);
     fillKernel->addArg(cellFill);
     fillKernel->addArg(sorted);
+    fillKernel->addArg(status);
     neighborsKernel->addArg(posq);
     neighborsKernel->addArg(correction);
     neighborsKernel->addArg(radius);
@@ -526,6 +615,10 @@ void CommonDemEngine::bindArguments() {
     neighborsKernel->addArg(xBuild);
     neighborsKernel->addArg(status);
     neighborsKernel->addArg(0);
+    // the new rows (list 1) copied back into list 0
+    neighborsKernel->addArg(neighbors[0]);
+    neighborsKernel->addArg(counts[0]);
+    neighborsKernel->addArg(springs[0]);
     // pair forces: 0 posq, 1 correction, 2-5 velocities and spins, ..., 11 neighbours, 12 counts, 13 springs,
     // 14 force, 15 torque, ..., 21 historyDt, 22 guardDt, 23-24 scales, 25 history, 26 advance, 27-28 spins
     pairKernel->addArg(posq);
@@ -562,7 +655,9 @@ void CommonDemEngine::bindArguments() {
         turnKernel->addArg(elements);
         turnKernel->addArg(triangleMesh);
         turnKernel->addArg(meshFrame);
-        turnKernel->addArg(meshMotion);
+        turnKernel->addArg(meshSteps);
+        turnKernel->addArg(0);
+        turnKernel->addArg(2);
         wallCandidatesKernel->addArg(posq);
         wallCandidatesKernel->addArg(correction);
         wallCandidatesKernel->addArg(radius);
@@ -638,14 +733,19 @@ void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeA
     inspectKernel->setArg(6, vKept != nullptr ? *vKept : xBuild);
     inspectKernel->setArg(8, threshold2);
     inspectKernel->setArg(9, (int) compare);
-    inspectKernel->execute(numParticles);
+    launch(inspectKernel, numParticles);
 }
 
 void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArray& torque, bool stale,
-                               const std::map<std::string, double>& parameters) {
-    prepareMeshes(parameters);
-    if (stale || !listsBuilt)
-        buildList();
+                               const std::map<std::string, double>& parameters, int entry) {
+    if (entry < 0) {
+        // not a step of the integrator: the meshes at the host engine's angles, in the table's last entry
+        entry = StepTableSize;
+        fillStepEntry(entry, parameters, 0.0);
+        uploadStepEntries(entry, 1);
+    }
+    updateMeshOmega(parameters);
+    launchListBuild(stale || !listsBuilt, entry);
     ArrayInterface& velm = cc.getVelm();
     pairKernel->setArg(0, cc.getPosq());
     pairKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
@@ -665,9 +765,14 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
     pairKernel->setArg(26, (int) (anyFriction && in.historyDt > 0.0));
     pairKernel->setArg(27, (int) (in.spins != nullptr));
     pairKernel->setArg(28, (int) (dampingSpins != nullptr));
-    pairKernel->execute(numParticles);
+    launch(pairKernel, numParticles);
     if (numMeshes > 0) {
-        cc.clearBuffer(meshLoad);
+        // the steps' second half kick clears the buffer of the coming step's loads
+        if (!loadsZero)
+            clear(loadBuffer(loadCurrent));
+        loadsZero = false;
+        lastLoad = loadCurrent;
+        wallKernel->setArg(29, loadBuffer(loadCurrent));
         const int committed = wallCurrent, trial = 1 - wallCurrent;
         wallKernel->setArg(0, cc.getPosq());
         wallKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
@@ -689,7 +794,7 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
         wallKernel->setArg(42, (int) (in.spins != nullptr));
         wallKernel->setArg(43, (int) (dampingSpins != nullptr));
         wallKernel->setArg(44, (int) wallVelocityAtContactPoint);
-        wallKernel->execute(numParticles);
+        launch(wallKernel, numParticles);
     }
     lastTorque = &torque;
 }
@@ -714,14 +819,14 @@ double CommonDemEngine::computeForContext(bool includeForces, bool includeEnergy
         throw OpenMMException("DemForce: particle " + std::to_string(numParticles - s[1]) +
                               " has a non-finite position (the simulation became unstable: reduce the time step)");
     bool stale = s[0] != 0;
-    cc.clearBuffer(contextForce);
-    cc.clearBuffer(contextTorque);
+    clear(contextForce);
+    clear(contextTorque);
     Inputs in;
     in.spins = contextSpins;
     in.guardDt = contextGuardDt;
     evaluate(in, contextForce, contextTorque, stale, parameters);
     if (includeForces) {
-        addKernel->execute(numParticles);
+        launch(addKernel, numParticles);
     }
     vector<int> after = readStatus();
     reportOverflow(after);
@@ -736,6 +841,11 @@ DemContactStatistics CommonDemEngine::getStatistics() const {
     ContextSelector selector(cc);
     DemContactStatistics s;
     s.neighborListBuilds = neighborListBuilds;
+    s.deviceSteps = counters.steps;
+    s.deviceLaunches = counters.launches;
+    s.deviceClears = counters.clears;
+    s.deviceUploads = counters.uploads;
+    s.deviceDownloads = counters.downloads;
     s.tangentialHistorySlots = anyFriction ? (long long) numParticles * (maxNeighbors + (numMeshes > 0 ? MaxWallContacts : 0)) : 0;
     vector<int> c;
     vector<double> o, d;
@@ -772,6 +882,7 @@ void CommonDemEngine::getTorques(vector<Vec3>& torques) const {
 }
 
 void CommonDemEngine::writeCheckpoint(std::ostream& out) const {
+    syncMeshLoadSums();
     writeValue(out, current);
     char built = listsBuilt;
     writeValue(out, built);
@@ -818,6 +929,7 @@ void CommonDemEngine::readCheckpoint(std::istream& in) {
     if (!in || current < 0 || current > 1)
         throw OpenMMException("DemIntegrator checkpoint is corrupt or truncated");
     listsBuilt = built != 0;
+    current = 0;   // the list the contacts read (launchListBuild)
     readArray<int>(in, neighbors[current]);
     readArray<int>(in, counts[current]);
     readArray<mm_double4>(in, springs[current]);
@@ -835,6 +947,20 @@ void CommonDemEngine::readCheckpoint(std::istream& in) {
     }
     host.readCheckpoint(in);
     elementsValid.assign(numMeshes, 0);   // turned again at the next evaluation
+    if (numMeshes > 0) {
+        buildAngle.upload(angleAtBuild);
+        vector<double> sum(6 * numMeshes);
+        for (int m = 0; m < numMeshes; m++)
+            for (int k = 0; k < 3; k++) {
+                sum[6 * m + k] = meshForceSum[m][k];
+                sum[6 * m + 3 + k] = meshTorqueSum[m][k];
+            }
+        meshLoadSum.upload(sum);
+    }
+    clear(meshLoad);
+    clear(meshLoadSpare);
+    loadCurrent = lastLoad = 0;
+    loadsZero = true;
     pairKernel->setArg(23, forceScale);
     pairKernel->setArg(24, torqueScale);
     addKernel->setArg(2, 1.0 / forceScale);
@@ -899,14 +1025,32 @@ void CommonIntegrateDemStepKernel::initialize(ContextImpl& context, const DemInt
     engine->contextGuardDt = integrator.getStepSize();
     setKickArguments(engine->firstKickKernel, integrator);
     setKickArguments(engine->secondKickKernel, integrator);
+    addStepTableArguments(engine->firstKickKernel);
     ComputeKernel& k = engine->secondKickKernel;
     k->addArg(xKept);
     k->addArg(vKept);
     k->addArg(wKept);
     k->addArg(engine->maxTravel2);
     k->addArg(0);
+    addStepTableArguments(k);
+    // 29-30 this step's loads on the meshes and the next step's buffer, 31 their running sums, 32-33 scales
+    k->addArg(engine->meshLoad);
+    k->addArg(engine->meshLoadSpare);
+    k->addArg(engine->meshLoadSum);
+    k->addArg(engine->meshForceScale);
+    k->addArg(engine->meshTorqueScale);
     forcesValid = false;
     outputsZero = false;
+}
+
+void CommonIntegrateDemStepKernel::addStepTableArguments(ComputeKernel& k) {
+    // after the kick's own arguments: the step table, the entry of the threshold (-1: the scalar one),
+    // the angles of the last build, the mesh frames (maxAxisDistance, rotating) and the skin
+    k->addArg(engine->meshSteps);
+    k->addArg(-1);
+    k->addArg(engine->buildAngle);
+    k->addArg(engine->meshFrame);
+    k->addArg(engine->skin);
 }
 
 void CommonIntegrateDemStepKernel::setKickArguments(ComputeKernel& k, const DemIntegrator& integrator) {
@@ -985,67 +1129,122 @@ void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegr
     }
     maybeChanged = false;
     if (!forcesValid) {
-        cc.clearBuffer(force);
-        cc.clearBuffer(torque);
+        engine->clear(force);
+        engine->clear(torque);
         CommonDemEngine::Inputs outside;
         outside.spins = &spins;
         outside.guardDt = dt;
         engine->evaluate(outside, force, torque, stale, context.getParameters());
         engine->reportOverflow(engine->readStatus());
         outputsZero = false;
+        stale = false;   // rebuilt by that evaluation
     }
-    // the kicks' drift flags a rebuild for the coming step's evaluation (its mesh angles)
-    engine->usedThreshold2 = engine->rebuildThreshold2(context.getParameters(), true, dt);
-    engine->firstKickKernel->setArg(18, engine->usedThreshold2);
-    engine->firstKickKernel->execute(engine->numParticles);
+    runSteps(context, integrator, steps, stale);
+}
+
+void CommonIntegrateDemStepKernel::runSteps(ContextImpl& context, const DemIntegrator& integrator, int steps, bool stale) {
+    // The steps in groups of StepTableSize: the host writes the mesh angles of a group's steps in one
+    // upload and launches them all; the device decides each list rebuild (launchListBuild), sums the loads
+    // on the meshes and, after a failed check, turns the rest of the group into no-ops; the host reads the
+    // status once at the group's end.  So a group is the CPU integrator's steps to the bit: each step's
+    // kernels see what they would have seen had the host waited for every step.
+    CommonDemEngine& e = *engine;
+    const std::map<std::string, double>& parameters = context.getParameters();
+    const double dt = integrator.getStepSize();
+    const int K = CommonDemEngine::StepTableSize;
+    const bool meshes = e.numMeshes > 0;
     CommonDemEngine::Inputs inStep;
     inStep.spins = &spins;
     inStep.historyDt = dt;
     inStep.guardDt = dt;
-    if (predicted) {
+    if (integrator.getDampingScheme() == DemIntegrator::DampingPredicted) {
         inStep.dampingVelocities = &predictedV;
         inStep.dampingSpins = &predictedW;
     }
-    // One small download per step: the list's verdict for the coming evaluation and the checks of the
-    // step's end, read together (the second half kick also takes the next step's drift).
-    stale = engine->readStatus()[0] != 0;
-    for (int step = 0; step < steps; step++) {
-        const bool another = step + 1 < steps;
-        if (!outputsZero) {
-            cc.clearBuffer(force);
-            cc.clearBuffer(torque);
+    // the drift's threshold: from the table with meshes, else the constant 2 |x - x_build| < skin
+    const double fixedThreshold2 = e.rebuildThreshold2(parameters, true, dt);
+    for (int m = 0; m < e.numMeshes; m++)   // the estimate of the first drift, for the host engine's angles now
+        e.estimateHost[m] = e.host.getMeshAngle(m) + (e.host.getMeshView(m).rotating ?
+            2.0 * M_PI * parameters.at(DemForce::getMeshRpmParameterName(m)) / 60.0 * 1e-12 * dt : 0.0);
+    std::string anglesBefore;
+    bool forceBuild = stale;
+    for (int done = 0; done < steps;) {
+        const int group = std::min(K, steps - done);
+        if (meshes) {
+            std::ostringstream snapshot;
+            e.host.writeCheckpoint(snapshot);   // the mesh angles, restored if a check fails in the group
+            anglesBefore = snapshot.str();
+            for (int j = 0; j < group; j++) {
+                e.host.advanceMeshAngles(parameters, dt);
+                e.fillStepEntry(j, parameters, dt);
+            }
+            e.uploadStepEntries(0, group);
         }
-        engine->host.advanceMeshAngles(context.getParameters(), dt);
-        // a flag raised against a larger threshold than this step's (the rpm went up) cannot be trusted
-        stale |= engine->rebuildThreshold2(context.getParameters(), false, dt) < engine->usedThreshold2;
-        try {
-            engine->evaluate(inStep, force, torque, stale, context.getParameters());
+        if (done == 0) {
+            // the first half kick and drift (the drift flags a rebuild for the first evaluation)
+            e.firstKickKernel->setArg(18, fixedThreshold2);
+            e.firstKickKernel->setArg(20, meshes ? 0 : -1);
+            e.launch(e.firstKickKernel, e.numParticles);
         }
-        catch (...) {
-            forcesValid = false;
-            throw;
+        const int loadsBefore = e.loadCurrent, wallsBefore = e.wallCurrent;
+        for (int j = 0; j < group; j++) {
+            const bool another = done + j + 1 < steps;
+            if (!outputsZero) {
+                e.clear(force);
+                e.clear(torque);
+            }
+            e.evaluate(inStep, force, torque, j == 0 && forceBuild, parameters, j);
+            e.meshLoadSteps++;
+            if (meshes)
+                e.wallCurrent = 1 - e.wallCurrent;   // the trial springs of this evaluation are committed
+            ComputeKernel& k = e.secondKickKernel;
+            k->setArg(23, (int) another);
+            k->setArg(18, fixedThreshold2);
+            k->setArg(25, meshes && another ? j : -1);
+            k->setArg(29, e.loadBuffer(e.lastLoad));
+            k->setArg(30, e.loadBuffer(1 - e.lastLoad));
+            e.launch(k, e.numParticles);
+            if (meshes) {
+                e.loadCurrent = 1 - e.lastLoad;
+                e.loadsZero = true;
+            }
+            outputsZero = another;
+            forcesValid = !another;
         }
-        engine->commit();
-        engine->secondKickKernel->setArg(23, (int) another);
-        if (another) {
-            engine->usedThreshold2 = engine->rebuildThreshold2(context.getParameters(), true, dt);
-            engine->secondKickKernel->setArg(18, engine->usedThreshold2);
+        e.counters.steps += group;
+        const vector<int>& s = e.readStatus();
+        int completed = group;
+        const bool failed = s[1] != 0 || s[2] != 0 || s[3] != 0;
+        if (failed && s[7] > 0)
+            completed = s[7] - 1;   // the step whose end failed a check was the one before entry s[7] - 1
+        for (int j = 0; j < completed; j++) {
+            cc.setTime(cc.getTime() + dt);
+            cc.setStepCount(cc.getStepCount() + 1);
         }
-        engine->secondKickKernel->execute(engine->numParticles);
-        outputsZero = another;
-        forcesValid = !another;
-        cc.setTime(cc.getTime() + dt);
-        cc.setStepCount(cc.getStepCount() + 1);
-        const vector<int>& s = engine->readStatus();
-        if (s[1] != 0 || s[2] != 0 || s[3] != 0) {
+        if (failed) {
             vector<int> kept = s;
-            if (another) {
+            // back to the end of the step that failed: its bookkeeping, its mesh angles
+            const int skipped = group - completed;
+            e.meshLoadSteps -= skipped;
+            e.counters.steps -= skipped;
+            if (meshes) {
+                e.wallCurrent = (completed % 2 == 0) ? wallsBefore : 1 - wallsBefore;
+                e.lastLoad = ((completed - 1) % 2 == 0) ? loadsBefore : 1 - loadsBefore;
+                e.loadCurrent = 1 - e.lastLoad;
+                e.loadsZero = false;
+                std::istringstream snapshot(anglesBefore);
+                e.host.readCheckpoint(snapshot);
+                for (int j = 0; j < completed; j++)
+                    e.host.advanceMeshAngles(parameters, dt);
+                e.elementsValid.assign(e.numMeshes, 0);
+            }
+            if (done + completed < steps) {
                 // The next step's half kick has been taken: back to the end of this one.
                 vector<mm_double4> x, v, w;
                 xKept.download(x);
                 vKept.download(v);
                 wKept.download(w);
-                const int n = engine->numParticles;
+                const int n = e.numParticles;
                 vector<Vec3> positions(n), velocities(n);
                 for (int i = 0; i < n; i++) {
                     positions[i] = Vec3(x[i].x, x[i].y, x[i].z);
@@ -1059,7 +1258,8 @@ void CommonIntegrateDemStepKernel::execute(ContextImpl& context, const DemIntegr
             forcesValid = false;
             throwForStatus(context, kept, dt);
         }
-        stale = s[0] != 0;
+        forceBuild = s[0] != 0;   // the last drift's verdict, for the next group's first evaluation
+        done += group;
     }
 }
 

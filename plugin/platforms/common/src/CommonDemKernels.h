@@ -37,14 +37,17 @@ public:
         OpenMM::ComputeArray* dampingSpins = nullptr;        // null: spins
         double historyDt = 0.0, guardDt = 0.0;
     };
-    /** Evaluate into (force, torque), which must be zero; rebuild the list first when stale is true. */
+    /**
+     * Evaluate into (force, torque), which must be zero; rebuild the list first when stale is true (or the
+     * device says so).  entry: the step-table entry of a step of DemIntegrator (its mesh angles); -1 for
+     * any other evaluation (the meshes at the host engine's angles, table entry StepTableSize).
+     */
     void evaluate(const Inputs& in, OpenMM::ComputeArray& force, OpenMM::ComputeArray& torque, bool stale,
-                  const std::map<std::string, double>& parameters);
+                  const std::map<std::string, double>& parameters, int entry = -1);
     /** Read the status flags (one small download); reset them on the device when any is set. */
     const std::vector<int>& readStatus();
     /** Throw for an overflow flag (a fixed-point sum or a row of the pair list). */
     void reportOverflow(const std::vector<int>& status) const;
-    void buildList();
     /** Bind the kernels' arguments (once the platform has initialized its contexts). */
     void ensureArguments();
     bool argumentsBound = false;
@@ -78,30 +81,64 @@ public:
     double meshForceScale = 1.0, meshTorqueScale = 1.0, usedThreshold2 = 0.0;
     std::vector<double> elementsAngle, angleAtBuild;
     std::vector<char> elementsValid;
-    std::vector<OpenMM::Vec3> meshForceSum, meshTorqueSum;
+    mutable std::vector<OpenMM::Vec3> meshForceSum, meshTorqueSum;   // cached from meshLoadSum (syncMeshLoadSums)
     OpenMM::ComputeArray referenceElements, elements, triangleMesh, triangleVertices, edgeNeighbor, fanStart, fan;
     OpenMM::ComputeArray meshFrame, meshMotion, meshOmega, wallLaws, wallCandidates, wallCandidateCount, meshLoad, rowWall;
     OpenMM::ComputeArray wallA[2], wallB[2], wallCount[2];
     OpenMM::ComputeKernel turnKernel, wallCandidatesKernel, wallKernel;
     std::vector<OpenMM::mm_double4> meshMotionHost, meshOmegaHost;
-    /** Turn the elements of the rotating meshes to the host engine's angles and set their angular velocities. */
-    void prepareMeshes(const std::map<std::string, double>& parameters);
     /**
      * The square of the displacement since the list build that calls for a rebuild (the CPU engine's
      * criterion with the mesh nodes' travel); with nextStep, for the angles of the coming step (dt).
      * Negative: rebuild whatever the particles did.
      */
     double rebuildThreshold2(const std::map<std::string, double>& parameters, bool nextStep, double dt) const;
-    /** After a step's own evaluation: the wall springs and the loads on the meshes of that evaluation count. */
-    void commit();
     void getMeshLoads(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const;
     OpenMM::ComputeKernel cellsKernel, scanKernel, fillKernel, neighborsKernel, pairKernel, addKernel, inspectKernel;
     OpenMM::ComputeKernel firstKickKernel, secondKickKernel;
     std::vector<int> statusHost;
+
+    // ---- steps on the device: the list rebuilds decided there, the loads on the meshes summed there, the
+    // status read once every StepTableSize steps (see docs/gpu.md, "One step on the device")
+    /**
+     * Steps between two reads of the status (the host's only wait on the device in a run): the entries of
+     * the step table (mesh angles of each step, written once for them), and the most steps the device runs
+     * on, as no-ops, after a failed check before the host sees it.
+     */
+    static const int StepTableSize = 64;
+    static const int StatusWords = 16;
+    OpenMM::ComputeArray meshSteps, buildAngle, meshLoadSpare, meshLoadSum;
+    std::vector<OpenMM::mm_double4> meshStepsHost;
+    std::vector<double> estimateHost;   // per mesh: the angle the last drift's threshold was made for
+    int loadCurrent = 0, lastLoad = 0;  // the mesh-load buffer (meshLoad, meshLoadSpare) of the next / last evaluation
+    bool loadsZero = true;              // loadBuffer(loadCurrent) is known to be zero
+    /** What the DEM kernels asked of the device since the Context was made (DemContactStatistics). */
+    struct Counters {
+        long long steps = 0, launches = 0, clears = 0, uploads = 0, downloads = 0;
+    };
+    mutable Counters counters;
+    void launch(OpenMM::ComputeKernel& kernel, int threads, int blockSize = -1);
+    void clear(OpenMM::ArrayInterface& array);
+    OpenMM::ComputeArray& loadBuffer(int k) { return k == 0 ? meshLoad : meshLoadSpare; }
+    const OpenMM::ComputeArray& loadBuffer(int k) const { return k == 0 ? meshLoad : meshLoadSpare; }
+    /** Table entry `entry` for the host engine's angles now; the coming drift's estimate a + omega dt. */
+    void fillStepEntry(int entry, const std::map<std::string, double>& parameters, double dt);
+    /** Upload entries [first, first + count) of the step table. */
+    void uploadStepEntries(int first, int count);
+    void updateMeshOmega(const std::map<std::string, double>& parameters);
+    /** Launch the list rebuild (it returns at once on the device unless a rebuild is due). */
+    void launchListBuild(bool force, int entry);
+    /** The step kernels' words of a status read: builds made, the mesh angles of the last build. */
+    void absorbStatus(const std::vector<int>& s);
+    /** meshForceSum and meshTorqueSum from the device's running sums. */
+    void syncMeshLoadSums() const;
+    void resetMeshLoadSums();
+    bool anyTurn(int entry) const;
 private:
     void setLaws(const DemForce& force);
     void bindArguments();
     void initializeMeshes();
+    void initializeDeviceSteps();
 };
 
 /** Implemented by the GPU DemForce kernels: the integrator finds the engine through it. */
@@ -126,15 +163,12 @@ public:
         engine.getMeshLoads(forces, torques);
     }
     long long getMeshLoadSums(std::vector<OpenMM::Vec3>& forces, std::vector<OpenMM::Vec3>& torques) const {
+        engine.syncMeshLoadSums();
         forces = engine.meshForceSum;
         torques = engine.meshTorqueSum;
         return engine.meshLoadSteps;
     }
-    void resetMeshLoadSums() {
-        engine.meshForceSum.assign(engine.numMeshes, OpenMM::Vec3());
-        engine.meshTorqueSum.assign(engine.numMeshes, OpenMM::Vec3());
-        engine.meshLoadSteps = 0;
-    }
+    void resetMeshLoadSums() { engine.resetMeshLoadSums(); }
     CommonDemEngine& getCommonEngine() override { return engine; }
 private:
     CommonDemEngine engine;
@@ -159,6 +193,9 @@ public:
     void loadCheckpoint(OpenMM::ContextImpl& context, std::istream& stream);
 private:
     void setKickArguments(OpenMM::ComputeKernel& kernel, const DemIntegrator& integrator);
+    void addStepTableArguments(OpenMM::ComputeKernel& kernel);
+    /** The steps themselves, from a state whose forces are in (force, torque); stale: rebuild the list first. */
+    void runSteps(OpenMM::ContextImpl& context, const DemIntegrator& integrator, int steps, bool stale);
     void throwForStatus(OpenMM::ContextImpl& context, const std::vector<int>& s, double dt);
     OpenMM::ComputeContext& cc;
     std::function<void(const OpenMM::System&)> initializeContexts;

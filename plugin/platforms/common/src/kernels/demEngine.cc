@@ -12,6 +12,12 @@
  * force or torque of this engine, 2: a row of the pair list, 4: the Context's force buffer);
  * [4]: the state differs from the one the cached forces belong to.  Zero means "nothing"; the host
  * resets the array only when it read something other than zeros.
+ *
+ * The step's own words (the device decides the list rebuilds and stops after a failed check, so that the
+ * host reads the status only every few steps, see "steps on the device" below): [5] list builds made;
+ * [6] 1 while the step in progress rebuilds the list; [7] 1 + the step-table entry at whose start a
+ * failed check (words 1-3) was seen: every later kernel of the steps returns at once; [8] 1 + the
+ * step-table entry of the last build.
  */
 
 #ifdef __OPENCL_VERSION__
@@ -71,6 +77,60 @@ DEVICE int demFinite3(mixed3 v) {
     return s == s && s - s == 0;
 }
 
+/* ------------------------------------------------------------------ steps on the device */
+
+#define DEM_S_BUILDING 6
+#define DEM_S_HALTED 7
+#define DEM_S_LAST_BUILD 8
+
+/*
+ * The step table (meshSteps), written by the host once for several steps: entry e, mesh m holds
+ * meshSteps[2 (e NUM_MESHES + m)] = (cos a, -sin a, turn?, a), a the mesh angle of that step's evaluation,
+ * and meshSteps[2 (e NUM_MESHES + m) + 1] = (the angle the previous drift's threshold was made for, the
+ * angle the coming drift's threshold is made for, 0, 0).
+ */
+
+/** CommonDemEngine::rebuildThreshold2 on the device, for the angles `which` (3: a, 4: previous, 5: coming). */
+DEVICE mixed demThreshold2(GLOBAL const mixed4* RESTRICT meshSteps, int entry, int which, GLOBAL const mixed* RESTRICT buildAngle,
+                           GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+    mixed threshold = 0.5 * skin;
+#if NUM_MESHES > 0
+    for (int m = 0; m < NUM_MESHES; m++) {
+        if (meshFrame[2 * m + 1].w == 0)   /* a static mesh */
+            continue;
+        const mixed4 a = meshSteps[2 * (entry * NUM_MESHES + m)], b = meshSteps[2 * (entry * NUM_MESHES + m) + 1];
+        const mixed angle = which == 3 ? a.w : which == 4 ? b.x : b.y;
+        const mixed dTheta = fabs(angle - buildAngle[m]);
+        const mixed nodeTravel = (dTheta >= (mixed) 3.14159265358979323846 ? (mixed) 2 : 2 * sin((mixed) 0.5 * dTheta)) * meshFrame[2 * m].w;
+        threshold = fmin(threshold, skin - nodeTravel);
+    }
+#endif
+    return threshold > 0 ? threshold * threshold * (1 - (mixed) 1e-12) : (mixed) -1;
+}
+
+/** A failed check of an earlier step (non-finite state, tunnelling, an overflow). */
+DEVICE int demFailed(GLOBAL const int* RESTRICT status) {
+    return status[1] != 0 || status[2] != 0 || status[3] != 0;
+}
+
+/**
+ * Whether the step of table entry `entry` rebuilds the list: the previous drift said so (status[0]), the
+ * host says so (force: the first list, a state set from outside), or the meshes turn faster than the
+ * previous drift's threshold assumed (the rpm went up); never after a failed check.
+ */
+DEVICE int demBuildNow(GLOBAL const int* RESTRICT status, int force, GLOBAL const mixed4* RESTRICT meshSteps, int entry,
+                       GLOBAL const mixed* RESTRICT buildAngle, GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+    if (demFailed(status))
+        return 0;
+    if (status[0] != 0 || force)
+        return 1;
+#if NUM_MESHES > 0
+    return demThreshold2(meshSteps, entry, 3, buildAngle, meshFrame, skin) < demThreshold2(meshSteps, entry, 4, buildAngle, meshFrame, skin);
+#else
+    return 0;
+#endif
+}
+
 /* ------------------------------------------------------------------ integrator */
 
 /** First half kick and drift of particle i (the CPU integrator's firstHalfKickAndDrift, term by term). */
@@ -110,7 +170,12 @@ KERNEL void demFirstHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRICT
                              GLOBAL mixed4* RESTRICT spins, GLOBAL const mm_long* RESTRICT force, GLOBAL const mm_long* RESTRICT torque,
                              GLOBAL const mixed* RESTRICT invInertia, GLOBAL mixed4* RESTRICT predictedV, GLOBAL mixed4* RESTRICT predictedW,
                              GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
-                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2) {
+                             mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2,
+                             GLOBAL const mixed4* RESTRICT meshSteps, int thresholdEntry, GLOBAL const mixed* RESTRICT buildAngle,
+                             GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+    /* with a step table, the threshold for the angles of the coming evaluation (entry thresholdEntry) */
+    if (thresholdEntry >= 0)
+        threshold2 = demThreshold2(meshSteps, thresholdEntry, 4, buildAngle, meshFrame, skin);
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE)
         demKickAndDrift(i, posq, posqCorrection, velm, spins, force, torque, invInertia, predictedV, predictedW, xBuild, status, dt,
                         make_mixed3(gx, gy, gz), forceInverseScale, torqueInverseScale, predicted, threshold2);
@@ -127,9 +192,26 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
                               GLOBAL const mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, mixed dt, mixed gx, mixed gy, mixed gz,
                               mixed forceInverseScale, mixed torqueInverseScale, int predicted, mixed threshold2,
                               GLOBAL mixed4* RESTRICT xKept, GLOBAL mixed4* RESTRICT vKept, GLOBAL mixed4* RESTRICT wKept,
-                              GLOBAL const mixed* RESTRICT maxTravel2, int another) {
+                              GLOBAL const mixed* RESTRICT maxTravel2, int another,
+                              GLOBAL const mixed4* RESTRICT meshSteps, int thresholdEntry, GLOBAL const mixed* RESTRICT buildAngle,
+                              GLOBAL const mixed4* RESTRICT meshFrame, mixed skin, GLOBAL mm_long* RESTRICT meshLoad,
+                              GLOBAL mm_long* RESTRICT nextMeshLoad, GLOBAL mixed* RESTRICT meshLoadSum, mixed meshForceScale,
+                              mixed meshTorqueScale) {
+    if (status[DEM_S_HALTED] != 0)
+        return;
     const mixed3 g = make_mixed3(gx, gy, gz);
     const mixed h = 0.5 * dt;
+    if (thresholdEntry >= 0)
+        threshold2 = demThreshold2(meshSteps, thresholdEntry, 5, buildAngle, meshFrame, skin);
+#if NUM_MESHES > 0
+    /* The step's loads on the meshes join their running sums, by one thread in a fixed order (the sums
+       are the same on every run), and the buffer of the next step's loads is cleared. */
+    if (GLOBAL_ID == 0)
+        for (int k = 0; k < 6 * NUM_MESHES; k++) {
+            meshLoadSum[k] += (mixed) meshLoad[k] / ((k % 6) < 3 ? meshForceScale : meshTorqueScale);
+            nextMeshLoad[k] = 0;
+        }
+#endif
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed4 vm = velm[i];
         const mixed3 f = demFixed3(force, i, forceInverseScale);
@@ -197,7 +279,14 @@ DEVICE int demCellCoordinate(mixed x, mixed inverseCellSize) {
 }
 
 KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL int* RESTRICT cellOf,
-                     GLOBAL int* RESTRICT cellCount, mixed inverseCellSize) {
+                     GLOBAL int* RESTRICT cellCount, mixed inverseCellSize, GLOBAL int* RESTRICT status, int force, int entry,
+                     GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL const mixed* RESTRICT buildAngle,
+                     GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+    /* The first kernel of a step: a failed check of the step before stops the steps that follow. */
+    if (GLOBAL_ID == 0 && demFailed(status) && status[DEM_S_HALTED] == 0)
+        status[DEM_S_HALTED] = entry + 1;
+    if (!demBuildNow(status, force, meshSteps, entry, buildAngle, meshFrame, skin))
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const int b = demBucket(demCellCoordinate(x.x, inverseCellSize), demCellCoordinate(x.y, inverseCellSize),
@@ -208,9 +297,29 @@ KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* REST
 }
 
 /** Exclusive prefix sum of the bucket counts, by one work group of SCAN_THREADS threads. */
-KERNEL void demScan(GLOBAL const int* RESTRICT counts, GLOBAL int* RESTRICT start) {
+KERNEL void demScan(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLOBAL int* RESTRICT status, int force, int entry,
+                    GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL mixed* RESTRICT buildAngle, GLOBAL const mixed4* RESTRICT meshFrame,
+                    mixed skin, GLOBAL int* RESTRICT fill) {
     LOCAL int partial[SCAN_THREADS];
     const int t = LOCAL_ID;
+    /* The step's verdict, for demFill, demNeighbors and demWallCandidates (status[6]); the drift's flag is
+       consumed.  Every thread decides before thread 0 writes (the same inputs, the same answer). */
+    const int build = demBuildNow(status, force, meshSteps, entry, buildAngle, meshFrame, skin);
+    SYNC_THREADS;
+    if (t == 0) {
+        status[DEM_S_BUILDING] = build;
+        if (build) {
+            status[0] = 0;
+            status[5]++;
+            status[DEM_S_LAST_BUILD] = entry + 1;
+#if NUM_MESHES > 0
+            for (int m = 0; m < NUM_MESHES; m++)
+                buildAngle[m] = meshSteps[2 * (entry * NUM_MESHES + m)].w;
+#endif
+        }
+    }
+    if (!build)
+        return;
     const int chunk = (NUM_BUCKETS + SCAN_THREADS - 1) / SCAN_THREADS;
     const int begin = min(t * chunk, NUM_BUCKETS), end = min(begin + chunk, NUM_BUCKETS);
     int sum = 0;
@@ -232,11 +341,16 @@ KERNEL void demScan(GLOBAL const int* RESTRICT counts, GLOBAL int* RESTRICT star
     for (int k = begin; k < end; k++) {
         start[k] = run;
         run += counts[k];
+        /* cleared for the next build (the fill's counters before the fill) */
+        counts[k] = 0;
+        fill[k] = 0;
     }
 }
 
 KERNEL void demFill(GLOBAL const int* RESTRICT cellOf, GLOBAL const int* RESTRICT cellStart, GLOBAL int* RESTRICT cellFill,
-                    GLOBAL int* RESTRICT sorted) {
+                    GLOBAL int* RESTRICT sorted, GLOBAL const int* RESTRICT status) {
+    if (status[DEM_S_BUILDING] == 0)
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const int b = cellOf[i];
         sorted[cellStart[b] + DEM_ATOMIC_INC(&cellFill[b])] = i;
@@ -249,9 +363,15 @@ KERNEL void demFill(GLOBAL const int* RESTRICT cellOf, GLOBAL const int* RESTRIC
  */
 KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const mixed* RESTRICT radius,
                          GLOBAL const int* RESTRICT cellStart, GLOBAL const int* RESTRICT sorted, mixed inverseCellSize, mixed cutoff2, mixed skin,
-                         GLOBAL const int* RESTRICT oldNeighbors, GLOBAL const int* RESTRICT oldCount, GLOBAL const mixed4* RESTRICT oldXi,
+                         GLOBAL const int* oldNeighbors, GLOBAL const int* oldCount, GLOBAL const mixed4* oldXi,
                          GLOBAL int* RESTRICT neighbors, GLOBAL int* RESTRICT count, GLOBAL mixed4* RESTRICT xi,
-                         GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history) {
+                         GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history,
+                         GLOBAL int* keptNeighbors, GLOBAL int* keptCount, GLOBAL mixed4* keptXi) {
+    /* The new rows are made in (neighbors, count, xi) from the old ones and copied back over them
+       (kept* are old*: each thread reads and writes its own row only), so the list the contacts read
+       stays in one place whichever step rebuilt it. */
+    if (status[DEM_S_BUILDING] == 0)
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed ri = radius[i];
@@ -320,6 +440,11 @@ KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* 
                 xi[i * MAX_NEIGHBORS + k] = lo < oldN && old[lo] == j ? oldXi[i * MAX_NEIGHBORS + lo] : make_mixed4(0, 0, 0, 0);
             }
         }
+        for (int k = 0; k < n; k++) {
+            keptNeighbors[i * MAX_NEIGHBORS + k] = row[k];
+            keptXi[i * MAX_NEIGHBORS + k] = history ? xi[i * MAX_NEIGHBORS + k] : make_mixed4(0, 0, 0, 0);
+        }
+        keptCount[i] = n;
     }
 }
 
@@ -375,6 +500,8 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, int history, int advance, int hasSpins,
                           int hasDampingSpins) {
+    if (status[DEM_S_HALTED] != 0)
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 xi0 = demLoadPosition(posq, posqCorrection, i);
         const mixed ri = radius[i], mi = mass[i];

@@ -80,10 +80,11 @@ DEVICE mixed demClosestDistanceSquared(GLOBAL const mixed4* RESTRICT el, int t, 
 /** Turn the elements of the rotating meshes to their current angle (DemEngine::rotateMeshElements). */
 KERNEL void demTurnElements(GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL mixed4* RESTRICT elements,
                             GLOBAL const int* RESTRICT triangleMesh, GLOBAL const mixed4* RESTRICT meshFrame,
-                            GLOBAL const mixed4* RESTRICT meshMotion) {
+                            GLOBAL const mixed4* RESTRICT meshMotion, int motionOffset, int motionStride) {
+    /* meshMotion: the step table (demThreshold2), entry motionOffset / (2 NUM_MESHES), stride 2 */
     for (int t = GLOBAL_ID; t < NUM_TRIANGLES; t += GLOBAL_SIZE) {
         const int m = triangleMesh[t];
-        const mixed4 motion = meshMotion[m];   /* (cos, -sin, turn?, 0) */
+        const mixed4 motion = meshMotion[motionOffset + motionStride * m];   /* (cos, -sin, turn?, angle) */
         if (motion.z == 0)
             continue;
         const mixed4 o4 = meshFrame[2 * m], a4 = meshFrame[2 * m + 1];
@@ -109,6 +110,8 @@ KERNEL void demWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const re
                               GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
                               GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
                               GLOBAL int* RESTRICT status) {
+    if (status[DEM_S_BUILDING] == 0)   /* built with the pair list only (demScan's verdict) */
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed reach = radius[i] + skin;
@@ -236,6 +239,8 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, mixed meshForceScale,
                           mixed meshTorqueScale, int history, int hasSpins, int hasDampingSpins, int atContactPoint) {
+    if (status[DEM_S_HALTED] != 0)
+        return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         wallCountTrial[i] = 0;
         const int numCandidates = candidateCount[i];
