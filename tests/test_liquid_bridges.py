@@ -426,7 +426,9 @@ def test_a_wet_pile_holds_a_steeper_slope_than_a_dry_one():
 @pytest.mark.parametrize("argv, words", [
     (["--surface-tension", "0.05"], "give its --bridge-volume too"),
     (["--bridge-volume", "1e-11", "--contact-angle", "90"], "contact_angle_deg (degrees) must be less than 90"),
-    (["--bridge-volume=-1e-11"], "must not be negative"),
+    (["--bridge-volume=-1e-11"], "must not be negative, got -1e-11"),
+    (["--bridge-volume", "-1e-11"], "must not be negative, got -1e-11"),   # not read as an option
+    (["--bridge-volume", "1e-11", "--liquid-viscosity", "-2.5E-3"], "must not be negative, got -2.5E-3"),
     (["--bridge-volume", "1e-11", "--surface-tension", "0"], "must be positive"),
 ])
 def test_bad_wet_arguments_give_one_line_and_status_2(argv, words, capsys):

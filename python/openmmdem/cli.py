@@ -17,6 +17,7 @@ import argparse
 import datetime
 import math
 import os
+import re
 import shlex
 import sys
 import warnings
@@ -47,7 +48,15 @@ and checkpoint files.  Exit status: 0 ok, 2 bad arguments, 3 unstable run, 130 i
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (no usage dump) and exit status 2."""
+    """argparse with a one-line error (no usage dump) and exit status 2.
+
+    A value such as ``-1e-11`` is read as a (negative) number, so that the option's own check
+    names it, rather than as an unknown option (argparse alone knows only ``-1`` and ``-1.5``).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")

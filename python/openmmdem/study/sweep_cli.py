@@ -7,6 +7,8 @@ default) and goes to every run, so ``openmmdem sweep --vary rpm=100,400 --partic
 import argparse
 import sys
 
+from ..cli import _Parser   # one-line errors, exit status 2
+
 __all__ = ["main"]
 
 _EPILOG = """\
@@ -29,11 +31,6 @@ command again to resume: ended runs are skipped, interrupted ones continue from 
 checkpoint.  Exit status: 0 every run complete, 1 some runs failed (see sweep.csv), 2 a bad
 spec (nothing was run), 130 interrupted (some runs were; run it again to resume them).
 """
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _parser():
