@@ -244,7 +244,6 @@ void CommonDemEngine::initializeMeshes() {
     meshForceSum.assign(numMeshes, Vec3());
     meshTorqueSum.assign(numMeshes, Vec3());
     meshLoadSteps = 0;
-    meshMotionHost.assign(numMeshes, mm_double4(1.0, 0.0, 0.0, 0.0));
     meshOmegaHost.assign(numMeshes, mm_double4(0.0, 0.0, 0.0, 0.0));
     if (numMeshes == 0)
         return;
@@ -266,8 +265,6 @@ void CommonDemEngine::initializeMeshes() {
         fan.upload(fans);
     meshFrame.initialize<mm_double4>(cc, frame.size(), "demMeshFrame");
     meshFrame.upload(frame);
-    meshMotion.initialize<mm_double4>(cc, numMeshes, "demMeshMotion");
-    meshMotion.upload(meshMotionHost);
     meshOmega.initialize<mm_double4>(cc, numMeshes, "demMeshOmega");
     meshOmega.upload(meshOmegaHost);
     wallCandidates.initialize<int>(cc, (size_t) n * MaxWallCandidates, "demWallCandidates");

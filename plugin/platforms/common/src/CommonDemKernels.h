@@ -78,15 +78,15 @@ public:
     OpenMM::ComputeArray* lastTorque = nullptr;
     // triangle-mesh walls (kernels/demWalls.cc); springs of the committed contacts = index wallCurrent
     int numMeshes = 0, numTriangles = 0, wallCurrent = 0;
-    double meshForceScale = 1.0, meshTorqueScale = 1.0, usedThreshold2 = 0.0;
+    double meshForceScale = 1.0, meshTorqueScale = 1.0;
     std::vector<double> elementsAngle, angleAtBuild;
     std::vector<char> elementsValid;
     mutable std::vector<OpenMM::Vec3> meshForceSum, meshTorqueSum;   // cached from meshLoadSum (syncMeshLoadSums)
     OpenMM::ComputeArray referenceElements, elements, triangleMesh, triangleVertices, edgeNeighbor, fanStart, fan;
-    OpenMM::ComputeArray meshFrame, meshMotion, meshOmega, wallLaws, wallCandidates, wallCandidateCount, meshLoad, rowWall;
+    OpenMM::ComputeArray meshFrame, meshOmega, wallLaws, wallCandidates, wallCandidateCount, meshLoad, rowWall;
     OpenMM::ComputeArray wallA[2], wallB[2], wallCount[2];
     OpenMM::ComputeKernel turnKernel, wallCandidatesKernel, wallKernel;
-    std::vector<OpenMM::mm_double4> meshMotionHost, meshOmegaHost;
+    std::vector<OpenMM::mm_double4> meshOmegaHost;
     /**
      * The square of the displacement since the list build that calls for a rebuild (the CPU engine's
      * criterion with the mesh nodes' travel); with nextStep, for the angles of the coming step (dt).

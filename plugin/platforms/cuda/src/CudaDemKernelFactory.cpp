@@ -1,51 +1,11 @@
 // Registers the common DemForce and DemIntegrator kernels on OpenMM's CUDA platform.
-#include "CommonDemKernels.h"
-#include "openmm/OpenMMException.h"
-#include "openmm/KernelFactory.h"
-#include "openmm/internal/ContextImpl.h"
-#include "openmm/internal/windowsExport.h"
+#include "CommonDemKernelFactory.h"
 #include "openmm/cuda/CudaPlatform.h"
-
-using namespace OpenMMDem;
-using namespace OpenMM;
-
-namespace {
-// CudaContext.h is not included: it needs the CUDA toolkit to compile against; its only base
-// class is ComputeContext (single, non-virtual inheritance), so the context pointer is the ComputeContext's.
-ComputeContext& computeContext(ContextImpl& context) {
-    CudaPlatform::PlatformData& data = *static_cast<CudaPlatform::PlatformData*>(context.getPlatformData());
-    return *reinterpret_cast<ComputeContext*>(data.contexts[0]);
-}
-
-class CudaDemKernelFactory : public KernelFactory {
-public:
-    KernelImpl* createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
-        ComputeContext& cc = computeContext(context);
-        if (name == CalcDemForceKernel::Name())
-            return new CommonCalcDemForceKernel(name, platform, cc);
-        if (name == IntegrateDemStepKernel::Name())
-            return new CommonIntegrateDemStepKernel(name, platform, cc, [&context](const System& system) {
-                static_cast<CudaPlatform::PlatformData*>(context.getPlatformData())->initializeContexts(system);
-            });
-        throw OpenMMException("CudaDemKernelFactory: unknown kernel '" + name + "'");
-    }
-};
-
-void registerCudaFactories() {
-    for (int i = 0; i < Platform::getNumPlatforms(); i++) {
-        Platform& platform = Platform::getPlatform(i);
-        if (platform.getName() == "CUDA") {
-            CudaDemKernelFactory* factory = new CudaDemKernelFactory();
-            platform.registerKernelFactory(CalcDemForceKernel::Name(), factory);
-            platform.registerKernelFactory(IntegrateDemStepKernel::Name(), factory);
-        }
-    }
-}
-}
+#include "openmm/internal/windowsExport.h"
 
 extern "C" OPENMM_EXPORT void registerPlatforms() {
 }
 
 extern "C" OPENMM_EXPORT void registerKernelFactories() {
-    registerCudaFactories();
+    OpenMMDem::registerCommonDemKernelFactories<OpenMM::CudaPlatform::PlatformData>("CUDA");
 }
