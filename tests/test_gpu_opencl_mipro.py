@@ -64,6 +64,50 @@ CPU_MEMBERS = (0.0, 1e-9, -1e-9, 2e-9)
 GPU_MEMBERS = (0.0, 1e-9)
 
 
+PARAMS = dataclasses.replace(preset("quick"), n_particles=1000)
+
+
+@pytest.fixture(scope="module")
+def settled_bed():
+    """1,000 particles of the quick preset settled for 0.4 s on the CPU platform (about 4 s): positions,
+    velocities, spins."""
+    sim = build_scene(PARAMS).simulation(timestep=PARAMS.timestep, platform="CPU", damping=PARAMS.damping)
+    sim.run(0.4)
+    state = (sim.positions, sim.velocities, sim.angular_velocities)
+    assert np.sqrt((state[1] ** 2).sum(axis=1).mean()) < 0.05   # settled (the quick preset's test: 0.02)
+    return state
+
+
+def test_a_stirred_mipro_bed_frozen_has_the_reference_contacts_and_loads(settled_bed):
+    """The settled bed stirred for 0.02 s at 250 RPM on the CPU platform (the impeller turned 30 degrees
+    into it), then evaluated frozen on Reference and on the GPU kernels: the same wall contacts at faces,
+    edges and vertices (each particle's candidate triangles come from the cells the triangles are binned
+    in; a missed one would change the counts), forces within 1e-6 of the largest (the GPU State's single
+    precision), loads on both meshes within 1e-9."""
+    sim = build_scene(PARAMS).simulation(timestep=PARAMS.timestep, platform="CPU", damping=PARAMS.damping)
+    sim.positions, sim.velocities, sim.angular_velocities = settled_bed
+    sim.set_rpm(1, 250.0)
+    sim.run(0.02)
+    state, angle = (sim.positions, sim.velocities, sim.angular_velocities), sim.mesh_angle(1)
+    seen = {}
+    for platform, kw in (("Reference", {}), (GPU, {"properties": MIXED})):
+        s = build_scene(PARAMS).simulation(timestep=PARAMS.timestep, platform=platform, damping=PARAMS.damping, **kw)
+        s.positions, s.velocities, s.angular_velocities = state
+        s.set_rpm(1, 250.0)
+        s.integrator.setMeshAngle(1, angle)
+        forces = s.forces
+        stats = s.contact_statistics
+        seen[platform] = dict(forces=forces, counts=(stats["pair_contacts"], stats["wall_face_contacts"],
+                                                     stats["wall_edge_contacts"], stats["wall_vertex_contacts"]),
+                              loads=np.concatenate([s.mesh_force(0), s.mesh_torque(0), s.mesh_force(1), s.mesh_torque(1)]))
+    ref, gpu = seen["Reference"], seen[GPU]
+    print("pair, face, edge, vertex contacts:", ref["counts"], gpu["counts"])
+    assert ref["counts"][0] > 10 and ref["counts"][1] > 20 and ref["counts"][2] + ref["counts"][3] > 0
+    assert gpu["counts"] == ref["counts"]
+    assert np.abs(gpu["forces"] - ref["forces"]).max() < 1e-6 * np.abs(ref["forces"]).max()
+    np.testing.assert_allclose(gpu["loads"], ref["loads"], rtol=0, atol=1e-9 * np.abs(ref["loads"]).max())
+
+
 def _near_wall_velocity(params, state, platform, perturbation, **kw):
     """The crossing mean of the camera cells (m/s) over 0.2 s at 250 RPM from `state`."""
     x, v, w = state
@@ -82,19 +126,14 @@ def _near_wall_velocity(params, state, platform, perturbation, **kw):
     return float(np.mean([r.crossing_mean for r in results]))
 
 
-def test_a_stirred_mipro_bed_has_the_cpu_near_wall_velocity_on_the_gpu():
+def test_a_stirred_mipro_bed_has_the_cpu_near_wall_velocity_on_the_gpu(settled_bed):
     """1,000 particles of the quick preset, settled for 0.4 s on the CPU platform, then stirred at
     250 RPM for 0.2 s (37,000 steps) on the CPU platform and on the GPU kernels from that same state:
     the near-wall tangential velocity (the mean over crossings of the camera cell, Eq. 16) agrees within
     3 %.  Cost: about 4 s of settle and 4 x 3.5 s of CPU runs, 2 x 10 s on PoCL: about 40 s in
     all on two quiet cores (90 s with the machine shared)."""
-    params = dataclasses.replace(preset("quick"), n_particles=1000)
-    sim = build_scene(params).simulation(timestep=params.timestep, platform="CPU", damping=params.damping)
-    sim.run(0.4)
-    state = (sim.positions, sim.velocities, sim.angular_velocities)
-    assert np.sqrt((state[1] ** 2).sum(axis=1).mean()) < 0.05   # settled (the quick preset's test: 0.02)
-    cpu = [_near_wall_velocity(params, state, "CPU", p) for p in CPU_MEMBERS]
-    gpu = [_near_wall_velocity(params, state, GPU, p, properties=MIXED) for p in GPU_MEMBERS]
+    cpu = [_near_wall_velocity(PARAMS, settled_bed, "CPU", p) for p in CPU_MEMBERS]
+    gpu = [_near_wall_velocity(PARAMS, settled_bed, GPU, p, properties=MIXED) for p in GPU_MEMBERS]
     print(f"near-wall velocity after 0.2 s at 250 RPM: CPU {np.round(cpu, 4)} (mean {np.mean(cpu):.4f} m/s), "
           f"{GPU} {np.round(gpu, 4)} (mean {np.mean(gpu):.4f} m/s)")
     assert abs(np.mean(gpu) - np.mean(cpu)) < 0.03 * np.mean(cpu)

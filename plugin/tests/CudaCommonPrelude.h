@@ -45,6 +45,7 @@ typedef double4 mixed4;
 #define DEM_PADDED_ATOMS 1024
 #define NUM_TRIANGLES 500
 #define NUM_MESHES 2
+#define NUM_TRIANGLE_BUCKETS 1024
 #define MAX_WALL_CANDIDATES 64
 #define MAX_WALL_CONTACTS 8
 #define MAX_FOUND 16

@@ -162,6 +162,7 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     defines["DEM_PADDED_ATOMS"] = std::to_string(cc.getPaddedNumAtoms());
     defines["NUM_TRIANGLES"] = std::to_string(numTriangles);
     defines["NUM_MESHES"] = std::to_string(numMeshes);
+    defines["NUM_TRIANGLE_BUCKETS"] = std::to_string(numTriangleBuckets);
     defines["MAX_WALL_CANDIDATES"] = std::to_string(MaxWallCandidates);
     defines["MAX_WALL_CONTACTS"] = std::to_string(MaxWallContacts);
     defines["MAX_FOUND"] = std::to_string(MaxFound);
@@ -393,6 +394,11 @@ void CommonDemEngine::launchListBuild(bool force, int entry) {
     cellsKernel->setArg(4, inverseCellSize);
     cellsKernel->setArg(6, (int) force);
     cellsKernel->setArg(7, entry);
+    // the elements at this step's angles before they are binned (demCells, demFill)
+    if (numMeshes > 0 && anyTurn(entry)) {
+        turnKernel->setArg(5, 2 * entry * numMeshes);
+        launch(turnKernel, numTriangles);
+    }
     launch(cellsKernel, numParticles);
     scanKernel->setArg(3, (int) force);
     scanKernel->setArg(4, entry);
@@ -406,10 +412,6 @@ void CommonDemEngine::launchListBuild(bool force, int entry) {
     neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
     launch(neighborsKernel, numParticles);
     if (numMeshes > 0) {
-        if (anyTurn(entry)) {
-            turnKernel->setArg(5, 2 * entry * numMeshes);
-            launch(turnKernel, numTriangles);
-        }
         // demWallCandidates: 0 posq, 1 correction, ..., 7 the committed spring counts
         wallCandidatesKernel->setArg(0, posq);
         wallCandidatesKernel->setArg(1, correction);
@@ -443,9 +445,12 @@ void CommonDemEngine::initializeDeviceSteps() {
     if (numMeshes == 0) {
         meshFrame.initialize<mm_double4>(cc, 2, "demMeshFrame");
         meshLoad.initialize<long long>(cc, 6, "demMeshLoad");
+        elements.initialize<mm_double4>(cc, 11, "demElements");
         cc.clearBuffer(meshFrame);
         cc.clearBuffer(meshLoad);
+        cc.clearBuffer(elements);
     }
+    binTriangles();
     for (ComputeArray* a : {&buildAngle, &meshLoadSpare, &meshLoadSum, &cellCount, &cellFill})
         cc.clearBuffer(*a);
     loadCurrent = lastLoad = 0;
@@ -470,6 +475,63 @@ void CommonDemEngine::fillStepEntry(int entry, const std::map<std::string, doubl
         if (dt > 0.0)
             estimateHost[m] = estimate;
     }
+}
+
+void CommonDemEngine::binTriangles() {
+    // The wall candidates come from the triangles binned in the pair list's cells (demBinTriangles): the
+    // capacity of the bins bounds each triangle's cells at any angle (its nodes within rho of its centroid,
+    // the box grown by r_max + skin); a triangle that could cover more than MaxTriangleCells cells is not
+    // binned but tested by every particle.
+    const int MaxTriangleCells = 512;
+    wallReach = maxRadius + skin;
+    vector<int> unbinnedFlag(std::max(numTriangles, 1), 0), unbinned;
+    long long capacity = 0, atZero = 0;
+    if (numMeshes > 0) {
+        vector<mm_double4> el;
+        referenceElements.download(el);
+        const double inverse = 1.0 / cutoff;
+        for (int t = 0; t < numTriangles; t++) {
+            Vec3 node[3], centre;
+            for (int k = 0; k < 3; k++) {
+                const mm_double4& v = el[11 * t + 2 + k];
+                node[k] = Vec3(v.x, v.y, v.z);
+                centre += node[k] / 3.0;
+            }
+            double rho = 0.0;
+            long long cells = 1;
+            for (int k = 0; k < 3; k++)
+                rho = std::max(rho, std::sqrt((node[k] - centre).dot(node[k] - centre)));
+            const double perAxis = std::floor((2.0 * rho + 2.0 * wallReach) * (1.0 + 1e-9) * inverse) + 2.0;
+            const double bound = perAxis * perAxis * perAxis;
+            if (bound > MaxTriangleCells) {
+                unbinnedFlag[t] = 1;
+                unbinned.push_back(t);
+                continue;
+            }
+            capacity += (long long) bound;
+            for (int d = 0; d < 3; d++) {
+                const double lo = std::min(node[0][d], std::min(node[1][d], node[2][d])) - wallReach;
+                const double hi = std::max(node[0][d], std::max(node[1][d], node[2][d])) + wallReach;
+                cells *= (long long) (std::floor(hi * inverse) - std::floor(lo * inverse)) + 1;
+            }
+            atZero += cells;
+        }
+    }
+    numUnbinned = (int) unbinned.size();
+    numTriangleBuckets = 64;
+    while (numTriangleBuckets < 2 * atZero)
+        numTriangleBuckets *= 2;
+    triangleCount.initialize<int>(cc, numTriangleBuckets, "demTriangleCount");
+    triangleFill.initialize<int>(cc, numTriangleBuckets, "demTriangleFill");
+    triangleStart.initialize<int>(cc, numTriangleBuckets + 1, "demTriangleStart");
+    triangleEntries.initialize<int>(cc, std::max<long long>(capacity, 1), "demTriangleEntries");
+    unbinnedTriangles.initialize<int>(cc, unbinnedFlag.size(), "demUnbinnedTriangles");
+    unbinnedTriangles.upload(unbinnedFlag);
+    unbinnedList.initialize<int>(cc, std::max<size_t>(unbinned.size(), 1), "demUnbinnedList");
+    if (!unbinned.empty())
+        unbinnedList.upload(unbinned);
+    for (ComputeArray* a : {&triangleCount, &triangleFill, &triangleStart})
+        cc.clearBuffer(*a);
 }
 
 bool CommonDemEngine::anyTurn(int entry) const {
@@ -581,6 +643,11 @@ void CommonDemEngine::bindArguments() {
     cellsKernel->addArg(buildAngle);
     cellsKernel->addArg(meshFrame);
     cellsKernel->addArg(skin);
+    // 12-15 the triangles' bins (demBinTriangles)
+    cellsKernel->addArg(elements);
+    cellsKernel->addArg(unbinnedTriangles);
+    cellsKernel->addArg(wallReach);
+    cellsKernel->addArg(triangleCount);
     scanKernel->addArg(cellCount);
     scanKernel->addArg(cellStart);
     scanKernel->addArg(status);
@@ -591,11 +658,21 @@ void CommonDemEngine::bindArguments() {
     scanKernel->addArg(meshFrame);
     scanKernel->addArg(skin);
     scanKernel->addArg(cellFill);
+    scanKernel->addArg(triangleCount);
+    scanKernel->addArg(triangleStart);
+    scanKernel->addArg(triangleFill);
     fillKernel->addArg(cellOf);
     fillKernel->addArg(cellStart);
     fillKernel->addArg(cellFill);
     fillKernel->addArg(sorted);
     fillKernel->addArg(status);
+    fillKernel->addArg(elements);
+    fillKernel->addArg(unbinnedTriangles);
+    fillKernel->addArg(wallReach);
+    fillKernel->addArg(1.0 / cutoff);
+    fillKernel->addArg(triangleFill);
+    fillKernel->addArg(triangleStart);
+    fillKernel->addArg(triangleEntries);
     neighborsKernel->addArg(posq);
     neighborsKernel->addArg(correction);
     neighborsKernel->addArg(radius);
@@ -664,6 +741,11 @@ void CommonDemEngine::bindArguments() {
         wallCandidatesKernel->addArg(wallCandidateCount);
         wallCandidatesKernel->addArg(wallCount[0]);
         wallCandidatesKernel->addArg(status);
+        wallCandidatesKernel->addArg(1.0 / cutoff);
+        wallCandidatesKernel->addArg(triangleStart);
+        wallCandidatesKernel->addArg(triangleEntries);
+        wallCandidatesKernel->addArg(unbinnedList);
+        wallCandidatesKernel->addArg(numUnbinned);
         // demWallForces: 0-1 positions, 2-5 velocities and spins, 6-10 particles and laws, 11-18 meshes,
         // 19-20 candidates, 21-23 committed springs, 24-26 trial springs, 27-29 force, torque, loads,
         // 30-33 per row, 34 status, 35-40 dt and scales, 41-44 flags

@@ -134,6 +134,11 @@ public:
     void syncMeshLoadSums() const;
     void resetMeshLoadSums();
     bool anyTurn(int entry) const;
+    // the triangles in the pair list's cells, for the wall candidates (demBinTriangles)
+    OpenMM::ComputeArray triangleCount, triangleStart, triangleFill, triangleEntries, unbinnedTriangles, unbinnedList;
+    int numTriangleBuckets = 64, numUnbinned = 0;
+    double wallReach = 0.0;
+    void binTriangles();
 private:
     void setLaws(const DemForce& force);
     void bindArguments();

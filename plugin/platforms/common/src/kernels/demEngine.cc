@@ -278,10 +278,18 @@ DEVICE int demCellCoordinate(mixed x, mixed inverseCellSize) {
     return c == c && fabs(c) < (mixed) 1.0e9 ? (int) c : 0;
 }
 
+#if NUM_MESHES > 0
+/* The triangles in the cells their reach covers, for the wall candidates (kernels/demWalls.cc). */
+DEVICE void demBinTriangles(GLOBAL const mixed4* RESTRICT elements, GLOBAL const int* RESTRICT unbinned, mixed reach,
+                            mixed inverseCellSize, GLOBAL int* RESTRICT counter, GLOBAL const int* RESTRICT start,
+                            GLOBAL int* RESTRICT entries, int fillPass);
+#endif
+
 KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL int* RESTRICT cellOf,
                      GLOBAL int* RESTRICT cellCount, mixed inverseCellSize, GLOBAL int* RESTRICT status, int force, int entry,
                      GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL const mixed* RESTRICT buildAngle,
-                     GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+                     GLOBAL const mixed4* RESTRICT meshFrame, mixed skin, GLOBAL const mixed4* RESTRICT elements,
+                     GLOBAL const int* RESTRICT unbinned, mixed wallReach, GLOBAL int* RESTRICT triangleCount) {
     /* The first kernel of a step: a failed check of the step before stops the steps that follow. */
     if (GLOBAL_ID == 0 && demFailed(status) && status[DEM_S_HALTED] == 0)
         status[DEM_S_HALTED] = entry + 1;
@@ -294,12 +302,50 @@ KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* REST
         cellOf[i] = b;
         DEM_ATOMIC_INC(&cellCount[b]);
     }
+#if NUM_MESHES > 0
+    demBinTriangles(elements, unbinned, wallReach, inverseCellSize, triangleCount, triangleCount, triangleCount, 0);
+#endif
 }
 
-/** Exclusive prefix sum of the bucket counts, by one work group of SCAN_THREADS threads. */
+/**
+ * Exclusive prefix sum of counts[0, n) into start[0, n] by one work group of SCAN_THREADS threads; counts
+ * and fill are cleared for the next build (the fill's counters before the fill).
+ */
+DEVICE void demPrefixSum(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLOBAL int* RESTRICT fill, int n,
+                         LOCAL_ARG int* partial) {
+    const int t = LOCAL_ID;
+    const int chunk = (n + SCAN_THREADS - 1) / SCAN_THREADS;
+    const int begin = min(t * chunk, n), end = min(begin + chunk, n);
+    int sum = 0;
+    for (int k = begin; k < end; k++)
+        sum += counts[k];
+    partial[t] = sum;
+    SYNC_THREADS;
+    if (t == 0) {
+        int run = 0;
+        for (int k = 0; k < SCAN_THREADS; k++) {
+            const int v = partial[k];
+            partial[k] = run;
+            run += v;
+        }
+        start[n] = run;
+    }
+    SYNC_THREADS;
+    int run = partial[t];
+    for (int k = begin; k < end; k++) {
+        start[k] = run;
+        run += counts[k];
+        counts[k] = 0;
+        fill[k] = 0;
+    }
+    SYNC_THREADS;
+}
+
+/** The step's rebuild verdict, then the prefix sums of the particles' (and the triangles') bucket counts. */
 KERNEL void demScan(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLOBAL int* RESTRICT status, int force, int entry,
                     GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL mixed* RESTRICT buildAngle, GLOBAL const mixed4* RESTRICT meshFrame,
-                    mixed skin, GLOBAL int* RESTRICT fill) {
+                    mixed skin, GLOBAL int* RESTRICT fill, GLOBAL int* RESTRICT triangleCount, GLOBAL int* RESTRICT triangleStart,
+                    GLOBAL int* RESTRICT triangleFill) {
     LOCAL int partial[SCAN_THREADS];
     const int t = LOCAL_ID;
     /* The step's verdict, for demFill, demNeighbors and demWallCandidates (status[6]); the drift's flag is
@@ -320,41 +366,25 @@ KERNEL void demScan(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLO
     }
     if (!build)
         return;
-    const int chunk = (NUM_BUCKETS + SCAN_THREADS - 1) / SCAN_THREADS;
-    const int begin = min(t * chunk, NUM_BUCKETS), end = min(begin + chunk, NUM_BUCKETS);
-    int sum = 0;
-    for (int k = begin; k < end; k++)
-        sum += counts[k];
-    partial[t] = sum;
-    SYNC_THREADS;
-    if (t == 0) {
-        int run = 0;
-        for (int k = 0; k < SCAN_THREADS; k++) {
-            const int v = partial[k];
-            partial[k] = run;
-            run += v;
-        }
-        start[NUM_BUCKETS] = run;
-    }
-    SYNC_THREADS;
-    int run = partial[t];
-    for (int k = begin; k < end; k++) {
-        start[k] = run;
-        run += counts[k];
-        /* cleared for the next build (the fill's counters before the fill) */
-        counts[k] = 0;
-        fill[k] = 0;
-    }
+    demPrefixSum(counts, start, fill, NUM_BUCKETS, partial);
+#if NUM_MESHES > 0
+    demPrefixSum(triangleCount, triangleStart, triangleFill, NUM_TRIANGLE_BUCKETS, partial);
+#endif
 }
 
 KERNEL void demFill(GLOBAL const int* RESTRICT cellOf, GLOBAL const int* RESTRICT cellStart, GLOBAL int* RESTRICT cellFill,
-                    GLOBAL int* RESTRICT sorted, GLOBAL const int* RESTRICT status) {
+                    GLOBAL int* RESTRICT sorted, GLOBAL const int* RESTRICT status, GLOBAL const mixed4* RESTRICT elements,
+                    GLOBAL const int* RESTRICT unbinned, mixed wallReach, mixed inverseCellSize, GLOBAL int* RESTRICT triangleFill,
+                    GLOBAL const int* RESTRICT triangleStart, GLOBAL int* RESTRICT triangleEntries) {
     if (status[DEM_S_BUILDING] == 0)
         return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const int b = cellOf[i];
         sorted[cellStart[b] + DEM_ATOMIC_INC(&cellFill[b])] = i;
     }
+#if NUM_MESHES > 0
+    demBinTriangles(elements, unbinned, wallReach, inverseCellSize, triangleFill, triangleStart, triangleEntries, 1);
+#endif
 }
 
 /**

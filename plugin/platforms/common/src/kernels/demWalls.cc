@@ -12,6 +12,12 @@
 
 #define DEM_ELEMENT_SIZE 11
 
+/** The bucket of a cell for the triangles: demBucket's hash over NUM_TRIANGLE_BUCKETS buckets. */
+DEVICE int demTriangleBucket(int cx, int cy, int cz) {
+    const unsigned int h = ((unsigned int) cx * 73856093u) ^ ((unsigned int) cy * 19349663u) ^ ((unsigned int) cz * 83492791u);
+    return (int) (h & (unsigned int) (NUM_TRIANGLE_BUCKETS - 1));
+}
+
 DEVICE mixed3 demElementVector(GLOBAL const mixed4* RESTRICT elements, int t, int k) {
     const mixed4 v = elements[t * DEM_ELEMENT_SIZE + k];
     return make_mixed3(v.x, v.y, v.z);
@@ -103,28 +109,78 @@ KERNEL void demTurnElements(GLOBAL const mixed4* RESTRICT referenceElements, GLO
 }
 
 /**
- * The wall candidates of each particle: every triangle within r_i + skin (a search over all triangles,
- * done at list builds only), in (mesh, triangle) order.  A particle without candidates drops its springs.
+ * The triangles in the hashed cells (demBucket's hash, NUM_TRIANGLE_BUCKETS buckets) of the pair list's
+ * grid that their bounding box, grown by `reach` (r_max + skin), overlaps: a particle within reach of a
+ * triangle is in one of them.  fillPass 0 counts the entries of each bucket (counter: the counts),
+ * 1 writes them (counter: the fill counters, at start).  Triangles too large for cells are unbinned
+ * (every particle tests them).
+ */
+DEVICE void demBinTriangles(GLOBAL const mixed4* RESTRICT elements, GLOBAL const int* RESTRICT unbinned, mixed reach,
+                            mixed inverseCellSize, GLOBAL int* RESTRICT counter, GLOBAL const int* RESTRICT start,
+                            GLOBAL int* RESTRICT entries, int fillPass) {
+    for (int t = GLOBAL_ID; t < NUM_TRIANGLES; t += GLOBAL_SIZE) {
+        if (unbinned[t])
+            continue;
+        const mixed3 a = demElementVector(elements, t, DEM_E_NODE), b = demElementVector(elements, t, DEM_E_NODE + 1),
+                     c = demElementVector(elements, t, DEM_E_NODE + 2);
+        const int x0 = demCellCoordinate(fmin(a.x, fmin(b.x, c.x)) - reach, inverseCellSize);
+        const int x1 = demCellCoordinate(fmax(a.x, fmax(b.x, c.x)) + reach, inverseCellSize);
+        const int y0 = demCellCoordinate(fmin(a.y, fmin(b.y, c.y)) - reach, inverseCellSize);
+        const int y1 = demCellCoordinate(fmax(a.y, fmax(b.y, c.y)) + reach, inverseCellSize);
+        const int z0 = demCellCoordinate(fmin(a.z, fmin(b.z, c.z)) - reach, inverseCellSize);
+        const int z1 = demCellCoordinate(fmax(a.z, fmax(b.z, c.z)) + reach, inverseCellSize);
+        for (int cx = x0; cx <= x1; cx++)
+            for (int cy = y0; cy <= y1; cy++)
+                for (int cz = z0; cz <= z1; cz++) {
+                    const int k = demTriangleBucket(cx, cy, cz);
+                    if (fillPass)
+                        entries[start[k] + DEM_ATOMIC_INC(&counter[k])] = t;
+                    else
+                        DEM_ATOMIC_INC(&counter[k]);
+                }
+    }
+}
+
+/** Triangle t as a candidate of a particle at x with reach `reach`, kept sorted and without repeats. */
+DEVICE void demAddCandidate(int t, mixed3 x, mixed reach, GLOBAL const mixed4* RESTRICT elements, GLOBAL int* RESTRICT row, int* n) {
+    if (fabs(demPlaneDistance(elements, t, x)) >= reach || !(demClosestDistanceSquared(elements, t, x) < reach * reach))
+        return;
+    const int kept = min(*n, MAX_WALL_CANDIDATES);
+    int k = kept;
+    while (k > 0 && row[k - 1] > t)
+        k--;
+    if (k > 0 && row[k - 1] == t)
+        return;   /* the same triangle seen again: a bucket holds it once per cell hashed there */
+    for (int m = min(kept, MAX_WALL_CANDIDATES - 1); m > k; m--)
+        row[m] = row[m - 1];
+    if (k < MAX_WALL_CANDIDATES)
+        row[k] = t;
+    (*n)++;
+}
+
+/**
+ * The wall candidates of each particle: every triangle within r_i + skin, in (mesh, triangle) order, from
+ * the triangles binned in its cell and the unbinned ones (done at list builds only).  A particle without
+ * candidates drops its springs.
  */
 KERNEL void demWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
                               GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
                               GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
-                              GLOBAL int* RESTRICT status) {
+                              GLOBAL int* RESTRICT status, mixed inverseCellSize, GLOBAL const int* RESTRICT triangleStart,
+                              GLOBAL const int* RESTRICT triangleEntries, GLOBAL const int* RESTRICT unbinnedList, int numUnbinned) {
     if (status[DEM_S_BUILDING] == 0)   /* built with the pair list only (demScan's verdict) */
         return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed reach = radius[i] + skin;
+        GLOBAL int* row = &candidates[i * MAX_WALL_CANDIDATES];
         int n = 0;
-        for (int t = 0; t < NUM_TRIANGLES; t++) {
-            if (fabs(demPlaneDistance(elements, t, x)) >= reach)
-                continue;
-            if (demClosestDistanceSquared(elements, t, x) < reach * reach) {
-                if (n < MAX_WALL_CANDIDATES)
-                    candidates[i * MAX_WALL_CANDIDATES + n] = t;
-                n++;
-            }
-        }
+        const int k = demTriangleBucket(demCellCoordinate(x.x, inverseCellSize), demCellCoordinate(x.y, inverseCellSize),
+                                        demCellCoordinate(x.z, inverseCellSize));
+        for (int e = triangleStart[k]; e < triangleStart[k + 1]; e++)
+            demAddCandidate(triangleEntries[e], x, reach, elements, row, &n);
+        for (int u = 0; u < numUnbinned; u++)
+            demAddCandidate(unbinnedList[u], x, reach, elements, row, &n);
         if (n > MAX_WALL_CANDIDATES) {
             DEM_ATOMIC_OR(&status[3], 8);
             n = MAX_WALL_CANDIDATES;
