@@ -44,7 +44,8 @@ print('plugin load failures', openmm.Platform.getPluginLoadFailures())" | tee "$
 
 stamp "GPU tests on CUDA (the OpenCL suites, their platform switched; the Mi-Pro leak and near-wall tests last)"
 (cd /tmp && OPENMMDEM_TEST_GPU_PLATFORM=CUDA timeout 300 python3 -m pytest "$OLDPWD/tests/test_gpu_opencl.py" \
-    "$OLDPWD/tests/test_gpu_device_steps.py" "$OLDPWD/tests/test_gpu_opencl_mipro.py" -q -p no:cacheprovider -s) \
+    "$OLDPWD/tests/test_gpu_device_steps.py" "$OLDPWD/tests/test_gpu_opencl_laws.py" "$OLDPWD/tests/test_gpu_opencl_mipro.py" \
+    -q -p no:cacheprovider -s) \
     > "$OUT/tests_cuda.txt" 2>&1; echo "pytest exit $?" >> "$OUT/tests_cuda.txt"; tail -8 "$OUT/tests_cuda.txt"
 
 stamp "benchmark: 18,000 particles first (mixed, then double), then 4,000, then 18,000 tiled 3x3 (162,000) and 10x10 (1.8e6)"
