@@ -283,7 +283,7 @@ def test_a_sphere_hangs_under_a_ceiling_triangle_as_on_reference(ratio, holds):
     np.testing.assert_allclose(gpu.velocities, ref.velocities, rtol=1e-9, atol=1e-12)   # m/s (held: about 0)
 
 
-def _wet_bed(platform):
+def _wet_bed(platform, precision="mixed"):
     """27 wet spheres dropped onto a floor (friction, rolling friction, bridges with viscosity, also with the floor)."""
     bridge = dem.LiquidBridge(1e-2 * R ** 3, GAMMA, math.radians(10), viscosity=1e-3)
     mat = dem.Material(density=DENSITY, restitution=0.5, friction=0.3, rolling_friction=0.05, liquid_bridge=bridge)
@@ -294,22 +294,29 @@ def _wet_bed(platform):
     rng = np.random.default_rng(3)
     grid = np.array([(a, b, c) for b in range(3) for a in range(3) for c in range(3)], float)
     scene.add_particles((grid - [1, 0, 1]) * 2.05e-3 + [0, 1.2e-3, 0] + rng.uniform(-2e-4, 2e-4, grid.shape), R, mat)
-    return scene.simulation(platform=platform, C=0.1)
+    return scene.simulation(platform=platform, C=0.1, properties={"Precision": precision} if platform == GPU else None)
 
 
-def test_a_wet_bed_follows_the_reference_trajectory():
+@pytest.mark.parametrize("precision", ["mixed", "double"])
+def test_a_wet_bed_follows_the_reference_trajectory(precision):
     """400 steps: bridges formed at touches, held across gaps and list rebuilds, with the floor too."""
-    runs = {p: _wet_bed(p) for p in ("Reference", GPU)}
-    for sim in runs.values():
-        sim.step(400)
-    ref, gpu = runs["Reference"], runs[GPU]
-    s, t = ref.contact_statistics, gpu.contact_statistics
-    print(f"\nafter 400 steps: {s['liquid_bridges']} bridges, {s['pair_contacts']} pair contacts, "
-          f"{s['wall_face_contacts']} wall contacts, {s['neighbor_list_builds']} list builds; "
+    runs = {p: _wet_bed(p, precision) for p in ("Reference", GPU)}
+    most = dict(pair_contacts=0, wall_face_contacts=0)
+    across = 0    # bridges across a gap (sampled every 50 steps)
+    for _ in range(8):
+        for sim in runs.values():
+            sim.step(50)
+        ref, gpu = runs["Reference"], runs[GPU]
+        s, t = ref.contact_statistics, gpu.contact_statistics
+        for key in ("liquid_bridges", "pair_contacts", "wall_face_contacts", "wall_edge_contacts", "wall_vertex_contacts"):
+            assert t[key] == s[key], key
+        for key in most:
+            most[key] = max(most[key], s[key])
+        across = max(across, s["liquid_bridges"] - s["pair_contacts"] - s["wall_face_contacts"])
+    print(f"\n{precision}: up to {most['pair_contacts']} pair and {most['wall_face_contacts']} wall contacts and "
+          f"{across} bridges across a gap; {s['neighbor_list_builds']} list builds; after 400 steps "
           + ", ".join(f"{k} {relative(_state(gpu)[k], _state(ref)[k]):.1e}" for k in ("x", "v", "w")))
-    assert s["liquid_bridges"] > s["pair_contacts"] + s["wall_face_contacts"]   # some hold across a gap
-    for key in ("liquid_bridges", "pair_contacts", "wall_face_contacts"):
-        assert t[key] == s[key], key
+    assert most["pair_contacts"] > 0 and most["wall_face_contacts"] > 0 and across > 0
     for k in ("x", "v", "w"):
         assert relative(_state(gpu)[k], _state(ref)[k]) < 1e-9, k
     for key in ("capillary", "liquid_viscous", "normal_damping", "tangential_damping", "sliding", "rolling"):
