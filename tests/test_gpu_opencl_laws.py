@@ -7,7 +7,8 @@ point; positions are OpenMM's mixed-precision posq + posqCorrection (about 48 bi
 the DEM kernels (``Simulation.forces``) then agree with Reference to about 1e-12 of their scale, and
 trajectories of small scenes to about 1e-10 over a few hundred steps.
 
-Cost on PoCL (two shared cores): about 40 s for the whole file; every scene has at most 27 particles.
+Cost on PoCL (two shared cores): about 15 s for the whole file; every scene but the wet Mi-Pro bed (300
+particles, 150 steps) has at most 27 particles.
 """
 import math
 import warnings
@@ -403,3 +404,37 @@ def test_spheres_falling_onto_a_bed_of_fixed_spheres_follow_the_reference_trajec
     for k in ("x", "v", "w"):
         assert relative(_state(gpu)[k], _state(ref)[k]) < 1e-9, k
     assert relative(gpu.forces, ref.forces) < 1e-9     # the fixed ones take the falling ones' loads
+
+
+def test_a_wet_stirred_mipro_bed_follows_the_reference_trajectory():
+    """300 wet granules of the quick preset (water bridges of 1e-11 m^3, with each other and with the bowl
+    and the impeller) settled for 0.1 s on the CPU platform, then 150 steps with the impeller at 250 RPM
+    from that state on Reference and on the GPU kernels: bridges formed at touches on a turning mesh,
+    passed between its elements and held across gaps.  About 4 s in all."""
+    import dataclasses
+    from openmmdem.study.presets import preset
+    from openmmdem.study.procedure import build_scene
+    params = dataclasses.replace(preset("quick"), n_particles=300, bridge_volume=1e-11)
+    sim = build_scene(params).simulation(timestep=params.timestep, platform="CPU", damping=params.damping)
+    sim.run(0.1)
+    state = (sim.positions, sim.velocities, sim.angular_velocities)
+    runs = {}
+    for platform in ("Reference", GPU):
+        s = build_scene(params).simulation(timestep=params.timestep, platform=platform, damping=params.damping)
+        s.positions, s.velocities, s.angular_velocities = state
+        s.set_rpm(1, 250.0)
+        s.step(150)
+        runs[platform] = s
+    ref, gpu = runs["Reference"], runs[GPU]
+    a, b = ref.contact_statistics, gpu.contact_statistics
+    walls = a["wall_face_contacts"] + a["wall_edge_contacts"] + a["wall_vertex_contacts"]
+    print(f"\n{a['liquid_bridges']} bridges, {a['pair_contacts']} pair and {walls} wall contacts after 150 steps; "
+          + ", ".join(f"{k} {relative(_state(gpu)[k], _state(ref)[k]):.1e}" for k in ("x", "v", "w")))
+    assert a["liquid_bridges"] > a["pair_contacts"] + walls > 0     # bridges across gaps too
+    for key in ("liquid_bridges", "pair_contacts", "wall_face_contacts", "wall_edge_contacts", "wall_vertex_contacts"):
+        assert b[key] == a[key], key
+    for k in ("x", "v", "w"):
+        assert relative(_state(gpu)[k], _state(ref)[k]) < 1e-9, k
+    for m in (0, 1):
+        np.testing.assert_allclose(gpu.mesh_force(m), ref.mesh_force(m), rtol=0, atol=1e-9 * np.abs(ref.mesh_force(m)).max())
+    assert b["dissipated_energy"]["capillary"] == pytest.approx(a["dissipated_energy"]["capillary"], rel=1e-8)
