@@ -257,20 +257,77 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
 double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v, std::vector<Vec3>& forces,
                           const std::map<std::string, double>& parameters, const DemEvaluationInputs& inputs,
                           bool clearForces, std::vector<Vec3>* torquesOut, bool clearTorques) {
-    spins = inputs.spins;
-    dampingVelocities = inputs.dampingVelocities;
-    dampingSpins = inputs.dampingSpins;
-    historyDt = inputs.historyDt;
-    guardDt = inputs.guardDt;
     std::vector<Vec3>& torques = torquesOut != nullptr ? *torquesOut : ownTorques;
     if (torques.size() != (size_t) numParticles)
         throw OpenMMException("DemForce: the torque array has the wrong size");
+    const std::vector<Vec3>& vDamp = inputs.dampingVelocities != nullptr ? *inputs.dampingVelocities : v;
+    const std::vector<Vec3>* wDamp = inputs.dampingSpins != nullptr ? inputs.dampingSpins : inputs.spins;
+    // The pair loop's state in row order (gathered in phase 1): a damping array that is its history array
+    // is read from the same copy.
+    EvaluationState state;
+    state.rows = nullptr;
+    state.x = &x;
+    state.vHist = v.data();
+    state.vDamp = vDamp.data();
+    state.wHist = inputs.spins != nullptr ? inputs.spins->data() : nullptr;
+    state.wDamp = wDamp != nullptr ? wDamp->data() : nullptr;
+    state.forces = forces.data();
+    state.torques = torques.data();
+    state.clearForces = clearForces;
+    state.clearTorques = clearTorques;
+    return evaluate(state, parameters, inputs, torques);
+}
+
+double DemEngine::computeRows(const DemRowState& rows, const std::map<std::string, double>& parameters,
+                              const DemEvaluationInputs& inputs, std::vector<Vec3>* torques) {
+    if (!listsBuilt)
+        throw OpenMMException("DemForce: an evaluation in row order needs the neighbour lists (internal error)");
+    if (torques == nullptr || torques->size() != (size_t) numParticles)
+        throw OpenMMException("DemForce: the torque array has the wrong size");
+    EvaluationState state;
+    state.rows = &rows;
+    state.x = nullptr;
+    state.vHist = state.vDamp = state.wHist = state.wDamp = nullptr;
+    state.forces = state.torques = nullptr;
+    state.clearForces = state.clearTorques = true;
+    return evaluate(state, parameters, inputs, *torques);
+}
+
+void DemEngine::rebuildRows(const DemRowState& rows) {
+    // The build itself works from particle order (the cell order, and so every sum, is then that of an
+    // evaluation from particle order); the caller's arrays then follow their particles to the new rows.
+    rowScratch.resize(numParticles);
+    for (int row = 0; row < numParticles; row++)
+        rowScratch[pairRowParticle[row]] = rows.x[row];
+    oldRowOf = pairRowOf;
+    buildNeighborLists(rowScratch);
+    for (int row = 0; row < numParticles; row++)
+        rows.x[row] = rowScratch[pairRowParticle[row]];
+    auto permute = [&](Vec3* a) {
+        for (int row = 0; row < numParticles; row++)
+            rowScratch[row] = a[oldRowOf[pairRowParticle[row]]];
+        std::copy(rowScratch.begin(), rowScratch.end(), a);
+    };
+    permute(rows.v);
+    if (rows.vDamp != nullptr && rows.vDamp != rows.v)
+        permute(rows.vDamp);
+    if (rows.w != nullptr)
+        permute(rows.w);
+    if (rows.wDamp != nullptr && rows.wDamp != rows.w)
+        permute(rows.wDamp);
+}
+
+double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, double>& parameters,
+                           const DemEvaluationInputs& inputs, std::vector<Vec3>& torques) {
+    historyDt = inputs.historyDt;
+    guardDt = inputs.guardDt;
     lastTorques = &torques;
+    const bool inRows = state.rows != nullptr;
     const bool timing = profile.enabled;
     double t0 = timing ? now() : 0.0, t1 = t0, t2 = t0, t3 = t0;
     bool rebuild = !listsBuilt;
     if (rebuild)
-        buildNeighborLists(x);
+        buildNeighborLists(*state.x);
     // The turning meshes' elements are turned in phase 1 below, a block of triangles per thread: done here,
     // on one thread, the impeller alone would leave the other threads idle for longer than they wait
     // spinning before they sleep, and each step would pay for waking them.
@@ -281,38 +338,40 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     meshOmega.resize(meshes.size());
     for (size_t m = 0; m < meshes.size(); m++)
         meshOmega[m] = meshAngularVelocity(meshes[m], parameters);
-    const std::vector<Vec3>& vDamp = dampingVelocities != nullptr ? *dampingVelocities : v;
-    const std::vector<Vec3>* wDamp = dampingSpins != nullptr ? dampingSpins : spins;
     const int T = threadCount();
-    // The pair loop's state in row order (gathered in phase 1): a damping array that is its history array
-    // is read from the same copy.
-    EvaluationState state;
-    state.vHist = v.data();
-    state.vDamp = vDamp.data();
-    state.wHist = spins != nullptr ? spins->data() : nullptr;
-    state.wDamp = wDamp != nullptr ? wDamp->data() : nullptr;
-    state.forces = forces.data();
-    state.torques = torques.data();
-    state.clearForces = clearForces;
-    state.clearTorques = clearTorques;
     auto setRowViews = [&]() {   // after any (re)build, which resizes the row arrays
-        state.rowVHist = rowVHist.data();
-        state.rowVDamp = state.vDamp != state.vHist ? rowVDamp.data() : rowVHist.data();
-        state.rowWHist = state.wHist != nullptr ? rowWHist.data() : nullptr;
-        state.rowWDamp = state.wDamp == nullptr ? nullptr : state.wDamp != state.wHist ? rowWDamp.data() : rowWHist.data();
-        state.rowForce = rowForce.data();
-        state.rowTorque = rowTorque.data();
+        if (inRows) {
+            const DemRowState& r = *state.rows;
+            state.rowX = r.x;
+            state.rowVHist = r.v;
+            state.rowVDamp = r.vDamp != nullptr ? r.vDamp : r.v;
+            state.rowWHist = r.w;
+            state.rowWDamp = r.wDamp != nullptr ? r.wDamp : r.w;
+            state.rowForce = r.f;
+            state.rowTorque = r.q;
+        }
+        else {
+            state.rowX = rowPositions.data();
+            state.rowVHist = rowVHist.data();
+            state.rowVDamp = state.vDamp != state.vHist ? rowVDamp.data() : rowVHist.data();
+            state.rowWHist = state.wHist != nullptr ? rowWHist.data() : nullptr;
+            state.rowWDamp = state.wDamp == nullptr ? nullptr : state.wDamp != state.wHist ? rowWDamp.data() : rowWHist.data();
+            state.rowForce = rowForce.data();
+            state.rowTorque = rowTorque.data();
+        }
+        rowX = state.rowX;
     };
     setRowViews();
 
     // One task, three phases separated by barriers: (1) the positions, velocities and spins gathered in row
-    // order and the largest displacement since the last build found, block by block (every thread then
-    // reaches the same verdict; a rebuild leaves the task and comes back), (2) pair contacts in row order,
-    // thread 0 adding to the row-order forces and the others to their own buffers, (3) per particle, the
-    // forces and torques set from the row-order ones and the other threads' pair forces added in thread
+    // order (from particle order; state kept in row order is read where it is) and the largest
+    // displacement since the last build found, block by block (every thread then reaches the same verdict;
+    // a rebuild leaves the task and comes back), (2) pair contacts in row order, thread 0 adding to the
+    // row-order forces and the others to their own buffers, (3) per particle, the forces and torques set
+    // from the row-order ones (from particle order) and the other threads' pair forces added in thread
     // order (zeroing the buffers for the next evaluation), then the particle's wall contacts.  Each
     // particle is written by one thread only in (3), and its pair forces are summed in the same order as
-    // if the pair loop wrote to the output arrays.
+    // if the pair loop wrote to the output arrays, whichever order the state is kept in.
     SpinBarrier barrier(T);
     bool check = !rebuild, stale = false, nearRemade = false;
     const double builtNearSkin = nextNearSkin;
@@ -326,8 +385,12 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
             }
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
-            s.maxDisp2 = gatherRowPositions(x, begin, end, s.maxNearDisp2);
-            gatherRowState(state, begin, end);
+            if (inRows)
+                s.maxDisp2 = rowDisplacements(*state.rows, begin, end, s.maxNearDisp2);
+            else {
+                s.maxDisp2 = gatherRowPositions(*state.x, begin, end, s.maxNearDisp2);
+                gatherRowState(state, begin, end);
+            }
             barrier.wait();
         }
         if (check) {
@@ -365,14 +428,22 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
         for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
             const int begin = wallSplit[b], end = wallSplit[b + 1];
             const int* __restrict rowOf = pairRowOf.data();
-            constexpr int Ahead = 16;   // the rows of consecutive particles are scattered once a bed is mixed
-            for (int i = begin; i < end; i++) {
-                if (i + Ahead < end) {
-                    __builtin_prefetch(&state.rowForce[rowOf[i + Ahead]]);
-                    __builtin_prefetch(&state.rowTorque[rowOf[i + Ahead]]);
+            Vec3* __restrict rowForceOut = state.rowForce;
+            Vec3* __restrict rowTorqueOut = state.rowTorque;
+            // Each particle's force: thread 0's pair forces (in rowForce), then the other threads' in thread
+            // order, then its wall contacts.  From particle order they are written out per particle first.
+            Vec3* forces = state.forces;
+            Vec3* torques = state.torques;
+            if (!inRows) {
+                constexpr int Ahead = 16;   // the rows of consecutive particles are scattered once a bed is mixed
+                for (int i = begin; i < end; i++) {
+                    if (i + Ahead < end) {
+                        __builtin_prefetch(&rowForceOut[rowOf[i + Ahead]]);
+                        __builtin_prefetch(&rowTorqueOut[rowOf[i + Ahead]]);
+                    }
+                    forces[i] = rowForceOut[rowOf[i]];
+                    torques[i] = rowTorqueOut[rowOf[i]];
                 }
-                forces[i] = state.rowForce[rowOf[i]];
-                torques[i] = state.rowTorque[rowOf[i]];
             }
             // Only the particles a thread's contacts touched (a few in a loose bed): the flags are read
             // instead of the whole buffers, which would take memory bandwidth the other loops need.
@@ -383,16 +454,28 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
                 for (int i = begin; i < end; i++) {
                     const int row = rowOf[i];
                     if (touched[row]) {
-                        forces[i] += f[row];
-                        torques[i] += q[row];
+                        if (inRows) {
+                            rowForceOut[row] += f[row];
+                            rowTorqueOut[row] += q[row];
+                        }
+                        else {
+                            forces[i] += f[row];
+                            torques[i] += q[row];
+                        }
                         f[row] = Vec3();
                         q[row] = Vec3();
                         touched[row] = 0;
                     }
                 }
             }
-            if (!meshes.empty())
-                computeWalls(begin, end, x, v, vDamp, spins, wDamp, forces, torques, s);
+            if (!meshes.empty()) {
+                if (inRows)
+                    computeWalls(begin, end, rowOf, state.rowX, state.rowVHist, state.rowVDamp, state.rowWHist,
+                                 state.rowWDamp, rowForceOut, rowTorqueOut, s);
+                else
+                    computeWalls(begin, end, nullptr, state.x->data(), state.vHist, state.vDamp, state.wHist, state.wDamp,
+                                 forces, torques, s);
+            }
         }
     };
     runOnThreads(pool, task);
@@ -404,7 +487,10 @@ double DemEngine::compute(const std::vector<Vec3>& x, const std::vector<Vec3>& v
     if (stale) {
         if (timing)
             t1 = now();
-        buildNeighborLists(x);
+        if (inRows)
+            rebuildRows(*state.rows);
+        else
+            buildNeighborLists(*state.x);
         setRowViews();
         rebuild = true;
         check = false;

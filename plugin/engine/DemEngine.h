@@ -33,6 +33,19 @@ struct DemEvaluationInputs {
 };
 
 /**
+ * The per-particle state of a caller that keeps it in the engine's row order (DemEngine::rowParticles)
+ * for a whole run of steps, handed to DemEngine::computeRows (OpenMM units).  x, v, w, vDamp and wDamp
+ * are the caller's own arrays of numParticles entries: when the neighbour lists are rebuilt the engine
+ * renumbers the rows and permutes these arrays to the new order itself (each distinct array once; a
+ * damping array may alias its history array, w and wDamp may be null).  f and q receive the forces and
+ * torques (set, not added to).
+ */
+struct DemRowState {
+    OpenMM::Vec3 *x = nullptr, *v = nullptr, *w = nullptr, *vDamp = nullptr, *wDamp = nullptr;
+    OpenMM::Vec3 *f = nullptr, *q = nullptr;
+};
+
+/**
  * The double-precision contact engine behind the Reference and CPU kernels: neighbour lists, contact
  * history, triangle walls and mesh motion.  The force kernel evaluates it; the integrator kernel
  * feeds it the spins and dashpot velocities, advances the meshes and commits the history.
@@ -84,6 +97,20 @@ public:
                    std::vector<OpenMM::Vec3>& forces, const std::map<std::string, double>& parameters,
                    const DemEvaluationInputs& inputs, bool clearForces = false,
                    std::vector<OpenMM::Vec3>* torquesOut = nullptr, bool clearTorques = true);
+    /**
+     * The same evaluation as compute (clearing the forces and torques), on state kept in row order by the
+     * caller (DemRowState): nothing is gathered or scattered, and a rebuild of the lists permutes the
+     * caller's arrays.  Only once the lists exist (hasRows).  `torques` (particle order) is what
+     * getTorques() reports; the caller fills it from rows.q when it leaves row order.
+     */
+    double computeRows(const DemRowState& rows, const std::map<std::string, double>& parameters,
+                       const DemEvaluationInputs& inputs, std::vector<OpenMM::Vec3>* torques);
+    /** Whether the lists, and so the row order, exist (after the first evaluation or a checkpoint with lists). */
+    bool hasRows() const { return listsBuilt; }
+    /** The particle of each row; changes (with rowOrderVersion) only at a rebuild of the lists. */
+    const std::vector<int>& rowParticles() const { return pairRowParticle; }
+    /** Counts the changes of the row order: compare it after computeRows to know when rowParticles changed. */
+    long long rowOrderVersion() const { return rowVersion; }
     /** The inputs of the evaluations the Context asks for (the DemForce kernel's execute). */
     void setContextInputs(const DemEvaluationInputs& inputs) { contextInputs = inputs; }
     const DemEvaluationInputs& getContextInputs() const { return contextInputs; }
@@ -199,12 +226,20 @@ private:
      * array equal to its history array is gathered once.
      */
     struct EvaluationState {
+        const DemRowState* rows;                              // non-null: the caller's state is in row order
+        const std::vector<OpenMM::Vec3>* x;                   // particle order (null with rows)
         const OpenMM::Vec3 *vHist, *vDamp, *wHist, *wDamp;   // particle order
         OpenMM::Vec3 *forces, *torques;                       // particle order
         bool clearForces, clearTorques;                       // else the pair forces add to what is there
-        const OpenMM::Vec3 *rowVHist, *rowVDamp, *rowWHist, *rowWDamp;  // row order
+        const OpenMM::Vec3 *rowX, *rowVHist, *rowVDamp, *rowWHist, *rowWDamp;  // row order
         OpenMM::Vec3 *rowForce, *rowTorque;                   // row order: thread 0's pair forces
     };
+    /** compute and computeRows: one evaluation of the state `st` (its row views set here). */
+    double evaluate(EvaluationState& st, const std::map<std::string, double>& parameters, const DemEvaluationInputs& inputs,
+                    std::vector<OpenMM::Vec3>& torques);
+    /** Rebuild the lists from state kept in row order: the positions in particle order for the build, then
+        the caller's arrays permuted to the new rows. */
+    void rebuildRows(const DemRowState& rows);
     struct Profile {
         bool enabled = false;
         std::string path;
@@ -228,6 +263,9 @@ private:
      * build, and set maxNear2 to that since the near list's.
      */
     double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end, double& maxNear2);
+    /** The same displacements for positions already in row order (gathering nothing); also clears rows
+        [begin, end) of f and q. */
+    double rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const;
     /** Gather rows [begin, end) of the state's row-order arrays (and set those of the forces and torques). */
     void gatherRowState(const EvaluationState& state, int begin, int end);
     bool displacementNeedsRebuild(double maxDisp2) const;
@@ -245,10 +283,11 @@ private:
     /** The contacts of rows [begin, end), their forces and torques added to force and torque (row order). */
     void computePairs(int begin, int end, const EvaluationState& state, OpenMM::Vec3* force, OpenMM::Vec3* torque,
                       char* touched, ThreadScratch& out);
-    void computeWalls(int begin, int end, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& vHist,
-                      const std::vector<OpenMM::Vec3>& vDamp, const std::vector<OpenMM::Vec3>* wHist,
-                      const std::vector<OpenMM::Vec3>* wDamp, std::vector<OpenMM::Vec3>& forces,
-                      std::vector<OpenMM::Vec3>& torques, ThreadScratch& out);
+    /** The wall contacts of particles [begin, end); particle i's state is at index at[i] of the arrays
+        (at null: at i), its forces and torques added to forces and torques there. */
+    void computeWalls(int begin, int end, const int* at, const OpenMM::Vec3* x, const OpenMM::Vec3* vHist,
+                      const OpenMM::Vec3* vDamp, const OpenMM::Vec3* wHist, const OpenMM::Vec3* wDamp,
+                      OpenMM::Vec3* forces, OpenMM::Vec3* torques, ThreadScratch& out);
     /** The wall contacts of particle i within `reach` of its centre (its radius; more where bridges reach across a gap). */
     void findWallContacts(int i, const OpenMM::Vec3& x, double reach, std::vector<WallCandidate>& found, long long& dropped) const;
     /** The laws and parameters of every pair of materials and of every (mesh, particle material) (DemContactModel.cpp). */
@@ -299,6 +338,10 @@ private:
     std::vector<int> pairStart, pairIndex;             // CSR by rows: the rows of the neighbours j > i of particle i
     std::vector<int> pairRowParticle, pairRowOf;       // the particle of each row (cell order), the row of each particle
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
+    const OpenMM::Vec3* rowX = nullptr;                // the positions the pair loop reads: rowPositions, or DemRowState's
+    long long rowVersion = 0;                          // rowOrderVersion
+    std::vector<OpenMM::Vec3> rowScratch;              // rebuildRows' particle-order positions and permutations
+    std::vector<int> oldRowOf;
     std::vector<OpenMM::Vec3> rowVHist, rowVDamp, rowWHist, rowWDamp, rowForce, rowTorque;  // EvaluationState's
     std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order
     std::vector<int> rowMaterial;
@@ -342,9 +385,6 @@ private:
 
     DemEvaluationInputs contextInputs;
     // inputs of the current evaluation, from its DemEvaluationInputs
-    const std::vector<OpenMM::Vec3>* spins = nullptr;
-    const std::vector<OpenMM::Vec3>* dampingVelocities = nullptr;
-    const std::vector<OpenMM::Vec3>* dampingSpins = nullptr;
     double historyDt = 0.0, guardDt = 0.0;
 
     std::vector<OpenMM::Vec3> ownTorques;                      // for evaluations that bring no torque array

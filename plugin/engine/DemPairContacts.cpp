@@ -16,7 +16,7 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     // reload every member pointer after each store.
     // Everything in row order (EvaluationState): positions, radii, velocities, spins, and the forces and
     // torques written, laid out along the list.
-    const Vec3* __restrict xs = rowPositions.data();
+    const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
     const double* __restrict massS = rowMass.data();
     const Vec3* __restrict vHist = state.rowVHist;

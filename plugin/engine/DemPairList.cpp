@@ -60,6 +60,34 @@ double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int 
     return finite ? maxDisp2 : INFINITY;  // a NaN forces a rebuild, which names the particle
 }
 
+double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const {
+    // gatherRowPositions' displacements, for a caller that keeps the positions in row order; the forces
+    // and torques the pair loop adds to start from zero (computeRows sets them).
+    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
+    bool finite = true;
+    const bool near = nearValid;
+    const Vec3* __restrict p = rows.x;
+    const Vec3* __restrict q = positionsAtBuild.data();
+    const Vec3* __restrict qNear = positionsAtNear.data();
+    Vec3* __restrict f = rows.f;
+    Vec3* __restrict torque = rows.q;
+    for (int row = begin; row < end; row++) {
+        const Vec3 xi = p[row];
+        double dx = xi[0] - q[row][0], dy = xi[1] - q[row][1], dz = xi[2] - q[row][2];
+        double d2 = dx * dx + dy * dy + dz * dz;
+        maxDisp2 = std::max(maxDisp2, d2);
+        finite &= std::isfinite(d2);
+        if (near) {
+            double nx = xi[0] - qNear[row][0], ny = xi[1] - qNear[row][1], nz = xi[2] - qNear[row][2];
+            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
+        }
+        f[row] = Vec3();
+        torque[row] = Vec3();
+    }
+    maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
+    return finite ? maxDisp2 : INFINITY;
+}
+
 void DemEngine::gatherRowState(const EvaluationState& st, int begin, int end) {
     // The velocities and spins along the rows, and the forces and torques the pair loop starts from (zero,
     // or what the caller's arrays hold, so that each particle's sum is the same chain of additions as
@@ -109,7 +137,7 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
     // holding a spring (possible at any distance only after positions were set from outside) or a liquid
     // bridge (which forms on touching and holds across a gap) stays in whatever its distance, so that the
     // pair loop updates it as the whole row would.
-    const Vec3* __restrict xs = rowPositions.data();
+    const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict index = pairIndex.data();
@@ -271,6 +299,7 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
 }
 
 void DemEngine::setPairRows() {
+    rowVersion++;
     pairRowOf.resize(numParticles);
     for (int row = 0; row < (int) pairRowParticle.size(); row++)
         pairRowOf[pairRowParticle[row]] = row;

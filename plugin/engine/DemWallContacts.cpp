@@ -168,10 +168,8 @@ void DemEngine::findWallContacts(int i, const Vec3& x, double reach, std::vector
     droppedOut += dropped;
 }
 
-void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, const std::vector<Vec3>& vHist,
-                             const std::vector<Vec3>& vDamp, const std::vector<Vec3>* wHist,
-                             const std::vector<Vec3>* wDamp, std::vector<Vec3>& forces, std::vector<Vec3>& torques,
-                             ThreadScratch& out) {
+void DemEngine::computeWalls(int begin, int end, const int* at, const Vec3* x, const Vec3* vHist, const Vec3* vDamp,
+                             const Vec3* wHist, const Vec3* wDamp, Vec3* forces, Vec3* torques, ThreadScratch& out) {
     // History: the springs, and where the scene has them the liquid bridges, which also reach across a gap.
     const bool history = keepWallHistory;
     const bool wet = anyWallBridge;
@@ -180,7 +178,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
         wallCountTrial[i] = 0;
         if (wallStart[i] == wallStart[i + 1])
             continue;
-        findWallContacts(i, x[i], wet ? radius[i] + wallBridgeReach[material[i]] : radius[i], scratch, out.dropped);
+        const int k = at != nullptr ? at[i] : i;   // where particle i's state is
+        findWallContacts(i, x[k], wet ? radius[i] + wallBridgeReach[material[i]] : radius[i], scratch, out.dropped);
         WallHistory* oldHistory = history ? &wallHistory[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         bool used[MaxWallContacts] = {false};
@@ -189,7 +188,7 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             const Element& e = mesh.elements[w.triangle];
             double dist = std::sqrt(w.distance2);
             DemContactInput s;
-            s.normal = dist > 0.0 ? (x[i] - w.point) / dist : e.normal;
+            s.normal = dist > 0.0 ? (x[k] - w.point) / dist : e.normal;
             s.overlap = radius[i] - dist;
             s.armI = dist;
             s.armJ = 0.0;
@@ -202,17 +201,17 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             const Vec3& n = s.normal;
             Vec3 wallVelocity;
             if (mesh.rotating) {
-                Vec3 at = wallVelocityAtContactPoint ? w.point : e.reference;
-                wallVelocity = meshOmega[w.mesh].cross(at - mesh.origin);
+                Vec3 point = wallVelocityAtContactPoint ? w.point : e.reference;
+                wallVelocity = meshOmega[w.mesh].cross(point - mesh.origin);
             }
-            s.historyVelocity = vHist[i] - wallVelocity;
-            s.dampingVelocity = vDamp[i] - wallVelocity;
+            s.historyVelocity = vHist[k] - wallVelocity;
+            s.dampingVelocity = vDamp[k] - wallVelocity;
             s.relativeSpin = Vec3();
             if (wHist != nullptr)
-                s.historyVelocity += (*wHist)[i].cross(n * (-s.armI));
+                s.historyVelocity += wHist[k].cross(n * (-s.armI));
             if (wDamp != nullptr) {
-                s.dampingVelocity += (*wDamp)[i].cross(n * (-s.armI));
-                s.relativeSpin = (*wDamp)[i] - meshOmega[w.mesh];
+                s.dampingVelocity += wDamp[k].cross(n * (-s.armI));
+                s.relativeSpin = wDamp[k] - meshOmega[w.mesh];
             }
             const DemContactParameters& p = wallLaws[w.mesh * numMaterials + material[i]];
             // History: the same element, else the committed contact of this mesh whose normal is closest
@@ -222,12 +221,12 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             int match = -1;
             if (history) {
                 double best = 0.8;
-                for (int k = 0; k < wallCount[i]; k++)
-                    if (!used[k] && oldHistory[k].mesh == w.mesh) {
-                        double score = oldHistory[k].triangle == w.triangle ? 2.0 : oldHistory[k].normal.dot(n);
+                for (int h = 0; h < wallCount[i]; h++)
+                    if (!used[h] && oldHistory[h].mesh == w.mesh) {
+                        double score = oldHistory[h].triangle == w.triangle ? 2.0 : oldHistory[h].normal.dot(n);
                         if (score > best) {
                             best = score;
-                            match = k;
+                            match = h;
                         }
                     }
                 if (match >= 0) {
@@ -259,8 +258,8 @@ void DemEngine::computeWalls(int begin, int end, const std::vector<Vec3>& x, con
             }
             if (history && wallCountTrial[i] < MaxWallContacts)
                 newHistory[wallCountTrial[i]++] = {w.mesh, w.triangle, (int) bridged, n, xi};
-            forces[i] += r.forceOnI;
-            torques[i] += r.torqueOnI;
+            forces[k] += r.forceOnI;
+            torques[k] += r.torqueOnI;
             // The reaction on the mesh: minus the force on the particle, acting at the contact point, and
             // the wall's share of the couples (torqueOnJ: the rolling-friction reaction).
             const Vec3 loadOrigin = mesh.rotating ? mesh.origin : Vec3();

@@ -248,77 +248,157 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
     // one call the second half kick of a step and the first of the next are one pass over the particles
     // (the loops are bound by memory, not arithmetic): the same operations in the same order as one step
     // per call, so the trajectory does not depend on how the steps are grouped into calls.
-    const Vec3* __restrict force = cachedForces.data();
-    const Vec3* __restrict torque = cachedTorques.data();
-    Vec3* __restrict vPredicted = predictedVelocities.data();
-    Vec3* __restrict wPredicted = predictedSpins.data();
-    const double* __restrict invMass = inverseMass.data();
-    const double* __restrict invInertia = inverseInertia.data();
-    // Fixed particles (mass 0) feel no gravity either: a scale of 1 or 0 per particle, only when there are
-    // any (g * 1 is g: the free particles' arithmetic is the same).
-    const double* __restrict gScale = fixedParticles.empty() ? nullptr : gravityScale.data();
     for (int i : fixedParticles) {
         vp[i] = Vec3();
         wp[i] = Vec3();
     }
-    auto firstHalfKickAndDrift = [=](int i) {
-        Vec3 a = force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g);
-        Vec3 alpha = torque[i] * invInertia[i];
-        vp[i] += a * (0.5 * dt);
-        wp[i] += alpha * (0.5 * dt);
-        xp[i] += vp[i] * dt;
-        if (predicted) {
-            vPredicted[i] = vp[i] + a * (0.5 * dt);
-            wPredicted[i] = wp[i] + alpha * (0.5 * dt);
-        }
-    };
-    runOnThreads(threads, [&](int t) {
-        int begin, end;
-        blockOf(n, t, T, begin, end);
-        for (int i = begin; i < end; i++)
-            firstHalfKickAndDrift(i);
-    });
     cachedPositions.resize(n);
     cachedVelocities.resize(n);
     const bool checkTravel = !maxStepTravel2.empty();
     // After a failed check has put the state back (below), forces evaluated here are those of an in-step
     // evaluation, not what an evaluation outside a step would give: the next call evaluates again.
     const bool direct = evaluatesDirectly(integrator);
+    // When the integrator evaluates the DemForce itself over several steps, the steps run in the engine's
+    // row order (cell order): every array of the kick and of the evaluation is then read in the order the
+    // pair loop reads it, and nothing is gathered or scattered per step.  Each particle's arithmetic is
+    // the same in either order, so the trajectory is the same to the bit.
+    const bool inRows = direct && steps > 1 && engine->hasRows();
+    // The arrays one pass works on: particle order, or their row-order copies.
+    struct Arrays {
+        Vec3 *x, *v, *w, *vPredicted, *wPredicted, *force, *torque, *xKept, *vKept, *wKept;
+        const double *inverseMass, *inverseInertia, *gravityScale, *travel2;
+        const int* particle;   // the particle of each index (null: itself)
+    };
+    auto particleArrays = [&]() {
+        return Arrays{xp, vp, wp, predictedVelocities.data(), predictedSpins.data(), cachedForces.data(), cachedTorques.data(),
+                      cachedPositions.data(), cachedVelocities.data(), cachedSpins.data(), inverseMass.data(),
+                      inverseInertia.data(), fixedParticles.empty() ? nullptr : gravityScale.data(),
+                      checkTravel ? maxStepTravel2.data() : nullptr, nullptr};
+    };
+    auto rowArrays = [&]() {
+        return Arrays{rows.x.data(), rows.v.data(), rows.w.data(), rows.vPredicted.data(), rows.wPredicted.data(),
+                      rows.force.data(), rows.torque.data(), rows.xKept.data(), rows.vKept.data(), rows.wKept.data(),
+                      rows.inverseMass.data(), rows.inverseInertia.data(), fixedParticles.empty() ? nullptr : rows.gravityScale.data(),
+                      checkTravel ? rows.maxStepTravel2.data() : nullptr, engine->rowParticles().data()};
+    };
+    DemRowState rowState;
+    // Row order back to particle order: the state (and, with `forces`, the forces and torques).
+    auto leaveRows = [&](bool forces) {
+        const int* particle = engine->rowParticles().data();
+        runOnThreads(threads, [&](int t) {
+            int begin, end;
+            blockOf(n, t, T, begin, end);
+            for (int r = begin; r < end; r++) {
+                const int i = particle[r];
+                xp[i] = rows.x[r];
+                vp[i] = rows.v[r];
+                wp[i] = rows.w[r];
+                if (forces) {
+                    cachedForces[i] = rows.force[r];
+                    cachedTorques[i] = rows.torque[r];
+                }
+            }
+        });
+    };
+    if (inRows) {
+        for (std::vector<Vec3>* a : {&rows.x, &rows.v, &rows.w, &rows.vPredicted, &rows.wPredicted, &rows.force, &rows.torque,
+                                     &rows.xKept, &rows.vKept, &rows.wKept})
+            a->resize(n);
+        if (rows.version != engine->rowOrderVersion())
+            gatherRowConstants();
+        const int* particle = engine->rowParticles().data();
+        runOnThreads(threads, [&](int t) {
+            int begin, end;
+            blockOf(n, t, T, begin, end);
+            for (int r = begin; r < end; r++) {
+                const int i = particle[r];
+                rows.x[r] = xp[i];
+                rows.v[r] = vp[i];
+                rows.w[r] = wp[i];
+                rows.force[r] = cachedForces[i];
+                rows.torque[r] = cachedTorques[i];
+            }
+        });
+        rowState.x = rows.x.data();
+        rowState.v = rows.v.data();
+        rowState.w = rows.w.data();
+        rowState.vDamp = predicted ? rows.vPredicted.data() : nullptr;
+        rowState.wDamp = predicted ? rows.wPredicted.data() : nullptr;
+        rowState.f = rows.force.data();
+        rowState.q = rows.torque.data();
+    }
+    auto firstHalfKickAndDrift = [=](const Arrays& k, int i) {
+        Vec3 a = k.force[i] * k.inverseMass[i] + (k.gravityScale != nullptr ? g * k.gravityScale[i] : g);
+        Vec3 alpha = k.torque[i] * k.inverseInertia[i];
+        k.v[i] += a * (0.5 * dt);
+        k.w[i] += alpha * (0.5 * dt);
+        k.x[i] += k.v[i] * dt;
+        if (predicted) {
+            k.vPredicted[i] = k.v[i] + a * (0.5 * dt);
+            k.wPredicted[i] = k.w[i] + alpha * (0.5 * dt);
+        }
+    };
+    {
+        const Arrays k = inRows ? rowArrays() : particleArrays();
+        runOnThreads(threads, [&](int t) {
+            int begin, end;
+            blockOf(n, t, T, begin, end);
+            for (int i = begin; i < end; i++)
+                firstHalfKickAndDrift(k, i);
+        });
+    }
     for (int step = 0; step < steps; step++) {
         const bool another = step + 1 < steps;
         if (engine != nullptr)
             engine->advanceMeshAngles(context.getParameters(), dt);
         try {
-            evaluateForces(context, integrator, inStep);
+            if (inRows)
+                engine->computeRows(rowState, context.getParameters(), inStep, &cachedTorques);
+            else
+                evaluateForces(context, integrator, inStep);
         }
         catch (...) {
             forcesValid = false;
+            if (inRows)
+                leaveRows(false);   // the state as the particle-order steps would leave it
             throw;
         }
+        if (inRows && rows.version != engine->rowOrderVersion())
+            gatherRowConstants();   // the lists were rebuilt: the rows are other particles now
         if (engine != nullptr)
             engine->commitHistory();
         // Second half kick; keep the state the cached forces belong to (and, when another step follows in
         // this pass, its spins, so that a failed check can put the step's end state back exactly).
-        Vec3* __restrict xKept = cachedPositions.data();
-        Vec3* __restrict vKept = cachedVelocities.data();
-        Vec3* __restrict wKept = cachedSpins.data();
-        const double* __restrict travel2 = checkTravel ? maxStepTravel2.data() : nullptr;
+        const Arrays k = inRows ? rowArrays() : particleArrays();
         runOnThreads(threads, [&](int t) {
             int begin, end;
             blockOf(n, t, T, begin, end);
             int bad = n, fast = n;
+            Vec3* __restrict x = k.x;
+            Vec3* __restrict vel = k.v;
+            Vec3* __restrict w = k.w;
+            const Vec3* __restrict force = k.force;
+            const Vec3* __restrict torque = k.torque;
+            const double* __restrict invMass = k.inverseMass;
+            const double* __restrict invInertia = k.inverseInertia;
+            const double* __restrict gScale = k.gravityScale;
+            const double* __restrict travel2 = k.travel2;
+            Vec3* __restrict xKept = k.xKept;
+            Vec3* __restrict vKept = k.vKept;
+            Vec3* __restrict wKept = k.wKept;
             for (int i = begin; i < end; i++) {
-                vp[i] += (force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g)) * (0.5 * dt);
-                wp[i] += torque[i] * (invInertia[i] * 0.5 * dt);
-                xKept[i] = xp[i];
-                vKept[i] = vp[i];
-                if (!finiteAt(i))
-                    bad = std::min(bad, i);
-                if (checkTravel && vp[i].dot(vp[i]) * dt * dt > travel2[i])
-                    fast = std::min(fast, i);
+                vel[i] += (force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g)) * (0.5 * dt);
+                w[i] += torque[i] * (invInertia[i] * 0.5 * dt);
+                xKept[i] = x[i];
+                vKept[i] = vel[i];
+                // the first bad particle by number, whatever the order of the pass
+                if (!std::isfinite(x[i].dot(x[i]) + vel[i].dot(vel[i]) + w[i].dot(w[i])))
+                    bad = std::min(bad, k.particle != nullptr ? k.particle[i] : i);
+                if (travel2 != nullptr && vel[i].dot(vel[i]) * dt * dt > travel2[i])
+                    fast = std::min(fast, k.particle != nullptr ? k.particle[i] : i);
                 if (another) {
-                    wKept[i] = wp[i];
-                    firstHalfKickAndDrift(i);
+                    wKept[i] = w[i];
+                    firstHalfKickAndDrift(k, i);
                 }
             }
             if (bad < n)
@@ -334,9 +414,21 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         if (firstBad.load() < n || firstFast.load() < n) {
             if (another) {
                 // The next step's half kick has been taken: back to the end of this one.
-                x = cachedPositions;
-                v = cachedVelocities;
-                spins = cachedSpins;
+                if (inRows) {
+                    rows.x = rows.xKept;
+                    rows.v = rows.vKept;
+                    rows.w = rows.wKept;
+                }
+                else {
+                    x = cachedPositions;
+                    v = cachedVelocities;
+                    spins = cachedSpins;
+                }
+            }
+            if (inRows) {
+                leaveRows(true);
+                cachedPositions = x;
+                cachedVelocities = v;
             }
             if (firstBad.load() < n) {
                 forcesValid = false;
@@ -345,6 +437,29 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             reportTooFast();
         }
     }
+    if (inRows) {
+        leaveRows(true);
+        cachedPositions = x;   // what the kept copies hold at the end of the last step
+        cachedVelocities = v;
+    }
+}
+
+void ReferenceIntegrateDemStepKernel::gatherRowConstants() {
+    const std::vector<int>& particle = engine->rowParticles();
+    const int n = (int) particle.size();
+    rows.inverseMass.resize(n);
+    rows.inverseInertia.resize(n);
+    rows.gravityScale.resize(n);
+    rows.maxStepTravel2.resize(maxStepTravel2.empty() ? 0 : n);
+    for (int r = 0; r < n; r++) {
+        const int i = particle[r];
+        rows.inverseMass[r] = inverseMass[i];
+        rows.inverseInertia[r] = inverseInertia[i];
+        rows.gravityScale[r] = gravityScale[i];
+        if (!maxStepTravel2.empty())
+            rows.maxStepTravel2[r] = maxStepTravel2[i];
+    }
+    rows.version = engine->rowOrderVersion();
 }
 
 double ReferenceIntegrateDemStepKernel::computeKineticEnergy(ContextImpl& context, const DemIntegrator& integrator) {

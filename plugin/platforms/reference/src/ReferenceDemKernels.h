@@ -68,6 +68,15 @@ private:
     std::vector<OpenMM::Vec3> cachedPositions, cachedVelocities, cachedSpins;
     std::map<std::string, double> cachedParameters;
     bool forcesValid = false, maybeChanged = false;
+    // Row order (DemEngine::rowParticles) for the steps of one call when the integrator evaluates the
+    // DemForce itself: the state, forces, kept copies and per-particle constants of the kick, gathered at
+    // the call's start and written back at its end (the engine permutes the state at a list rebuild).
+    struct RowArrays {
+        std::vector<OpenMM::Vec3> x, v, w, vPredicted, wPredicted, force, torque, xKept, vKept, wKept;
+        std::vector<double> inverseMass, inverseInertia, gravityScale, maxStepTravel2;
+        long long version = -1;   // the engine's row order these constants were gathered for
+    } rows;
+    void gatherRowConstants();
 };
 
 } // namespace OpenMMDem

@@ -122,10 +122,11 @@ DEM_FN DEM_REAL demNormalLinear(const DemContactParameters* p, DEM_REAL delta, D
     return spring;
 }
 
-/** Hertz: F = 4/3 E* sqrt(R*) delta^(3/2), S = 2 E* sqrt(R* delta), energy 2/5 F delta. */
-DEM_FN DEM_REAL demNormalHertz(const DemContactParameters* p, DEM_REAL delta, DEM_REAL effectiveRadius,
+/** Hertz: F = 4/3 E* sqrt(R*) delta^(3/2), S = 2 E* sqrt(R* delta), energy 2/5 F delta; root = sqrt(R* delta)
+    (delta^(3/2) as delta times a square root, and the root shared with Mindlin's tangential stiffness). */
+DEM_FN DEM_REAL demNormalHertz(const DemContactParameters* p, DEM_REAL delta, DEM_REAL root,
                                DEM_REAL* stiffnessOut, DEM_REAL* energyOut) {
-    DEM_REAL s = 2.0 * p->youngsModulus * DEM_SQRT(effectiveRadius * delta);
+    DEM_REAL s = 2.0 * p->youngsModulus * root;
     DEM_REAL spring = (2.0 / 3.0) * s * delta;
     *stiffnessOut = s;
     *energyOut = 0.4 * spring * delta;
@@ -148,12 +149,14 @@ DEM_FN DEM_REAL demDampingCoefficient(const DemContactParameters* p, DEM_REAL ef
 
 /* ------------------------------------------------------------------ tangential family */
 
-/** Tangential spring constant and dashpot coefficient; etaN is the normal dashpot's coefficient. */
-DEM_FN DEM_REAL demTangentialStiffness(const DemContactParameters* p, const DemContactInput* in, DEM_REAL etaN, DEM_REAL* etaT) {
+/** Tangential spring constant and dashpot coefficient; etaN is the normal dashpot's coefficient, root
+    sqrt(R* delta) where the normal law has computed it (negative: not computed). */
+DEM_FN DEM_REAL demTangentialStiffness(const DemContactParameters* p, const DemContactInput* in, DEM_REAL etaN, DEM_REAL root,
+                                       DEM_REAL* etaT) {
     switch (p->tangentialLaw) {
     case DEM_TANGENTIAL_MINDLIN: {
         /* Mindlin, no-slip: k_t = S_t = 8 G* sqrt(R* delta), dashpot 2 sqrt(5/6) (-beta) sqrt(S_t m*) */
-        DEM_REAL st = 8.0 * p->shearModulus * DEM_SQRT(in->effectiveRadius * in->overlap);
+        DEM_REAL st = 8.0 * p->shearModulus * (root >= 0.0 ? root : DEM_SQRT(in->effectiveRadius * in->overlap));
         *etaT = 1.8257418583505538 * p->zeta * DEM_SQRT(in->effectiveMass * st);
         return st;
     }
@@ -235,11 +238,12 @@ DEM_FN DemBridgeOutput demEvaluateBridge(const DemContactParameters* p, const De
  * stiffness, energy its stored energy; for DEM_NORMAL_CUSTOM, elastic is the whole normal force of the
  * user's law and the dashpot is off.  xi is the tangential spring (in: last committed value, out: the
  * value after this step); historyDt is the time over which it advances (0 when the state is only
- * looked at); guardDt is the step that keeps rolling friction from reversing the spin.
+ * looked at); guardDt is the step that keeps rolling friction from reversing the spin.  root is
+ * sqrt(R* delta) where the normal law computed it (Hertz), for the Mindlin tangential law; negative if not.
  */
-DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
-                                               DEM_REAL stiffness, DEM_REAL energy, DEM_REAL3* xi, DEM_REAL historyDt,
-                                               DEM_REAL guardDt) {
+DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
+                                               DEM_REAL stiffness, DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi,
+                                               DEM_REAL historyDt, DEM_REAL guardDt) {
     DemContactOutput r;
     const DEM_REAL3 n = in->normal;
     const DEM_REAL eta = p->normalLaw == DEM_NORMAL_CUSTOM ? 0.0 : demDampingCoefficient(p, in->effectiveMass, stiffness);
@@ -259,7 +263,7 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
     DEM_REAL3 torqueI = DEM_MAKE3(0.0, 0.0, 0.0), torqueJ = DEM_MAKE3(0.0, 0.0, 0.0);
     if (p->friction > 0.0) {
         DEM_REAL etaT;
-        const DEM_REAL kt = demTangentialStiffness(p, in, eta, &etaT);
+        const DEM_REAL kt = demTangentialStiffness(p, in, eta, root, &etaT);
         /* Rotate the stored spring into the current tangent plane, keeping its length. */
         DEM_REAL len2 = demDot(*xi, *xi);
         if (len2 > 0.0) {
@@ -310,17 +314,25 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
     return r;
 }
 
+/** demEvaluateContactRoot for a normal law that has not computed sqrt(R* delta) (a user's law). */
+DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
+                                               DEM_REAL stiffness, DEM_REAL energy, DEM_REAL3* xi, DEM_REAL historyDt,
+                                               DEM_REAL guardDt) {
+    return demEvaluateContactRoot(p, in, elastic, stiffness, energy, -1.0, xi, historyDt, guardDt);
+}
+
 /** Evaluate one contact with a built-in normal law (linear or Hertz). */
 DEM_FN DemContactOutput demEvaluateContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi,
                                            DEM_REAL historyDt, DEM_REAL guardDt) {
-    DEM_REAL stiffness, energy, elastic;
+    DEM_REAL stiffness, energy, elastic, root = -1.0;
     switch (p->normalLaw) {
     case DEM_NORMAL_HERTZ:
-        elastic = demNormalHertz(p, in->overlap, in->effectiveRadius, &stiffness, &energy);
+        root = DEM_SQRT(in->effectiveRadius * in->overlap);
+        elastic = demNormalHertz(p, in->overlap, root, &stiffness, &energy);
         break;
     default:
         elastic = demNormalLinear(p, in->overlap, &stiffness, &energy);
         break;
     }
-    return demEvaluateContactWith(p, in, elastic, stiffness, energy, xi, historyDt, guardDt);
+    return demEvaluateContactRoot(p, in, elastic, stiffness, energy, root, xi, historyDt, guardDt);
 }
