@@ -32,10 +32,11 @@ DemEngine::~DemEngine() {
     out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
         << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
         << ", \"near_builds\": " << nearBuilds << ", \"pair_entries\": " << pairIndex.size()
-        << ", \"near_entries\": " << nearEntries << ", \"near_skin\": " << nearSkin
+        << ", \"near_entries\": " << nearEntries << ", \"wall_candidates\": " << wallCandidates.size() / 2 << ", \"near_skin\": " << nearSkin
         << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
         << ", \"build_s\": " << profile.build << ", \"pairs_s\": " << profile.pairs
-        << ", \"walls_s\": " << profile.walls << ", \"first_s\": " << profile.first << "}\n";
+        << ", \"walls_s\": " << profile.walls << ", \"pair_list_s\": " << profile.pairList
+        << ", \"wall_list_s\": " << profile.wallList << ", \"first_s\": " << profile.first << "}\n";
 }
 
 int DemEngine::threadCount() const {
@@ -240,10 +241,16 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     // The pair list first: it fills the cell grid that the wall candidates are found through.  Liquid
     // bridges hold across a gap up to their rupture distance: the list reaches that much further, so that
     // no bridge is lost between rebuilds (dry: + 0).
+    const double start = profile.enabled ? now() : 0.0;
     buildPairList(x, cutoff + pairBridgeReach);
+    const double pairDone = profile.enabled ? now() : 0.0;
     buildWallCandidates(x);
     if (keepWallHistory)
         moveWallHistoryToNewSlots();
+    if (profile.enabled) {
+        profile.pairList += pairDone - start;
+        profile.wallList += now() - pairDone;
+    }
     positionsAtBuild.resize(numParticles);
     for (int row = 0; row < numParticles; row++)
         positionsAtBuild[row] = x[pairRowParticle[row]];

@@ -245,6 +245,7 @@ private:
         std::string path;
         long long evaluations = 0, builds = 0;
         double total = 0, check = 0, build = 0, pairs = 0, walls = 0;
+        double pairList = 0, wallList = 0;   // the two parts of the list builds (the first one included)
         double first = -1.0;  // the first evaluation, excluded from the totals
     };
 
@@ -375,6 +376,8 @@ private:
     std::vector<long long> wallWeight;                 // prefix of the per-particle work of the wall phase
     // list-build scratch, kept to avoid reallocating
     CellGrid grid;
+    std::vector<double> sortedRadius;   // in the grid's order, for the pair-list search
+    std::vector<char> sortedFixed;
     struct WallBuild {
         std::vector<int> packed, large;            // (mesh, triangle) of each id; ids tested everywhere
         std::vector<int> cellStart, cellTriangles, fill;  // CSR of the ids in each grid cell

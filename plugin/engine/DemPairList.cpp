@@ -217,9 +217,15 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
     newRowOf.resize(numParticles);
     for (int row = 0; row < numParticles; row++)
         newRowOf[newRowParticle[row]] = row;
+    // The radii and fixed flags in the grid's order, read along with its positions.
+    sortedRadius.resize(numParticles);
+    sortedFixed.resize(numParticles);
+    for (int k = 0; k < numParticles; k++) {
+        sortedRadius[k] = radius[grid.sortedParticles[k]];
+        sortedFixed[k] = mass[grid.sortedParticles[k]] == 0.0;
+    }
     buildPerParticleLists([&](int row, ThreadScratch& s) {
         const int i = newRowParticle[row];
-        s.found.clear();
         int c[3];
         grid.coordinates(x[i], c);
         const Vec3 xi = x[i];
@@ -229,24 +235,38 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
         const int* __restrict start = grid.cellStart.data();
         const int* __restrict ids = grid.sortedParticles.data();
         const Vec3* __restrict xs = grid.sortedPositions.data();
+        const double* __restrict rs = sortedRadius.data();
+        const char* __restrict fixed = sortedFixed.data();
+        // the candidates: the 27 cells around, as up to 9 runs of 3 consecutive cells (ix, iy, z-1 .. z+1)
+        int runs[18], numRuns = 0, candidates = 0;
         for (int ix = std::max(c[0] - 1, 0); ix <= std::min(c[0] + 1, grid.dims[0] - 1); ix++)
             for (int iy = std::max(c[1] - 1, 0); iy <= std::min(c[1] + 1, grid.dims[1] - 1); iy++) {
-                // the cells (ix, iy, z-1 .. z+1) are consecutive
                 int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
-                for (int k = start[first]; k < start[last + 1]; k++) {
-                    int j = ids[k];
-                    if (j <= i || (fixedI && mass[j] == 0.0))
-                        continue;
-                    Vec3 d = xi - xs[k];
-                    double reach = ri + radius[j] + skin + bridgeReach;
-                    if (d.dot(d) < std::min(cutoff2, reach * reach))
-                        s.found.push_back(j);
-                }
+                runs[2 * numRuns] = start[first];
+                runs[2 * numRuns + 1] = start[last + 1];
+                candidates += start[last + 1] - start[first];
+                numRuns++;
             }
-        sortShort(s.found.data(), (int) s.found.size());   // by particle number, for carrying springs over
-        for (int j : s.found)
-            s.entries.push_back(newRowOf[j]);
-        return (int) s.found.size();
+        if ((int) s.found.size() < candidates)
+            s.found.resize(candidates);
+        int* __restrict found = s.found.data();
+        // Without branches: whether a candidate is kept is as good as random (its number against i, its
+        // distance), and a mispredicted branch on each cost more than the test itself.
+        int count = 0;
+        for (int r = 0; r < numRuns; r++)
+            for (int k = runs[2 * r]; k < runs[2 * r + 1]; k++) {
+                const int j = ids[k];
+                const double d0 = xi[0] - xs[k][0], d1 = xi[1] - xs[k][1], d2 = xi[2] - xs[k][2];
+                const double reach = ri + rs[k] + skin + bridgeReach;
+                const bool keep = (j > i) & !(fixedI & (bool) fixed[k]) &
+                                  (d0 * d0 + d1 * d1 + d2 * d2 < std::min(cutoff2, reach * reach));
+                found[count] = j;
+                count += keep;
+            }
+        sortShort(found, count);   // by particle number, for carrying springs over
+        for (int k = 0; k < count; k++)
+            s.entries.push_back(newRowOf[found[k]]);
+        return count;
     }, newStart, newIndex);
     // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
     // scene keeps none).
