@@ -164,8 +164,8 @@ def test_a_custom_normal_law_that_gives_nan_is_a_clear_error_on_the_gpu():
     scene = dem.Scene(contact_model="hertz_mindlin", gravity=(0, 0, 0), normal_law="sqrt(-delta)")
     scene.add_particles([[-R + 1e-6, 0, 0], [R - 1e-6, 0, 0]], R, mat)
     sim = scene.simulation(timestep=1e-7, platform=GPU)
-    with pytest.raises(openmm.OpenMMException, match="normal law .*sqrt.*gave NaN at a contact"):
-        sim.step(1)
+    with pytest.raises(openmm.OpenMMException, match="normal law .*sqrt.*gave NaN at a contact: delta = [0-9.e+]+, ddelta"):
+        sim.step(1)     # (the message names the contact's inputs, as on the CPU)
 
 
 # ------------------------------------------------------------------ liquid bridges

@@ -133,6 +133,7 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     wallBridgeReach.initialize<double>(cc, wallReach.size(), "demWallBridgeReach");
     wallBridgeReach.upload(wallReach);
     rowBridgeWork.initialize<double>(cc, 2 * n, "demRowBridgeWork");
+    lawFault.initialize<double>(cc, NormalLawProgram::NumVariables, "demLawFault");
     rowBridges.initialize<int>(cc, n, "demRowBridges");
     cc.clearBuffer(rowBridgeWork);
     cc.clearBuffer(rowBridges);
@@ -487,9 +488,18 @@ const vector<int>& CommonDemEngine::readStatus() {
 }
 
 void CommonDemEngine::reportOverflow(const vector<int>& s) const {
-    if (s[3] & 32)   // first: its NaN also overflows the fixed-point sums
-        throw OpenMMException("DemForce: the normal law '" + normalLawExpression + "' gave NaN at a contact (the CPU and "
-                              "Reference platforms name the contact's delta, ddelta, R, E, G, m, e and beta)");
+    if (s[3] & 32) {   // first: its NaN also overflows the fixed-point sums
+        // the CPU engine's message (DemEngine::reportLawFault), with the inputs the first such contact wrote
+        vector<double> v;
+        lawFault.download(v);
+        std::ostringstream message;
+        message.precision(10);
+        message << "DemForce: the normal law '" << normalLawExpression << "' gave NaN at a contact:";
+        for (int k = 0; k < NormalLawProgram::NumVariables; k++)
+            message << (k ? ", " : " ") << NormalLawProgram::variableName(k) << " = " << v[k];
+        message << " (OpenMM units: nm, ps, Da, kJ/mol)";
+        throw OpenMMException(message.str());
+    }
     if (s[3] & 2)
         throw OpenMMException("DemForce: a particle has more than " + std::to_string(maxNeighbors) + " neighbours within the "
                               "neighbour-list cutoff (the spheres overlap far more than a stable run allows): the simulation "
@@ -855,6 +865,7 @@ void CommonDemEngine::bindArguments() {
     pairKernel->addArg((int) anyBridge);
     pairKernel->addArg(rowBridgeWork);
     pairKernel->addArg(rowBridges);
+    pairKernel->addArg(lawFault);   // 32: the inputs of a user's law that gave NaN
     addKernel->addArg(contextForce);
     addKernel->addArg(cc.getLongForceBuffer());
     addKernel->addArg(1.0 / forceScale);
@@ -932,6 +943,7 @@ void CommonDemEngine::bindArguments() {
         wallKernel->addArg(wallBridgeReach);
         wallKernel->addArg(rowBridgeWork);
         wallKernel->addArg(rowBridges);
+        wallKernel->addArg(lawFault);
     }
     inspectKernel->addArg(posq);
     inspectKernel->addArg(correction);

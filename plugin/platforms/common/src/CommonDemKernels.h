@@ -85,6 +85,7 @@ public:
     OpenMM::ComputeArray xBuild, cellOf, cellCount, cellStart, cellFill, sorted;
     OpenMM::ComputeArray contextForce, contextTorque, rowEnergy, rowDissipation, rowContacts, rowMaxOverlap, status;
     OpenMM::ComputeArray rowBridgeWork, rowBridges, wallBridgeReach;   // bridges' work (capillary, viscous) and count per row
+    OpenMM::ComputeArray lawFault;   // the inputs of the first contact at which a user's normal law gave NaN
     OpenMM::ComputeArray* lastTorque = nullptr;
     // triangle-mesh walls (kernels/demWalls.cc); springs of the committed contacts = index wallCurrent
     int numMeshes = 0, numTriangles = 0, wallCurrent = 0;

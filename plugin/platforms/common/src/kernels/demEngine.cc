@@ -572,15 +572,24 @@ DEVICE mixed demCustomNormalLaw(const DemContactParameters* p, const DemContactI
 /**
  * One contact by the scene's laws (the CPU engine's evaluateContact): the built-in normal laws of
  * ContactLawSource.h, or the user's law as the whole normal force (no dashpot; the Coulomb and rolling
- * limits use its compressive value).  A user's law that gives NaN sets bit 32 of status[3].
+ * limits use its compressive value).  A user's law that gives NaN sets bit 32 of status[3]; the first
+ * contact to set it writes its inputs to lawFault (delta, ddelta, R, E, G, m, e, beta), for the error.
  */
 DEVICE DemContactOutput demContact(const DemContactParameters* p, const DemContactInput* in, mixed3* xi, mixed historyDt,
-                                   mixed guardDt, GLOBAL int* RESTRICT status) {
+                                   mixed guardDt, GLOBAL int* RESTRICT status, GLOBAL mixed* RESTRICT lawFault) {
 #ifdef DEM_CUSTOM_NORMAL_LAW
     if (p->normalLaw == DEM_NORMAL_CUSTOM) {
         const DemContactOutput r = demEvaluateContactWith(p, in, demCustomNormalLaw(p, in), 0, 0, xi, historyDt, guardDt);
-        if (r.normalForce != r.normalForce)
-            DEM_ATOMIC_OR(&status[3], 32);
+        if (r.normalForce != r.normalForce && (DEM_ATOMIC_OR(&status[3], 32) & 32) == 0) {
+            lawFault[0] = in->overlap;
+            lawFault[1] = -demDot(in->dampingVelocity, in->normal);
+            lawFault[2] = in->effectiveRadius;
+            lawFault[3] = p->youngsModulus;
+            lawFault[4] = p->shearModulus;
+            lawFault[5] = in->effectiveMass;
+            lawFault[6] = p->restitution;
+            lawFault[7] = -p->zeta;
+        }
         return r;
     }
 #endif
@@ -615,7 +624,8 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           GLOBAL mixed* RESTRICT rowEnergy, GLOBAL mixed* RESTRICT rowDissipation, GLOBAL int* RESTRICT rowContacts,
                           GLOBAL mixed* RESTRICT rowMaxOverlap, GLOBAL int* RESTRICT status,
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, int history, int advance, int hasSpins,
-                          int hasDampingSpins, int wet, GLOBAL mixed* RESTRICT rowBridgeWork, GLOBAL int* RESTRICT rowBridges) {
+                          int hasDampingSpins, int wet, GLOBAL mixed* RESTRICT rowBridgeWork, GLOBAL int* RESTRICT rowBridges,
+                          GLOBAL mixed* RESTRICT lawFault) {
     if (status[DEM_S_HALTED] != 0)
         return;
     const int advanceBridges = wet && historyDt > 0;
@@ -681,7 +691,7 @@ KERNEL void demPairForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                 if (demEntryFlags(stored) & DEM_ENTRY_SPRING)
                     xi = make_mixed3(stored.x, stored.y, stored.z);
             }
-            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status) : demNoContact();
+            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status, lawFault) : demNoContact();
             if (joined) {
                 const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
                 r.forceOnI = demAdd(r.forceOnI, demScale(s.normal, b.normalForce));

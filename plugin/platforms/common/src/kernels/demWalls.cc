@@ -318,7 +318,7 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
                           mixed historyDt, mixed guardDt, mixed forceScale, mixed torqueScale, mixed meshForceScale,
                           mixed meshTorqueScale, int history, int hasSpins, int hasDampingSpins, int atContactPoint,
                           int wet, GLOBAL const mixed* RESTRICT bridgeReach, GLOBAL mixed* RESTRICT rowBridgeWork,
-                          GLOBAL int* RESTRICT rowBridges) {
+                          GLOBAL int* RESTRICT rowBridges, GLOBAL mixed* RESTRICT lawFault) {
     if (status[DEM_S_HALTED] != 0)
         return;
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
@@ -411,7 +411,7 @@ KERNEL void demWallForces(GLOBAL const real4* RESTRICT posq, GLOBAL const real4*
             }
             if (!touching)
                 xi = make_mixed3(0, 0, 0);   /* the spring ends with the contact */
-            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status) : demNoContact();
+            DemContactOutput r = touching ? demContact(&p, &s, &xi, historyDt, guardDt, status, lawFault) : demNoContact();
             if (bridged) {
                 const DemBridgeOutput b = demEvaluateBridge(&p, &s, historyDt);
                 r.forceOnI = demAdd(r.forceOnI, demScale(nrm, b.normalForce));
