@@ -72,10 +72,10 @@ def test_mesh_load_sums_on_the_device_are_the_sums_of_each_steps_loads():
 
 
 def test_one_read_of_the_status_per_group_of_steps():
-    """A step of the stirred walls scene is nine launches (list build, which returns at once on the device
-    unless a rebuild is due: cells, scan, fill, rows, element turning, wall candidates; then pair contacts,
-    wall contacts, the fused kicks) and no transfer: one upload of the group's mesh angles and one download
-    of the status per 64 steps.  (Before, the host read 8 status words and the mesh loads after every
+    """A step of the stirred walls scene is seven launches (the element turning with the list build's cell
+    count, then its scan, fill, and rows with the wall candidates: these return at once on the device
+    unless a rebuild is due; the pair contacts, the wall contacts, the fused kicks) and no transfer: one
+    upload of the group's mesh angles and one download of the status per 64 steps.  (Before, the host read 8 status words and the mesh loads after every
     step, and uploaded the mesh angles before it: 2 downloads, 1 upload and 1 clear per step.)"""
     context, integrator, force = wall_scene(GPU, properties=MIXED)
     integrator.step(5)
@@ -86,7 +86,7 @@ def test_one_read_of_the_status_per_group_of_steps():
     print("per step:", {k: v / d["steps"] for k, v in d.items()})
     assert d["steps"] == 10 * GROUP
     assert d["downloads"] == 10 and d["uploads"] == 10
-    assert d["launches"] == 9 * 10 * GROUP + 1   # and the call's first half kick
+    assert d["launches"] == 7 * 10 * GROUP + 1   # and the call's first half kick
     # the call's first step clears the forces the first kick used; a status with news is cleared once read
     assert d["clears"] <= 2 + 10
 

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(_WHY is not None, reason=str(_WHY))
 def test_no_leaks_from_the_mipro_bowl_at_1000_rpm_on_the_gpu():
     """tests/test_walls.py's leak test, on the GPU kernels: 200 particles flung by the impeller at
     1,000 RPM for 0.2 s (37,000 steps), none outside the bowl or inside the impeller at the end.
-    Cost: about 5 s on PoCL on two shared cores."""
+    Cost: about 8 s on PoCL on two cores (15 s with the machine shared)."""
     mat = dem.Material(density=1750.0, restitution=0.9, friction=0.3)
     scene = dem.Scene(normal_force="native")
     scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
@@ -83,7 +83,7 @@ def test_a_stirred_mipro_bed_frozen_has_the_reference_contacts_and_loads(settled
     into it), then evaluated frozen on Reference and on the GPU kernels: the same wall contacts at faces,
     edges and vertices (each particle's candidate triangles come from the cells the triangles are binned
     in; a missed one would change the counts), forces within 1e-6 of the largest (the GPU State's single
-    precision), loads on both meshes within 1e-9."""
+    precision), loads on both meshes within 1e-9.  Cost: about 2 s."""
     sim = build_scene(PARAMS).simulation(timestep=PARAMS.timestep, platform="CPU", damping=PARAMS.damping)
     sim.positions, sim.velocities, sim.angular_velocities = settled_bed
     sim.set_rpm(1, 250.0)
@@ -130,8 +130,8 @@ def test_a_stirred_mipro_bed_has_the_cpu_near_wall_velocity_on_the_gpu(settled_b
     """1,000 particles of the quick preset, settled for 0.4 s on the CPU platform, then stirred at
     250 RPM for 0.2 s (37,000 steps) on the CPU platform and on the GPU kernels from that same state:
     the near-wall tangential velocity (the mean over crossings of the camera cell, Eq. 16) agrees within
-    3 %.  Cost: about 4 s of settle and 4 x 3.5 s of CPU runs, 2 x 10 s on PoCL: about 40 s in
-    all on two quiet cores (90 s with the machine shared)."""
+    3 %.  Cost: 4 CPU runs and 2 on PoCL, about 30 s on two quiet cores (65 s with the machine shared),
+    and the settled bed (about 5 s, shared with the frozen test)."""
     cpu = [_near_wall_velocity(PARAMS, settled_bed, "CPU", p) for p in CPU_MEMBERS]
     gpu = [_near_wall_velocity(PARAMS, settled_bed, GPU, p, properties=MIXED) for p in GPU_MEMBERS]
     print(f"near-wall velocity after 0.2 s at 250 RPM: CPU {np.round(cpu, 4)} (mean {np.mean(cpu):.4f} m/s), "

@@ -184,8 +184,6 @@ void CommonDemEngine::initialize(const System& system, const DemForce& force) {
     firstKickKernel = program->createKernel("demFirstHalfKick");
     secondKickKernel = program->createKernel("demSecondHalfKick");
     if (numMeshes > 0) {
-        turnKernel = program->createKernel("demTurnElements");
-        wallCandidatesKernel = program->createKernel("demWallCandidates");
         wallKernel = program->createKernel("demWallForces");
     }
     listsBuilt = false;
@@ -380,7 +378,7 @@ void CommonDemEngine::reportOverflow(const vector<int>& s) const {
                               "reduce the time step");
 }
 
-void CommonDemEngine::launchListBuild(bool force, int entry) {
+void CommonDemEngine::launchListBuild(bool force, int entry, int nextEntry) {
     // Counting sort of the particles into hashed cells (count, prefix scan, fill), then one row per
     // particle with the springs of the list carried over by key, and the wall candidates.  Launched at
     // every evaluation: the kernels return at once unless the device's verdict (demScan: the drift's
@@ -392,32 +390,25 @@ void CommonDemEngine::launchListBuild(bool force, int entry) {
     cellsKernel->setArg(0, posq);
     cellsKernel->setArg(1, correction);
     cellsKernel->setArg(4, inverseCellSize);
-    cellsKernel->setArg(6, (int) force);
+    // force: 1 rebuild; 2 the device works the meshes' check out here (no step before it in the table did)
+    const int forceWord = (force ? 1 : 0) | (entry == 0 || entry == StepTableSize ? 2 : 0);
+    cellsKernel->setArg(6, forceWord);
     cellsKernel->setArg(7, entry);
-    // the elements at this step's angles before they are binned (demCells, demFill)
-    if (numMeshes > 0 && anyTurn(entry)) {
-        turnKernel->setArg(5, 2 * entry * numMeshes);
-        launch(turnKernel, numTriangles);
-    }
-    launch(cellsKernel, numParticles);
-    scanKernel->setArg(3, (int) force);
+    cellsKernel->setArg(18, (int) (numMeshes > 0 && anyTurn(entry)));   // the elements turned to this step's angles
+    launch(cellsKernel, std::max(numParticles, numTriangles));
+    scanKernel->setArg(3, forceWord);
     scanKernel->setArg(4, entry);
+    scanKernel->setArg(13, nextEntry);
     launch(scanKernel, ScanThreads, ScanThreads);
-    launch(fillKernel, numParticles);
+    launch(fillKernel, std::max(numParticles, numTriangles));
     neighborsKernel->setArg(0, posq);
     neighborsKernel->setArg(1, correction);
     neighborsKernel->setArg(5, inverseCellSize);
     neighborsKernel->setArg(6, cutoff * cutoff);
     neighborsKernel->setArg(7, skin);
     neighborsKernel->setArg(16, (int) (listsBuilt && anyFriction));
+    neighborsKernel->setArg(23, wallCount[wallCurrent]);   // the committed springs (dropped without candidates)
     launch(neighborsKernel, numParticles);
-    if (numMeshes > 0) {
-        // demWallCandidates: 0 posq, 1 correction, ..., 7 the committed spring counts
-        wallCandidatesKernel->setArg(0, posq);
-        wallCandidatesKernel->setArg(1, correction);
-        wallCandidatesKernel->setArg(7, wallCount[wallCurrent]);
-        launch(wallCandidatesKernel, numParticles);
-    }
     listsBuilt = true;
 }
 
@@ -440,15 +431,22 @@ void CommonDemEngine::initializeDeviceSteps() {
     meshSteps.initialize<mm_double4>(cc, meshStepsHost.size(), "demMeshSteps");
     meshSteps.upload(meshStepsHost);
     buildAngle.initialize<double>(cc, meshes, "demBuildAngle");
+    stepThreshold.initialize<double>(cc, 1, "demStepThreshold");
     meshLoadSpare.initialize<long long>(cc, 6 * meshes, "demMeshLoadSpare");
     meshLoadSum.initialize<double>(cc, 6 * meshes, "demMeshLoadSum");
     if (numMeshes == 0) {
         meshFrame.initialize<mm_double4>(cc, 2, "demMeshFrame");
         meshLoad.initialize<long long>(cc, 6, "demMeshLoad");
         elements.initialize<mm_double4>(cc, 11, "demElements");
-        cc.clearBuffer(meshFrame);
-        cc.clearBuffer(meshLoad);
-        cc.clearBuffer(elements);
+        referenceElements.initialize<mm_double4>(cc, 11, "demReferenceElements");
+        triangleMesh.initialize<int>(cc, 1, "demTriangleMesh");
+        wallCandidates.initialize<int>(cc, 1, "demWallCandidates");
+        wallCandidateCount.initialize<int>(cc, 1, "demWallCandidateCount");
+        for (int k = 0; k < 2; k++)
+            wallCount[k].initialize<int>(cc, 1, "demWallCount");
+        for (ComputeArray* a : {&meshFrame, &meshLoad, &elements, &referenceElements, &triangleMesh, &wallCandidates,
+                                &wallCandidateCount, &wallCount[0], &wallCount[1]})
+            cc.clearBuffer(*a);
     }
     binTriangles();
     for (ComputeArray* a : {&buildAngle, &meshLoadSpare, &meshLoadSum, &cellCount, &cellFill})
@@ -648,6 +646,9 @@ void CommonDemEngine::bindArguments() {
     cellsKernel->addArg(unbinnedTriangles);
     cellsKernel->addArg(wallReach);
     cellsKernel->addArg(triangleCount);
+    cellsKernel->addArg(referenceElements);
+    cellsKernel->addArg(triangleMesh);
+    cellsKernel->addArg(0);
     scanKernel->addArg(cellCount);
     scanKernel->addArg(cellStart);
     scanKernel->addArg(status);
@@ -661,6 +662,8 @@ void CommonDemEngine::bindArguments() {
     scanKernel->addArg(triangleCount);
     scanKernel->addArg(triangleStart);
     scanKernel->addArg(triangleFill);
+    scanKernel->addArg(-1);
+    scanKernel->addArg(stepThreshold);
     fillKernel->addArg(cellOf);
     fillKernel->addArg(cellStart);
     fillKernel->addArg(cellFill);
@@ -693,6 +696,15 @@ void CommonDemEngine::bindArguments() {
     neighborsKernel->addArg(neighbors[0]);
     neighborsKernel->addArg(counts[0]);
     neighborsKernel->addArg(springs[0]);
+    // 20-27 the wall candidates, found in the same launch (demFindWallCandidates)
+    neighborsKernel->addArg(elements);
+    neighborsKernel->addArg(wallCandidates);
+    neighborsKernel->addArg(wallCandidateCount);
+    neighborsKernel->addArg(wallCount[0]);
+    neighborsKernel->addArg(triangleStart);
+    neighborsKernel->addArg(triangleEntries);
+    neighborsKernel->addArg(unbinnedList);
+    neighborsKernel->addArg(numUnbinned);
     // pair forces: 0 posq, 1 correction, 2-5 velocities and spins, ..., 11 neighbours, 12 counts, 13 springs,
     // 14 force, 15 torque, ..., 21 historyDt, 22 guardDt, 23-24 scales, 25 history, 26 advance, 27-28 spins
     pairKernel->addArg(posq);
@@ -725,27 +737,6 @@ void CommonDemEngine::bindArguments() {
     addKernel->addArg(1.0 / forceScale);
     addKernel->addArg(status);
     if (numMeshes > 0) {
-        turnKernel->addArg(referenceElements);
-        turnKernel->addArg(elements);
-        turnKernel->addArg(triangleMesh);
-        turnKernel->addArg(meshFrame);
-        turnKernel->addArg(meshSteps);
-        turnKernel->addArg(0);
-        turnKernel->addArg(2);
-        wallCandidatesKernel->addArg(posq);
-        wallCandidatesKernel->addArg(correction);
-        wallCandidatesKernel->addArg(radius);
-        wallCandidatesKernel->addArg(elements);
-        wallCandidatesKernel->addArg(skin);
-        wallCandidatesKernel->addArg(wallCandidates);
-        wallCandidatesKernel->addArg(wallCandidateCount);
-        wallCandidatesKernel->addArg(wallCount[0]);
-        wallCandidatesKernel->addArg(status);
-        wallCandidatesKernel->addArg(1.0 / cutoff);
-        wallCandidatesKernel->addArg(triangleStart);
-        wallCandidatesKernel->addArg(triangleEntries);
-        wallCandidatesKernel->addArg(unbinnedList);
-        wallCandidatesKernel->addArg(numUnbinned);
         // demWallForces: 0-1 positions, 2-5 velocities and spins, 6-10 particles and laws, 11-18 meshes,
         // 19-20 candidates, 21-23 committed springs, 24-26 trial springs, 27-29 force, torque, loads,
         // 30-33 per row, 34 status, 35-40 dt and scales, 41-44 flags
@@ -816,7 +807,7 @@ void CommonDemEngine::inspect(ComputeArray* spins, ComputeArray* xKept, ComputeA
 }
 
 void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArray& torque, bool stale,
-                               const std::map<std::string, double>& parameters, int entry) {
+                               const std::map<std::string, double>& parameters, int entry, int nextEntry) {
     if (entry < 0) {
         // not a step of the integrator: the meshes at the host engine's angles, in the table's last entry
         entry = StepTableSize;
@@ -824,7 +815,7 @@ void CommonDemEngine::evaluate(const Inputs& in, ComputeArray& force, ComputeArr
         uploadStepEntries(entry, 1);
     }
     updateMeshOmega(parameters);
-    launchListBuild(stale || !listsBuilt, entry);
+    launchListBuild(stale || !listsBuilt, entry, nextEntry);
     ArrayInterface& velm = cc.getVelm();
     pairKernel->setArg(0, cc.getPosq());
     pairKernel->setArg(1, mixedPrecision ? cc.getPosqCorrection() : cc.getPosq());
@@ -1118,6 +1109,7 @@ void CommonIntegrateDemStepKernel::initialize(ContextImpl& context, const DemInt
     k->addArg(engine->meshLoadSum);
     k->addArg(engine->meshForceScale);
     k->addArg(engine->meshTorqueScale);
+    k->addArg(engine->stepThreshold);
     forcesValid = false;
     outputsZero = false;
 }
@@ -1272,7 +1264,7 @@ void CommonIntegrateDemStepKernel::runSteps(ContextImpl& context, const DemInteg
                 e.clear(force);
                 e.clear(torque);
             }
-            e.evaluate(inStep, force, torque, j == 0 && forceBuild, parameters, j);
+            e.evaluate(inStep, force, torque, j == 0 && forceBuild, parameters, j, j + 1 < group ? j + 1 : -1);
             e.meshLoadSteps++;
             if (meshes)
                 e.wallCurrent = 1 - e.wallCurrent;   // the trial springs of this evaluation are committed

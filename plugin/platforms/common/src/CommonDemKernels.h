@@ -43,7 +43,7 @@ public:
      * any other evaluation (the meshes at the host engine's angles, table entry StepTableSize).
      */
     void evaluate(const Inputs& in, OpenMM::ComputeArray& force, OpenMM::ComputeArray& torque, bool stale,
-                  const std::map<std::string, double>& parameters, int entry = -1);
+                  const std::map<std::string, double>& parameters, int entry = -1, int nextEntry = -1);
     /** Read the status flags (one small download); reset them on the device when any is set. */
     const std::vector<int>& readStatus();
     /** Throw for an overflow flag (a fixed-point sum or a row of the pair list). */
@@ -85,7 +85,7 @@ public:
     OpenMM::ComputeArray referenceElements, elements, triangleMesh, triangleVertices, edgeNeighbor, fanStart, fan;
     OpenMM::ComputeArray meshFrame, meshOmega, wallLaws, wallCandidates, wallCandidateCount, meshLoad, rowWall;
     OpenMM::ComputeArray wallA[2], wallB[2], wallCount[2];
-    OpenMM::ComputeKernel turnKernel, wallCandidatesKernel, wallKernel;
+    OpenMM::ComputeKernel wallKernel;
     std::vector<OpenMM::mm_double4> meshOmegaHost;
     /**
      * The square of the displacement since the list build that calls for a rebuild (the CPU engine's
@@ -107,7 +107,7 @@ public:
      */
     static const int StepTableSize = 64;
     static const int StatusWords = 16;
-    OpenMM::ComputeArray meshSteps, buildAngle, meshLoadSpare, meshLoadSum;
+    OpenMM::ComputeArray meshSteps, buildAngle, meshLoadSpare, meshLoadSum, stepThreshold;
     std::vector<OpenMM::mm_double4> meshStepsHost;
     std::vector<double> estimateHost;   // per mesh: the angle the last drift's threshold was made for
     int loadCurrent = 0, lastLoad = 0;  // the mesh-load buffer (meshLoad, meshLoadSpare) of the next / last evaluation
@@ -127,7 +127,7 @@ public:
     void uploadStepEntries(int first, int count);
     void updateMeshOmega(const std::map<std::string, double>& parameters);
     /** Launch the list rebuild (it returns at once on the device unless a rebuild is due). */
-    void launchListBuild(bool force, int entry);
+    void launchListBuild(bool force, int entry, int nextEntry);
     /** The step kernels' words of a status read: builds made, the mesh angles of the last build. */
     void absorbStatus(const std::vector<int>& s);
     /** meshForceSum and meshTorqueSum from the device's running sums. */

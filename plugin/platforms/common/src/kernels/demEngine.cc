@@ -113,19 +113,28 @@ DEVICE int demFailed(GLOBAL const int* RESTRICT status) {
     return status[1] != 0 || status[2] != 0 || status[3] != 0;
 }
 
+#define DEM_S_FASTER 11
+
+/** Whether the meshes at entry `entry` have turned further than the previous drift's threshold assumed. */
+DEVICE int demTurnedFaster(GLOBAL const mixed4* RESTRICT meshSteps, int entry, GLOBAL const mixed* RESTRICT buildAngle,
+                           GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
+    return demThreshold2(meshSteps, entry, 3, buildAngle, meshFrame, skin) < demThreshold2(meshSteps, entry, 4, buildAngle, meshFrame, skin);
+}
+
 /**
  * Whether the step of table entry `entry` rebuilds the list: the previous drift said so (status[0]), the
- * host says so (force: the first list, a state set from outside), or the meshes turn faster than the
- * previous drift's threshold assumed (the rpm went up); never after a failed check.
+ * host says so (force & 1: the first list, a state set from outside), or the meshes turn faster than the
+ * previous drift's threshold assumed (the rpm went up): worked out here with force & 2 (a group's first
+ * step), else by the previous step's demScan (status[11]); never after a failed check.
  */
 DEVICE int demBuildNow(GLOBAL const int* RESTRICT status, int force, GLOBAL const mixed4* RESTRICT meshSteps, int entry,
                        GLOBAL const mixed* RESTRICT buildAngle, GLOBAL const mixed4* RESTRICT meshFrame, mixed skin) {
     if (demFailed(status))
         return 0;
-    if (status[0] != 0 || force)
+    if (status[0] != 0 || (force & 1))
         return 1;
 #if NUM_MESHES > 0
-    return demThreshold2(meshSteps, entry, 3, buildAngle, meshFrame, skin) < demThreshold2(meshSteps, entry, 4, buildAngle, meshFrame, skin);
+    return (force & 2) ? demTurnedFaster(meshSteps, entry, buildAngle, meshFrame, skin) : status[DEM_S_FASTER];
 #else
     return 0;
 #endif
@@ -196,13 +205,13 @@ KERNEL void demSecondHalfKick(GLOBAL real4* RESTRICT posq, GLOBAL real4* RESTRIC
                               GLOBAL const mixed4* RESTRICT meshSteps, int thresholdEntry, GLOBAL const mixed* RESTRICT buildAngle,
                               GLOBAL const mixed4* RESTRICT meshFrame, mixed skin, GLOBAL mm_long* RESTRICT meshLoad,
                               GLOBAL mm_long* RESTRICT nextMeshLoad, GLOBAL mixed* RESTRICT meshLoadSum, mixed meshForceScale,
-                              mixed meshTorqueScale) {
+                              mixed meshTorqueScale, GLOBAL const mixed* RESTRICT stepThreshold) {
     if (status[DEM_S_HALTED] != 0)
         return;
     const mixed3 g = make_mixed3(gx, gy, gz);
     const mixed h = 0.5 * dt;
-    if (thresholdEntry >= 0)
-        threshold2 = demThreshold2(meshSteps, thresholdEntry, 5, buildAngle, meshFrame, skin);
+    if (thresholdEntry >= 0)   /* worked out once, by this step's demScan */
+        threshold2 = stepThreshold[0];
 #if NUM_MESHES > 0
     /* The step's loads on the meshes join their running sums, by one thread in a fixed order (the sums
        are the same on every run), and the buffer of the next step's loads is cleared. */
@@ -283,13 +292,27 @@ DEVICE int demCellCoordinate(mixed x, mixed inverseCellSize) {
 DEVICE void demBinTriangles(GLOBAL const mixed4* RESTRICT elements, GLOBAL const int* RESTRICT unbinned, mixed reach,
                             mixed inverseCellSize, GLOBAL int* RESTRICT counter, GLOBAL const int* RESTRICT start,
                             GLOBAL int* RESTRICT entries, int fillPass);
+DEVICE void demTurnTriangles(GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL mixed4* RESTRICT elements,
+                             GLOBAL const int* RESTRICT triangleMesh, GLOBAL const mixed4* RESTRICT meshFrame,
+                             GLOBAL const mixed4* RESTRICT meshSteps, int entry);
+DEVICE void demFindWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
+                                  GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
+                                  GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
+                                  GLOBAL int* RESTRICT status, mixed inverseCellSize, GLOBAL const int* RESTRICT triangleStart,
+                                  GLOBAL const int* RESTRICT triangleEntries, GLOBAL const int* RESTRICT unbinnedList, int numUnbinned);
 #endif
 
 KERNEL void demCells(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL int* RESTRICT cellOf,
                      GLOBAL int* RESTRICT cellCount, mixed inverseCellSize, GLOBAL int* RESTRICT status, int force, int entry,
                      GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL const mixed* RESTRICT buildAngle,
-                     GLOBAL const mixed4* RESTRICT meshFrame, mixed skin, GLOBAL const mixed4* RESTRICT elements,
-                     GLOBAL const int* RESTRICT unbinned, mixed wallReach, GLOBAL int* RESTRICT triangleCount) {
+                     GLOBAL const mixed4* RESTRICT meshFrame, mixed skin, GLOBAL mixed4* RESTRICT elements,
+                     GLOBAL const int* RESTRICT unbinned, mixed wallReach, GLOBAL int* RESTRICT triangleCount,
+                     GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL const int* RESTRICT triangleMesh, int turn) {
+#if NUM_MESHES > 0
+    /* The elements at this step's angles (each thread turns the triangles it bins below). */
+    if (turn)
+        demTurnTriangles(referenceElements, elements, triangleMesh, meshFrame, meshSteps, entry);
+#endif
     /* The first kernel of a step: a failed check of the step before stops the steps that follow. */
     if (GLOBAL_ID == 0 && demFailed(status) && status[DEM_S_HALTED] == 0)
         status[DEM_S_HALTED] = entry + 1;
@@ -345,7 +368,7 @@ DEVICE void demPrefixSum(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start
 KERNEL void demScan(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLOBAL int* RESTRICT status, int force, int entry,
                     GLOBAL const mixed4* RESTRICT meshSteps, GLOBAL mixed* RESTRICT buildAngle, GLOBAL const mixed4* RESTRICT meshFrame,
                     mixed skin, GLOBAL int* RESTRICT fill, GLOBAL int* RESTRICT triangleCount, GLOBAL int* RESTRICT triangleStart,
-                    GLOBAL int* RESTRICT triangleFill) {
+                    GLOBAL int* RESTRICT triangleFill, int nextEntry, GLOBAL mixed* RESTRICT stepThreshold) {
     LOCAL int partial[SCAN_THREADS];
     const int t = LOCAL_ID;
     /* The step's verdict, for demFill, demNeighbors and demWallCandidates (status[6]); the drift's flag is
@@ -363,6 +386,13 @@ KERNEL void demScan(GLOBAL int* RESTRICT counts, GLOBAL int* RESTRICT start, GLO
                 buildAngle[m] = meshSteps[2 * (entry * NUM_MESHES + m)].w;
 #endif
         }
+#if NUM_MESHES > 0
+        /* once for the step, with the angles of this build: the threshold of this step's drift, and
+           whether the next step's meshes turn faster than it assumed (read there by demBuildNow) */
+        stepThreshold[0] = demThreshold2(meshSteps, entry, 5, buildAngle, meshFrame, skin);
+        if (nextEntry >= 0)
+            status[DEM_S_FASTER] = demTurnedFaster(meshSteps, nextEntry, buildAngle, meshFrame, skin);
+#endif
     }
     if (!build)
         return;
@@ -396,7 +426,10 @@ KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* 
                          GLOBAL const int* oldNeighbors, GLOBAL const int* oldCount, GLOBAL const mixed4* oldXi,
                          GLOBAL int* RESTRICT neighbors, GLOBAL int* RESTRICT count, GLOBAL mixed4* RESTRICT xi,
                          GLOBAL mixed4* RESTRICT xBuild, GLOBAL int* RESTRICT status, int history,
-                         GLOBAL int* keptNeighbors, GLOBAL int* keptCount, GLOBAL mixed4* keptXi) {
+                         GLOBAL int* keptNeighbors, GLOBAL int* keptCount, GLOBAL mixed4* keptXi,
+                         GLOBAL const mixed4* RESTRICT elements, GLOBAL int* RESTRICT wallCandidates,
+                         GLOBAL int* RESTRICT wallCandidateCount, GLOBAL int* RESTRICT wallCount, GLOBAL const int* RESTRICT triangleStart,
+                         GLOBAL const int* RESTRICT triangleEntries, GLOBAL const int* RESTRICT unbinnedList, int numUnbinned) {
     /* The new rows are made in (neighbors, count, xi) from the old ones and copied back over them
        (kept* are old*: each thread reads and writes its own row only), so the list the contacts read
        stays in one place whichever step rebuilt it. */
@@ -476,6 +509,11 @@ KERNEL void demNeighbors(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* 
         }
         keptCount[i] = n;
     }
+#if NUM_MESHES > 0
+    /* and, in the same launch, each particle's wall candidates (kernels/demWalls.cc) */
+    demFindWallCandidates(posq, posqCorrection, radius, elements, skin, wallCandidates, wallCandidateCount, wallCount, status,
+                          inverseCellSize, triangleStart, triangleEntries, unbinnedList, numUnbinned);
+#endif
 }
 
 /* ------------------------------------------------------------------ pair contacts */

@@ -84,15 +84,15 @@ DEVICE mixed demClosestDistanceSquared(GLOBAL const mixed4* RESTRICT el, int t, 
 }
 
 /** Turn the elements of the rotating meshes to their current angle (DemEngine::rotateMeshElements). */
-KERNEL void demTurnElements(GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL mixed4* RESTRICT elements,
-                            GLOBAL const int* RESTRICT triangleMesh, GLOBAL const mixed4* RESTRICT meshFrame,
-                            GLOBAL const mixed4* RESTRICT meshMotion, int motionOffset, int motionStride) {
+DEVICE void demTurnElement(int t, GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL mixed4* RESTRICT elements,
+                           GLOBAL const int* RESTRICT triangleMesh, GLOBAL const mixed4* RESTRICT meshFrame,
+                           GLOBAL const mixed4* RESTRICT meshMotion, int motionOffset, int motionStride) {
     /* meshMotion: the step table (demThreshold2), entry motionOffset / (2 NUM_MESHES), stride 2 */
-    for (int t = GLOBAL_ID; t < NUM_TRIANGLES; t += GLOBAL_SIZE) {
+    {
         const int m = triangleMesh[t];
         const mixed4 motion = meshMotion[motionOffset + motionStride * m];   /* (cos, -sin, turn?, angle) */
         if (motion.z == 0)
-            continue;
+            return;
         const mixed4 o4 = meshFrame[2 * m], a4 = meshFrame[2 * m + 1];
         const mixed3 o = make_mixed3(o4.x, o4.y, o4.z), a = make_mixed3(a4.x, a4.y, a4.z);
         const mixed c = motion.x, s = motion.y;
@@ -106,6 +106,15 @@ KERNEL void demTurnElements(GLOBAL const mixed4* RESTRICT referenceElements, GLO
             elements[t * DEM_ELEMENT_SIZE + k] = make_mixed4(v.x, v.y, v.z, 0);
         }
     }
+}
+
+/** The elements of the rotating meshes at the angles of table entry `entry` (the triangles of this thread;
+ * demCells turns them at every step, before binning them: DemEngine::rotateMeshElements). */
+DEVICE void demTurnTriangles(GLOBAL const mixed4* RESTRICT referenceElements, GLOBAL mixed4* RESTRICT elements,
+                             GLOBAL const int* RESTRICT triangleMesh, GLOBAL const mixed4* RESTRICT meshFrame,
+                             GLOBAL const mixed4* RESTRICT meshSteps, int entry) {
+    for (int t = GLOBAL_ID; t < NUM_TRIANGLES; t += GLOBAL_SIZE)
+        demTurnElement(t, referenceElements, elements, triangleMesh, meshFrame, meshSteps, 2 * entry * NUM_MESHES, 2);
 }
 
 /**
@@ -163,13 +172,11 @@ DEVICE void demAddCandidate(int t, mixed3 x, mixed reach, GLOBAL const mixed4* R
  * the triangles binned in its cell and the unbinned ones (done at list builds only).  A particle without
  * candidates drops its springs.
  */
-KERNEL void demWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
-                              GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
-                              GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
-                              GLOBAL int* RESTRICT status, mixed inverseCellSize, GLOBAL const int* RESTRICT triangleStart,
-                              GLOBAL const int* RESTRICT triangleEntries, GLOBAL const int* RESTRICT unbinnedList, int numUnbinned) {
-    if (status[DEM_S_BUILDING] == 0)   /* built with the pair list only (demScan's verdict) */
-        return;
+DEVICE void demFindWallCandidates(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
+                                  GLOBAL const mixed* RESTRICT radius, GLOBAL const mixed4* RESTRICT elements, mixed skin,
+                                  GLOBAL int* RESTRICT candidates, GLOBAL int* RESTRICT candidateCount, GLOBAL int* RESTRICT wallCount,
+                                  GLOBAL int* RESTRICT status, mixed inverseCellSize, GLOBAL const int* RESTRICT triangleStart,
+                                  GLOBAL const int* RESTRICT triangleEntries, GLOBAL const int* RESTRICT unbinnedList, int numUnbinned) {
     for (int i = GLOBAL_ID; i < NUM_PARTICLES; i += GLOBAL_SIZE) {
         const mixed3 x = demLoadPosition(posq, posqCorrection, i);
         const mixed reach = radius[i] + skin;
