@@ -60,6 +60,34 @@ double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int 
     return finite ? maxDisp2 : INFINITY;  // a NaN forces a rebuild, which names the particle
 }
 
+double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const {
+    // gatherRowPositions' displacements, for a caller that keeps the positions in row order; the forces
+    // and torques the pair loop adds to start from zero (computeRows sets them).
+    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
+    bool finite = true;
+    const bool near = nearValid;
+    const Vec3* __restrict p = rows.x;
+    const Vec3* __restrict q = positionsAtBuild.data();
+    const Vec3* __restrict qNear = positionsAtNear.data();
+    Vec3* __restrict f = rows.f;
+    Vec3* __restrict torque = rows.q;
+    for (int row = begin; row < end; row++) {
+        const Vec3 xi = p[row];
+        double dx = xi[0] - q[row][0], dy = xi[1] - q[row][1], dz = xi[2] - q[row][2];
+        double d2 = dx * dx + dy * dy + dz * dz;
+        maxDisp2 = std::max(maxDisp2, d2);
+        finite &= std::isfinite(d2);
+        if (near) {
+            double nx = xi[0] - qNear[row][0], ny = xi[1] - qNear[row][1], nz = xi[2] - qNear[row][2];
+            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
+        }
+        f[row] = Vec3();
+        torque[row] = Vec3();
+    }
+    maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
+    return finite ? maxDisp2 : INFINITY;
+}
+
 void DemEngine::gatherRowState(const EvaluationState& st, int begin, int end) {
     // The velocities and spins along the rows, and the forces and torques the pair loop starts from (zero,
     // or what the caller's arrays hold, so that each particle's sum is the same chain of additions as
@@ -109,7 +137,7 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
     // holding a spring (possible at any distance only after positions were set from outside) or a liquid
     // bridge (which forms on touching and holds across a gap) stays in whatever its distance, so that the
     // pair loop updates it as the whole row would.
-    const Vec3* __restrict xs = rowPositions.data();
+    const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict index = pairIndex.data();
@@ -189,9 +217,15 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
     newRowOf.resize(numParticles);
     for (int row = 0; row < numParticles; row++)
         newRowOf[newRowParticle[row]] = row;
+    // The radii and fixed flags in the grid's order, read along with its positions.
+    sortedRadius.resize(numParticles);
+    sortedFixed.resize(numParticles);
+    for (int k = 0; k < numParticles; k++) {
+        sortedRadius[k] = radius[grid.sortedParticles[k]];
+        sortedFixed[k] = mass[grid.sortedParticles[k]] == 0.0;
+    }
     buildPerParticleLists([&](int row, ThreadScratch& s) {
         const int i = newRowParticle[row];
-        s.found.clear();
         int c[3];
         grid.coordinates(x[i], c);
         const Vec3 xi = x[i];
@@ -201,24 +235,38 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
         const int* __restrict start = grid.cellStart.data();
         const int* __restrict ids = grid.sortedParticles.data();
         const Vec3* __restrict xs = grid.sortedPositions.data();
+        const double* __restrict rs = sortedRadius.data();
+        const char* __restrict fixed = sortedFixed.data();
+        // the candidates: the 27 cells around, as up to 9 runs of 3 consecutive cells (ix, iy, z-1 .. z+1)
+        int runs[18], numRuns = 0, candidates = 0;
         for (int ix = std::max(c[0] - 1, 0); ix <= std::min(c[0] + 1, grid.dims[0] - 1); ix++)
             for (int iy = std::max(c[1] - 1, 0); iy <= std::min(c[1] + 1, grid.dims[1] - 1); iy++) {
-                // the cells (ix, iy, z-1 .. z+1) are consecutive
                 int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
-                for (int k = start[first]; k < start[last + 1]; k++) {
-                    int j = ids[k];
-                    if (j <= i || (fixedI && mass[j] == 0.0))
-                        continue;
-                    Vec3 d = xi - xs[k];
-                    double reach = ri + radius[j] + skin + bridgeReach;
-                    if (d.dot(d) < std::min(cutoff2, reach * reach))
-                        s.found.push_back(j);
-                }
+                runs[2 * numRuns] = start[first];
+                runs[2 * numRuns + 1] = start[last + 1];
+                candidates += start[last + 1] - start[first];
+                numRuns++;
             }
-        sortShort(s.found.data(), (int) s.found.size());   // by particle number, for carrying springs over
-        for (int j : s.found)
-            s.entries.push_back(newRowOf[j]);
-        return (int) s.found.size();
+        if ((int) s.found.size() < candidates)
+            s.found.resize(candidates);
+        int* __restrict found = s.found.data();
+        // Without branches: whether a candidate is kept is as good as random (its number against i, its
+        // distance), and a mispredicted branch on each cost more than the test itself.
+        int count = 0;
+        for (int r = 0; r < numRuns; r++)
+            for (int k = runs[2 * r]; k < runs[2 * r + 1]; k++) {
+                const int j = ids[k];
+                const double d0 = xi[0] - xs[k][0], d1 = xi[1] - xs[k][1], d2 = xi[2] - xs[k][2];
+                const double reach = ri + rs[k] + skin + bridgeReach;
+                const bool keep = (j > i) & !(fixedI & (bool) fixed[k]) &
+                                  (d0 * d0 + d1 * d1 + d2 * d2 < std::min(cutoff2, reach * reach));
+                found[count] = j;
+                count += keep;
+            }
+        sortShort(found, count);   // by particle number, for carrying springs over
+        for (int k = 0; k < count; k++)
+            s.entries.push_back(newRowOf[found[k]]);
+        return count;
     }, newStart, newIndex);
     // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
     // scene keeps none).
@@ -271,6 +319,7 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
 }
 
 void DemEngine::setPairRows() {
+    rowVersion++;
     pairRowOf.resize(numParticles);
     for (int row = 0; row < (int) pairRowParticle.size(); row++)
         pairRowOf[pairRowParticle[row]] = row;
