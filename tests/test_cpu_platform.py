@@ -210,3 +210,40 @@ def test_steps_taken_one_call_at_a_time_equal_one_call(frozen, platform, threads
                  (together.angular_velocities, apart.angular_velocities), (together.torques, apart.torques)]:
         np.testing.assert_array_equal(a, b)
     assert together.mesh_angle(1) == apart.mesh_angle(1)
+
+
+@pytest.mark.parametrize("platform,threads,damping", [("Reference", None, "predicted"), ("CPU", 2, "predicted"),
+                                                      ("CPU", 2, "half_step")])
+def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, platform, threads, damping):
+    """Within a call of several steps the state is kept in the engine's row order, and a list rebuild in the
+    middle of the call renumbers the rows and permutes that state: the particles here move fast enough
+    (v ~ 2 m/s) for several rebuilds in 150 steps, which must give the bits of 150 separate step(1) calls
+    (those evaluate from OpenMM's particle order)."""
+    import warnings
+
+    x, v, w, bowl, impeller = frozen
+    scene = build(x, 20.0 * v, w, bowl, impeller)
+
+    def make():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            sim = scene.simulation(timestep=5.41e-6, platform=platform, threads=threads, damping=damping,
+                                   check_placement=False)
+        sim.integrator.setMeshAngle(1, 0.3)
+        return sim
+
+    together, apart = make(), make()
+    together.step(1)   # the lists exist from here on: the next call runs in row order
+    apart.step(1)
+    before = together.contact_statistics["neighbor_list_builds"]
+    together.step(150)
+    for _ in range(150):
+        apart.step(1)
+    assert together.contact_statistics["neighbor_list_builds"] - before >= 2
+    assert together.contact_statistics["pair_contacts"] > 0
+    for a, b in [(together.positions, apart.positions), (together.velocities, apart.velocities),
+                 (together.angular_velocities, apart.angular_velocities), (together.torques, apart.torques)]:
+        np.testing.assert_array_equal(a, b)
+    loads_together, loads_apart = together.mean_mesh_loads(), apart.mean_mesh_loads()
+    np.testing.assert_array_equal(loads_together["forces"], loads_apart["forces"])
+    np.testing.assert_array_equal(loads_together["torques"], loads_apart["torques"])
