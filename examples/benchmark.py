@@ -102,8 +102,9 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
                         angular_velocities=None if w is None else np.concatenate([w] * len(offsets)))
     if walls:
         bowl, impeller = meshes(scale)
-        if not moving and impeller_angle != 0.0:
-            # a static impeller where the stirring left the moving one
+        if impeller_angle != 0.0:
+            # the impeller where the stirring left it (a moving one turns on from there), so that the
+            # placement check at the simulation's start sees the blades where the particles saw them
             impeller = impeller.copy()
             impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle, MIPRO_AXIS)
         for k, o in enumerate(offsets):
@@ -226,9 +227,6 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
                                    properties=properties)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
-    if variant.get("moving", True) and variant.get("walls", True):
-        for tile in range(variant.get("tiles", 1) ** 2):
-            sim.integrator.setMeshAngle(2 * tile + 1, angle)   # the impellers where the stirring left them
     sim.step(warmup)
     counted = sim.device_counters
     start = time.perf_counter()
