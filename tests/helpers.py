@@ -89,3 +89,45 @@ def table1_drop(restitution, floor, fall_to=1.5e-3):
     while sim.positions[0, 1] < 1e-3:
         sim.step(1)
     return -sim.velocities[0, 1] / v_in
+
+
+def leak_test_scene():
+    """The leak test's scene: 200 particles in the Mi-Pro bowl, the impeller at 1,000 RPM.
+
+    Returns
+    -------
+    scene : openmmdem.Scene
+    impeller : trimesh.Trimesh
+        The impeller at angle 0 (m), for `leak_test_counts`.
+    """
+    from openmmdem.geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
+
+    mat = dem.Material(density=1750.0, restitution=0.9, friction=0.3)
+    scene = dem.Scene(normal_force="native")
+    scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
+    impeller = mipro_impeller()
+    scene.add_mesh(impeller, material=mat, motion=dem.Rotation(rpm=1000.0, axis=MIPRO_AXIS), name="impeller")
+    rng = np.random.default_rng(1)
+    g = np.stack(np.meshgrid(np.arange(-12, 13), [0, 1], np.arange(-12, 13), indexing="ij"), -1).reshape(-1, 3)
+    pos = g * [2.5e-3, 2.5e-3, 2.5e-3] + [0, 0.02, 0] + rng.uniform(-2e-4, 2e-4, g.shape)
+    r = np.hypot(pos[:, 0], pos[:, 2])
+    scene.add_particles(pos[(r > 0.008) & (r < 0.033)][:200], radius=1e-3, material=mat)
+    return scene, impeller
+
+
+def inside_bowl(x, radius=0.036, height=0.065):
+    """Whether each centre ``x`` ((N, 3) m) is inside the Mi-Pro bowl's cylinder."""
+    r = np.hypot(x[:, 0], x[:, 2])
+    return (r < radius) & (x[:, 1] > 0) & (x[:, 1] < height)
+
+
+def leak_test_counts(sim, impeller):
+    """How many particles of `leak_test_scene`'s run are outside the bowl and inside the turned impeller.
+
+    Returns
+    -------
+    outside, in_impeller : int
+    """
+    x = sim.positions
+    turned = impeller.copy().apply_transform(trimesh.transformations.rotation_matrix(-sim.mesh_angle(1), [0, 1, 0]))
+    return int((~inside_bowl(x)).sum()), int((trimesh.proximity.signed_distance(turned, x) > 0).sum())

@@ -10,15 +10,12 @@ import math
 
 import numpy as np
 import pytest
-import trimesh
 
-import openmmdem as dem
 from openmmdem.analysis.nearwall import NearWallAccumulator, NearWallWindow
-from openmmdem.geometry import MIPRO_AXIS, mipro_bowl, mipro_impeller
 from openmmdem.study.presets import preset
 from openmmdem.study.procedure import build_scene
 from test_gpu_opencl import _WHY, GPU, MIXED
-from test_walls import inside_bowl
+from helpers import leak_test_counts, leak_test_scene
 
 pytestmark = pytest.mark.skipif(_WHY is not None, reason=str(_WHY))
 
@@ -27,23 +24,11 @@ def test_no_leaks_from_the_mipro_bowl_at_1000_rpm_on_the_gpu():
     """tests/test_walls.py's leak test, on the GPU kernels: 200 particles flung by the impeller at
     1,000 RPM for 0.2 s (37,000 steps), none outside the bowl or inside the impeller at the end.
     Cost: about 8 s on PoCL on two cores (15 s with the machine shared)."""
-    mat = dem.Material(density=1750.0, restitution=0.9, friction=0.3)
-    scene = dem.Scene(normal_force="native")
-    scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
-    impeller = mipro_impeller()
-    scene.add_mesh(impeller, material=mat, motion=dem.Rotation(rpm=1000.0, axis=MIPRO_AXIS), name="impeller")
-    rng = np.random.default_rng(1)
-    g = np.stack(np.meshgrid(np.arange(-12, 13), [0, 1], np.arange(-12, 13), indexing="ij"), -1).reshape(-1, 3)
-    pos = g * [2.5e-3, 2.5e-3, 2.5e-3] + [0, 0.02, 0] + rng.uniform(-2e-4, 2e-4, g.shape)
-    r = np.hypot(pos[:, 0], pos[:, 2])
-    pos = pos[(r > 0.008) & (r < 0.033)][:200]
-    scene.add_particles(pos, radius=1e-3, material=mat)
+    scene, impeller = leak_test_scene()
     sim = scene.simulation(timestep=5.41e-6, platform=GPU, properties=MIXED)
     sim.run(0.2)
     x = sim.positions
-    outside = int((~inside_bowl(x)).sum())
-    in_impeller = int((trimesh.proximity.signed_distance(impeller.copy().apply_transform(
-        trimesh.transformations.rotation_matrix(-sim.mesh_angle(1), [0, 1, 0])), x) > 0).sum())
+    outside, in_impeller = leak_test_counts(sim, impeller)
     print(f"{GPU}: {len(x)} particles after 0.2 s at 1000 RPM: {outside} outside the bowl, {in_impeller} inside the "
           f"impeller; mean speed {np.linalg.norm(sim.velocities, axis=1).mean():.3f} m/s")
     assert outside == 0 and in_impeller == 0

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 import openmmdem as dem
-from helpers import square_floor, table1_drop
-from openmmdem.geometry import MIPRO_AXIS, MeshError, mipro_bowl, mipro_impeller
+from helpers import leak_test_counts, leak_test_scene, square_floor, table1_drop
+from openmmdem.geometry import MeshError
 
 PHASES = np.arange(40) / 40.0
 
@@ -167,29 +167,12 @@ def test_rotating_disc_carries_a_particle_and_the_angle_does_not_drift(wall_velo
     assert -np.pi < np.arctan2(x[2], x[0]) < 0
 
 
-def inside_bowl(x, radius=0.036, height=0.065):
-    r = np.hypot(x[:, 0], x[:, 2])
-    return (r < radius) & (x[:, 1] > 0) & (x[:, 1] < height)
-
-
 def test_no_leaks_from_the_mipro_bowl_at_1000_rpm():
-    mat = dem.Material(density=1750.0, restitution=0.9, friction=0.3)
-    scene = dem.Scene(normal_force="native")
-    scene.add_mesh(mipro_bowl(), material=mat, name="bowl")
-    impeller = mipro_impeller()
-    scene.add_mesh(impeller, material=mat, motion=dem.Rotation(rpm=1000.0, axis=MIPRO_AXIS), name="impeller")
-    rng = np.random.default_rng(1)
-    g = np.stack(np.meshgrid(np.arange(-12, 13), [0, 1], np.arange(-12, 13), indexing="ij"), -1).reshape(-1, 3)
-    pos = g * [2.5e-3, 2.5e-3, 2.5e-3] + [0, 0.02, 0] + rng.uniform(-2e-4, 2e-4, g.shape)
-    r = np.hypot(pos[:, 0], pos[:, 2])
-    pos = pos[(r > 0.008) & (r < 0.033)][:200]
-    scene.add_particles(pos, radius=1e-3, material=mat)
+    scene, impeller = leak_test_scene()
     sim = scene.simulation(timestep=5.41e-6)
     sim.run(0.2)
     x = sim.positions
-    outside = int((~inside_bowl(x)).sum())
-    in_impeller = int((trimesh.proximity.signed_distance(impeller.copy().apply_transform(
-        trimesh.transformations.rotation_matrix(-sim.mesh_angle(1), [0, 1, 0])), x) > 0).sum())
+    outside, in_impeller = leak_test_counts(sim, impeller)
     print(f"{len(x)} particles after 0.2 s at 1000 RPM: {outside} outside the bowl, {in_impeller} inside the impeller; "
           f"max overlap {sim.contact_statistics['max_overlap'] / 2e-3:.2%} of d")
     assert outside == 0 and in_impeller == 0
