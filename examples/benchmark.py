@@ -211,6 +211,16 @@ def _step_with_progress(sim, seconds, what, chunk=500):
 WET_BRIDGE = dict(volume=1e-11, surface_tension=0.072, contact_angle=0.0)
 
 
+def interleaved_medians(bed, cases, threads, steps):
+    """Time each (label, variant) case three times, the cases interleaved (a shared machine drifts), and
+    return {label: the median run}."""
+    runs = {label: [] for label, _ in cases}
+    for _ in range(3):
+        for label, variant in cases:
+            runs[label].append(run_case(bed, "CPU", "native", threads, steps, **variant))
+    return {label: sorted(rs, key=lambda row: row["rate"])[1] for label, rs in runs.items()}
+
+
 def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table (`properties`: the platform's)."""
     x, v, w, angle, scale = bed
@@ -448,13 +458,9 @@ def main(argv=None):
         print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same bed stirred "
               f"for {extra_stir:g} s at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the "
               f"physics does)")
-        runs = {label: [] for label, _ in CONTACT_MODELS}
-        for _ in range(3):
-            for label, variant in CONTACT_MODELS:
-                runs[label].append(run_case(bed, "CPU", "native", cores, steps, **variant))
+        medians = interleaved_medians(bed, CONTACT_MODELS, cores, steps)
         base = None
-        for label, _ in CONTACT_MODELS:
-            r = sorted(runs[label], key=lambda row: row["rate"])[1]
+        for label, r in medians.items():
             base = base or r["rate"]
             st = r["stats"]
             print(f"  {label:<44}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  pairs "
@@ -497,13 +503,9 @@ def main(argv=None):
               f"interleaved, median of 3 (wet: water bridges of {WET_BRIDGE['volume']:g} m^3; the bridges form as the "
               f"granules touch)")
         cases = [("dry (the paper's)", {}), ("wet", {"liquid_bridge": dem.LiquidBridge(**WET_BRIDGE)})]
-        runs = {label: [] for label, _ in cases}
-        for _ in range(3):
-            for label, variant in cases:
-                runs[label].append(run_case(bed, "CPU", "native", cores, steps, **variant))
+        medians = interleaved_medians(bed, cases, cores, steps)
         base = None
-        for label, _ in cases:
-            r = sorted(runs[label], key=lambda row: row["rate"])[1]
+        for label, r in medians.items():
             base = base or r["rate"]
             st = r["stats"]
             print(f"  {label:<20}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  {1e9 / r['rate']:6.1f} ns per "
