@@ -25,14 +25,37 @@ void sortShort(int* a, int n) {
     }
 }
 
+// How far the particles of some rows have moved since the pair list's build and since the near list's
+// (the largest squared distances), and whether every position is finite: the rebuild tests' one measure.
+struct RowTravel {
+    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
+    bool finite = true;
+
+    inline void add(const Vec3& xi, const Vec3& atBuild, const Vec3* atNear) {
+        double dx = xi[0] - atBuild[0], dy = xi[1] - atBuild[1], dz = xi[2] - atBuild[2];
+        double d2 = dx * dx + dy * dy + dz * dz;
+        maxDisp2 = std::max(maxDisp2, d2);
+        finite &= std::isfinite(d2);
+        if (atNear) {
+            double nx = xi[0] - (*atNear)[0], ny = xi[1] - (*atNear)[1], nz = xi[2] - (*atNear)[2];
+            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
+        }
+    }
+    // the largest squared travel since the build (infinite after a NaN: it forces a rebuild, which names
+    // the particle) and, in maxNear2, since the near list's build (infinite without a near list)
+    double result(bool near, double& maxNear2) const {
+        maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
+        return finite ? maxDisp2 : INFINITY;
+    }
+};
+
 } // namespace
 
 double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int end, double& maxNear2) {
     // The positions along the rows of the pair list, and how far each particle has moved since the
     // build and since the near list's build (whose positions are kept in row order for this): one pass
     // over the particles for all three.
-    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
-    bool finite = true;
+    RowTravel travel;
     const bool near = nearValid;
     const Vec3* __restrict p = x.data();
     const Vec3* __restrict q = positionsAtBuild.data();
@@ -47,24 +70,15 @@ double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int 
             __builtin_prefetch(&p[particle[row + Ahead]]);
         const Vec3 xi = p[particle[row]];
         out[row] = xi;
-        double dx = xi[0] - q[row][0], dy = xi[1] - q[row][1], dz = xi[2] - q[row][2];
-        double d2 = dx * dx + dy * dy + dz * dz;
-        maxDisp2 = std::max(maxDisp2, d2);
-        finite &= std::isfinite(d2);
-        if (near) {
-            double nx = xi[0] - qNear[row][0], ny = xi[1] - qNear[row][1], nz = xi[2] - qNear[row][2];
-            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
-        }
+        travel.add(xi, q[row], near ? &qNear[row] : nullptr);
     }
-    maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
-    return finite ? maxDisp2 : INFINITY;  // a NaN forces a rebuild, which names the particle
+    return travel.result(near, maxNear2);
 }
 
 double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const {
     // gatherRowPositions' displacements, for a caller that keeps the positions in row order; the forces
     // and torques the pair loop adds to start from zero (computeRows sets them).
-    double maxDisp2 = 0.0, maxNearDisp2 = 0.0;
-    bool finite = true;
+    RowTravel travel;
     const bool near = nearValid;
     const Vec3* __restrict p = rows.x;
     const Vec3* __restrict q = positionsAtBuild.data();
@@ -72,20 +86,11 @@ double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, 
     Vec3* __restrict f = rows.f;
     Vec3* __restrict torque = rows.q;
     for (int row = begin; row < end; row++) {
-        const Vec3 xi = p[row];
-        double dx = xi[0] - q[row][0], dy = xi[1] - q[row][1], dz = xi[2] - q[row][2];
-        double d2 = dx * dx + dy * dy + dz * dz;
-        maxDisp2 = std::max(maxDisp2, d2);
-        finite &= std::isfinite(d2);
-        if (near) {
-            double nx = xi[0] - qNear[row][0], ny = xi[1] - qNear[row][1], nz = xi[2] - qNear[row][2];
-            maxNearDisp2 = std::max(maxNearDisp2, nx * nx + ny * ny + nz * nz);
-        }
+        travel.add(p[row], q[row], near ? &qNear[row] : nullptr);
         f[row] = Vec3();
         torque[row] = Vec3();
     }
-    maxNear2 = near && finite ? maxNearDisp2 : INFINITY;
-    return finite ? maxDisp2 : INFINITY;
+    return travel.result(near, maxNear2);
 }
 
 void DemEngine::gatherRowState(const EvaluationState& st, int begin, int end) {
