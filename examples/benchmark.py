@@ -262,6 +262,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
         row.update(build=(p["check_s"] + p["build_s"]) * per, pairs=p["pairs_s"] * per, walls=p["walls_s"] * per,
                    engine=p["total_s"] * per, builds=p["builds"], evaluations=p["evaluations"],
                    engine_threads=p["threads"], near_builds=p.get("near_builds"), pair_entries=p.get("pair_entries"),
+                   unmeasured=p.get("unmeasured"),
                    near_entries=p.get("near_entries"), wall_candidates=p.get("wall_candidates"))
         # one list rebuild, ms: the whole of it, and its pair list and wall candidates (the first build, from
         # scratch, counts among the latter two)

@@ -214,11 +214,16 @@ def test_steps_taken_one_call_at_a_time_equal_one_call(frozen, platform, threads
 
 @pytest.mark.parametrize("platform,threads,damping", [("Reference", None, "predicted"), ("CPU", 2, "predicted"),
                                                       ("CPU", 2, "half_step")])
-def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, platform, threads, damping):
+def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, platform, threads, damping, tmp_path,
+                                                                     monkeypatch):
     """Within a call of several steps the state is kept in the engine's row order, and a list rebuild in the
     middle of the call renumbers the rows and permutes that state: the particles here move fast enough
     (v ~ 2 m/s) for several rebuilds in 150 steps, which must give the bits of 150 separate step(1) calls
-    (those evaluate from OpenMM's particle order)."""
+    (those evaluate from OpenMM's particle order).  Between the steps of one call the engine also skips
+    measuring the displacements while the integrator's bounds on the travel show that no list is due
+    (the profile counts those evaluations): the step(1) calls always measure, so a wrong skip would show."""
+    import gc
+    import json
     import warnings
 
     x, v, w, bowl, impeller = frozen
@@ -232,7 +237,11 @@ def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, pl
         sim.integrator.setMeshAngle(1, 0.3)
         return sim
 
-    together, apart = make(), make()
+    profile = tmp_path / "profile.jsonl"
+    monkeypatch.setenv("OPENMMDEM_PROFILE", str(profile))
+    together = make()
+    monkeypatch.delenv("OPENMMDEM_PROFILE")
+    apart = make()
     together.step(1)   # the lists exist from here on: the next call runs in row order
     apart.step(1)
     before = together.contact_statistics["neighbor_list_builds"]
@@ -247,3 +256,7 @@ def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, pl
     loads_together, loads_apart = together.mean_mesh_loads(), apart.mean_mesh_loads()
     np.testing.assert_array_equal(loads_together["forces"], loads_apart["forces"])
     np.testing.assert_array_equal(loads_together["torques"], loads_apart["torques"])
+    del together
+    gc.collect()
+    counts = json.loads(profile.read_text().splitlines()[-1])
+    assert 0 < counts["unmeasured"] < counts["evaluations"]

@@ -140,8 +140,11 @@ void DemEngine::readCheckpoint(std::istream& in) {
     if ((pairStart.size() != (size_t) numParticles + 1 || pairRowParticle.size() != (size_t) numParticles ||
          positionsAtBuild.size() != (size_t) numParticles) && !pairStart.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (neighbour list)");
-    if (listsBuilt)
+    if (listsBuilt) {
         setPairRows();
+        setPositionExtent();
+    }
+    travelSinceBuild = travelSinceNear = -1.0;   // measured again at the next evaluation
     if (anyBridge ? pairBridge.size() != pairIndex.size() : !pairBridge.empty())
         throw OpenMMException("DemForce checkpoint does not match this System (liquid bridges: the scene " +
                               std::string(anyBridge ? "has them, the checkpoint's has none" : "has none, the checkpoint's has them") + ")");

@@ -31,6 +31,7 @@ DemEngine::~DemEngine() {
     std::ofstream out(profile.path, std::ios::app);
     out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
         << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
+        << ", \"unmeasured\": " << profile.unmeasured
         << ", \"near_builds\": " << nearBuilds << ", \"pair_entries\": " << pairIndex.size()
         << ", \"near_entries\": " << nearEntries << ", \"wall_candidates\": " << wallCandidates.size() / 2 << ", \"near_skin\": " << nearSkin
         << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
@@ -254,6 +255,7 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
     positionsAtBuild.resize(numParticles);
     for (int row = 0; row < numParticles; row++)
         positionsAtBuild[row] = x[pairRowParticle[row]];
+    setPositionExtent();
     listsBuilt = true;
     setPartitions();
     stats.neighborListBuilds++;
@@ -382,6 +384,9 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
     SpinBarrier barrier(T);
     bool check = !rebuild, stale = false, nearRemade = false;
     const double builtNearSkin = nextNearSkin;
+    // State kept in row order between steps of one call: the caller's bound on this step's travel may show
+    // that no list can be due, and then the displacements are not measured (the same verdicts).
+    bool still = inRows && !rebuild && travelBoundsSayStill(state.rows->travelBound);
     auto task = [&](int t) {
         ThreadScratch& s = perThread[t];
         {
@@ -393,14 +398,14 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
             if (inRows)
-                s.maxDisp2 = rowDisplacements(*state.rows, begin, end, s.maxNearDisp2);
+                s.maxDisp2 = rowDisplacements(*state.rows, begin, end, !still, s.maxNearDisp2);
             else {
                 s.maxDisp2 = gatherRowPositions(*state.x, begin, end, s.maxNearDisp2);
                 gatherRowState(state, begin, end);
             }
             barrier.wait();
         }
-        if (check) {
+        if (check && !still) {
             double m = 0.0;
             for (int u = 0; u < T; u++)
                 m = std::max(m, perThread[u].maxDisp2);
@@ -417,7 +422,7 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
         double maxNear2 = 0.0;
         for (int u = 0; u < T; u++)
             maxNear2 = std::max(maxNear2, perThread[u].maxNearDisp2);
-        const bool remakeNear = nearListNeedsRebuild(maxNear2);
+        const bool remakeNear = !still && nearListNeedsRebuild(maxNear2);
         if (remakeNear && t == 0)
             nearRemade = true;
         if (remakeNear)
@@ -501,7 +506,25 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
         setRowViews();
         rebuild = true;
         check = false;
+        still = false;
         runOnThreads(pool, task);
+    }
+    // The travel bounds for the next evaluation: from what was measured, or summed on from the caller's.
+    if (!inRows) {
+        travelSinceBuild = travelSinceNear = -1.0;   // the next evaluation from row order measures again
+    }
+    else if (still) {
+        travelSinceBuild += travelWithRoundOff(state.rows->travelBound);
+        travelSinceNear += travelWithRoundOff(state.rows->travelBound);
+    }
+    else {
+        double maxDisp2 = 0.0, maxNear2 = 0.0;
+        for (const ThreadScratch& s : perThread) {
+            maxDisp2 = std::max(maxDisp2, s.maxDisp2);
+            maxNear2 = std::max(maxNear2, s.maxNearDisp2);
+        }
+        travelSinceBuild = rebuild ? 0.0 : std::sqrt(maxDisp2);
+        travelSinceNear = nearRemade ? 0.0 : std::sqrt(maxNear2);
     }
     evaluationsSinceNear++;
     if (nearRemade) {
@@ -569,6 +592,7 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
         }
         profile.evaluations++;
         profile.builds += rebuild ? 1 : 0;
+        profile.unmeasured += still ? 1 : 0;
         // check: mesh update and displacement check; build: the rebuild (when one was needed)
         profile.check += (stale ? t1 : t2) - t0;
         profile.build += stale ? t2 - t1 : 0.0;

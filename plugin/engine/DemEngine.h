@@ -43,6 +43,11 @@ struct DemEvaluationInputs {
 struct DemRowState {
     OpenMM::Vec3 *x = nullptr, *v = nullptr, *w = nullptr, *vDamp = nullptr, *wDamp = nullptr;
     OpenMM::Vec3 *f = nullptr, *q = nullptr;
+    // An upper bound on how far any particle moved since the last computeRows with this caller (the engine
+    // adds the round-off of the positions), or negative when unknown (the first evaluation of a call, or positions
+    // set since): while the bounds summed since the lists' builds show that no particle can have come near
+    // their skins, the engine skips measuring the displacements (DemEngine::travelBoundsSayStill).
+    double travelBound = -1.0;
 };
 
 /**
@@ -248,6 +253,7 @@ private:
         bool enabled = false;
         std::string path;
         long long evaluations = 0, builds = 0;
+        long long unmeasured = 0;   // evaluations whose displacements the travel bounds made unnecessary
         double total = 0, check = 0, build = 0, pairs = 0, walls = 0;
         double pairList = 0, wallList = 0;   // the two parts of the list builds (the first one included)
         double first = -1.0;  // the first evaluation, excluded from the totals
@@ -268,12 +274,23 @@ private:
      * build, and set maxNear2 to that since the near list's.
      */
     double gatherRowPositions(const std::vector<OpenMM::Vec3>& positions, int begin, int end, double& maxNear2);
-    /** The same displacements for positions already in row order (gathering nothing); also clears rows
-        [begin, end) of f and q. */
-    double rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const;
+    /** The same displacements for positions already in row order (gathering nothing; with measure false,
+        none: 0 is returned); also clears rows [begin, end) of f and q. */
+    double rowDisplacements(const DemRowState& rows, int begin, int end, bool measure, double& maxNear2) const;
     /** Gather rows [begin, end) of the state's row-order arrays (and set those of the forces and torques). */
     void gatherRowState(const EvaluationState& state, int begin, int end);
     bool displacementNeedsRebuild(double maxDisp2) const;
+    // Upper bounds on the largest travel since the pair list's and the near list's builds, summed from the
+    // callers' DemRowState::travelBound and set again from each measurement (negative: unknown).  When they
+    // show that neither list can be due, the measurement, a pass over every particle, is skipped: the
+    // verdicts, and so every trajectory, are those the measurement would give.
+    double travelSinceBuild = -1.0, travelSinceNear = -1.0;
+    double positionExtent = 0.0;   // the largest |x| at the pair list's build, plus its skin: sets the round-off
+    void setPositionExtent();      // from positionsAtBuild
+    /** A caller's travel bound with the round-off of one drift and of the measured distances added. */
+    double travelWithRoundOff(double bound) const;
+    /** Whether the bounds, with a step of `bound` more travel, show that neither list is due (DemPairList.cpp). */
+    bool travelBoundsSayStill(double bound) const;
     /** The near list of rows [begin, end) from the pair list, at the positions of rowPositions, with skin
      * `margin`; returns the number of entries it holds (DemPairList.cpp). */
     long long buildNearRows(int begin, int end, double margin);

@@ -4,6 +4,7 @@
 #include "DemParallel.h"
 #include "PerParticleLists.h"
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 
 using namespace OpenMMDem;
@@ -75,9 +76,16 @@ double DemEngine::gatherRowPositions(const std::vector<Vec3>& x, int begin, int 
     return travel.result(near, maxNear2);
 }
 
-double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, double& maxNear2) const {
-    // gatherRowPositions' displacements, for a caller that keeps the positions in row order; the forces
-    // and torques the pair loop adds to start from zero (computeRows sets them).
+double DemEngine::rowDisplacements(const DemRowState& rows, int begin, int end, bool measure, double& maxNear2) const {
+    // gatherRowPositions' displacements (unless the travel bounds made them unnecessary: measure false),
+    // for a caller that keeps the positions in row order; the forces and torques the pair loop adds to
+    // start from zero (computeRows sets them).
+    if (!measure) {
+        std::fill(rows.f + begin, rows.f + end, Vec3());
+        std::fill(rows.q + begin, rows.q + end, Vec3());
+        maxNear2 = 0.0;
+        return 0.0;
+    }
     RowTravel travel;
     const bool near = nearValid;
     const Vec3* __restrict p = rows.x;
@@ -188,6 +196,32 @@ void DemEngine::chooseNearSkin(long long previousEntries, long long lifetime, in
     const double shell = std::max(1.0, (double) (previousEntries - contacts)), life = std::max(1.0, (double) lifetime);
     const double ratio = std::min(4.0, std::max(0.25, std::sqrt(pair / (shell * life))));
     nextNearSkin = std::min(skin, std::max(0.02 * skin, s * std::sqrt(ratio)));
+}
+
+void DemEngine::setPositionExtent() {
+    double maxPosition2 = 0.0;
+    for (const Vec3& p : positionsAtBuild)
+        maxPosition2 = std::max(maxPosition2, p.dot(p));
+    positionExtent = std::sqrt(maxPosition2) + skin;
+}
+
+double DemEngine::travelWithRoundOff(double bound) const {
+    // x + v dt rounds each coordinate by half an ulp of |x|, which stays below the extent until the next
+    // build; four ulps cover that and the rounding of the measured distances.
+    return bound + 4.0 * DBL_EPSILON * positionExtent;
+}
+
+bool DemEngine::travelBoundsSayStill(double bound) const {
+    // The measured verdicts compare the displacements (computed: within round-off of the true ones, which
+    // travelWithRoundOff and the relative margin here cover) against the same thresholds.
+    if (!(bound >= 0.0) || !(travelSinceBuild >= 0.0) || !(travelSinceNear >= 0.0) || !nearValid)
+        return false;
+    bound = travelWithRoundOff(bound);
+    const double margin = 1.0 + 1e-9;
+    const double sinceBuild = (travelSinceBuild + bound) * margin, sinceNear = (travelSinceNear + bound) * margin;
+    if (!(sinceBuild < INFINITY) || displacementNeedsRebuild(sinceBuild * sinceBuild))
+        return false;
+    return !nearListNeedsRebuild(sinceNear * sinceNear);
 }
 
 bool DemEngine::displacementNeedsRebuild(double maxDisp2) const {

@@ -5,6 +5,7 @@
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferencePlatform.h"
 #include <atomic>
+#include <cfloat>
 #include <cmath>
 #include <cstdint>
 #include <istream>
@@ -281,7 +282,8 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                       rows.inverseMass.data(), rows.inverseInertia.data(), fixedParticles.empty() ? nullptr : rows.gravityScale.data(),
                       checkTravel ? rows.maxStepTravel2.data() : nullptr, engine->rowParticles().data()};
     };
-    DemRowState rowState;
+    DemRowState rowState;   // its travelBound: unknown for the call's first evaluation
+    driftSpeed2.resize(T);
     // Row order back to particle order: the state (and, with `forces`, the forces and torques).
     auto leaveRows = [&](bool forces) {
         const int* particle = engine->rowParticles().data();
@@ -374,6 +376,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             int begin, end;
             blockOf(n, t, T, begin, end);
             int bad = n, fast = n;
+            double maxV2 = 0.0;   // of the next step's drift, for its travel bound
             Vec3* __restrict x = k.x;
             Vec3* __restrict vel = k.v;
             Vec3* __restrict w = k.w;
@@ -399,14 +402,24 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                 if (another) {
                     wKept[i] = w[i];
                     firstHalfKickAndDrift(k, i);
+                    maxV2 = std::max(maxV2, vel[i].dot(vel[i]));
                 }
             }
+            driftSpeed2[t] = maxV2;
             if (bad < n)
                 lowerTo(firstBad, bad);
             if (fast < n)
                 lowerTo(firstFast, fast);
         });
         forcesValid = !(another && direct);
+        if (inRows && another) {
+            // How far any particle moved in the drift just taken: |v| dt at most (the engine adds the
+            // round-off of the positions).
+            double maxV2 = 0.0;
+            for (int t = 0; t < T; t++)
+                maxV2 = std::max(maxV2, driftSpeed2[t]);
+            rowState.travelBound = std::sqrt(maxV2) * dt * (1.0 + 8.0 * DBL_EPSILON);
+        }
         if (context.getParameters() != cachedParameters)   // compare, so a step allocates nothing
             cachedParameters = context.getParameters();
         data.time += dt;

@@ -68,6 +68,7 @@ private:
     std::vector<OpenMM::Vec3> cachedPositions, cachedVelocities, cachedSpins;
     std::map<std::string, double> cachedParameters;
     bool forcesValid = false, maybeChanged = false;
+    std::vector<double> driftSpeed2;   // per thread: the largest |v|^2 of a drift
     // Row order (DemEngine::rowParticles) for the steps of one call when the integrator evaluates the
     // DemForce itself: the state, forces, kept copies and per-particle constants of the kick, gathered at
     // the call's start and written back at its end (the engine permutes the state at a list rebuild).
