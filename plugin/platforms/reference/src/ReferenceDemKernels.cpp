@@ -389,21 +389,38 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             Vec3* __restrict xKept = k.xKept;
             Vec3* __restrict vKept = k.vKept;
             Vec3* __restrict wKept = k.wKept;
+            Vec3* __restrict vPredicted = k.vPredicted;
+            Vec3* __restrict wPredicted = k.wPredicted;
             for (int i = begin; i < end; i++) {
-                vel[i] += (force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g)) * (0.5 * dt);
-                w[i] += torque[i] * (invInertia[i] * 0.5 * dt);
-                xKept[i] = x[i];
-                vKept[i] = vel[i];
+                // The acceleration and its half kick serve both half kicks: the arithmetic of
+                // firstHalfKickAndDrift and of a step alone, each value computed once.
+                const Vec3 a = force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g);
+                const Vec3 halfKick = a * (0.5 * dt);
+                const Vec3 xi = x[i];
+                Vec3 vi = vel[i] + halfKick;
+                Vec3 wi = w[i] + torque[i] * (invInertia[i] * 0.5 * dt);
+                xKept[i] = xi;
+                vKept[i] = vi;
+                const double v2 = vi.dot(vi);
                 // the first bad particle by number, whatever the order of the pass
-                if (!std::isfinite(x[i].dot(x[i]) + vel[i].dot(vel[i]) + w[i].dot(w[i])))
+                if (!std::isfinite(xi.dot(xi) + v2 + wi.dot(wi)))
                     bad = std::min(bad, k.particle != nullptr ? k.particle[i] : i);
-                if (travel2 != nullptr && vel[i].dot(vel[i]) * dt * dt > travel2[i])
+                if (travel2 != nullptr && v2 * dt * dt > travel2[i])
                     fast = std::min(fast, k.particle != nullptr ? k.particle[i] : i);
                 if (another) {
-                    wKept[i] = w[i];
-                    firstHalfKickAndDrift(k, i);
-                    maxV2 = std::max(maxV2, vel[i].dot(vel[i]));
+                    wKept[i] = wi;
+                    const Vec3 alphaHalf = torque[i] * invInertia[i] * (0.5 * dt);
+                    vi += halfKick;
+                    wi += alphaHalf;
+                    x[i] = xi + vi * dt;
+                    if (predicted) {
+                        vPredicted[i] = vi + halfKick;
+                        wPredicted[i] = wi + alphaHalf;
+                    }
+                    maxV2 = std::max(maxV2, vi.dot(vi));
                 }
+                vel[i] = vi;
+                w[i] = wi;
             }
             driftSpeed2[t] = maxV2;
             if (bad < n)
