@@ -21,7 +21,7 @@ inline void normalLawVariables(const DemContactParameters& p, const DemContactIn
     v[NormalLawProgram::Beta] = -p.zeta;
 }
 
-inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
+__attribute__((always_inline)) inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
                                         double historyDt, double guardDt) {
     if (p.normalLaw == DEM_NORMAL_CUSTOM) {
         double v[NormalLawProgram::NumVariables];

@@ -22,7 +22,9 @@ class NormalLawProgram;
 #define DEM_REAL double
 #define DEM_REAL3 OpenMM::Vec3
 #define DEM_MAKE3(x, y, z) OpenMM::Vec3(x, y, z)
-#define DEM_FN inline
+// Inlined into the pair and wall loops: called once per contact, a call would pass the input and
+// output structs through memory.
+#define DEM_FN inline __attribute__((always_inline))
 #define DEM_SQRT(x) std::sqrt(x)
 #define DEM_FMAX(a, b) std::max<double>(a, b)
 #define DEM_FMIN(a, b) std::min<double>(a, b)
