@@ -305,6 +305,9 @@ private:
     /** The contacts of rows [begin, end), their forces and torques added to force and torque (row order). */
     void computePairs(int begin, int end, const EvaluationState& state, OpenMM::Vec3* force, OpenMM::Vec3* torque,
                       char* touched, ThreadScratch& out);
+    template <bool Wet, bool Advance>
+    void computePairsWith(int begin, int end, const EvaluationState& state, OpenMM::Vec3* force, OpenMM::Vec3* torque,
+                          char* touched, ThreadScratch& out);
     /** The wall contacts of particles [begin, end); particle i's state is at index at[i] of the arrays
         (at null: at i), its forces and torques added to forces and torques there. */
     void computeWalls(int begin, int end, const int* at, const OpenMM::Vec3* x, const OpenMM::Vec3* vHist,

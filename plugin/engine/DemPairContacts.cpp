@@ -12,6 +12,20 @@ using namespace OpenMMDem::TriangleGeometry;
 
 void DemEngine::computePairs(int begin, int end, const EvaluationState& state, Vec3* forces, Vec3* torque, char* touched,
                              ThreadScratch& out) {
+    // The first pass's variants, chosen once per call: a flag tested per list entry costs about as much
+    // as the rest of the entry's test.
+    const bool advance = anyFriction && historyDt > 0.0;
+    if (anyBridge)
+        advance ? computePairsWith<true, true>(begin, end, state, forces, torque, touched, out)
+                : computePairsWith<true, false>(begin, end, state, forces, torque, touched, out);
+    else
+        advance ? computePairsWith<false, true>(begin, end, state, forces, torque, touched, out)
+                : computePairsWith<false, false>(begin, end, state, forces, torque, touched, out);
+}
+
+template <bool Wet, bool Advance>
+void DemEngine::computePairsWith(int begin, int end, const EvaluationState& state, Vec3* forces, Vec3* torque, char* touched,
+                                 ThreadScratch& out) {
     // Local pointers: the force arrays could alias the members as far as the compiler knows, and it would
     // reload every member pointer after each store.
     // Everything in row order (EvaluationState): positions, radii, velocities, spins, and the forces and
@@ -34,13 +48,14 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     // The integrator's in-step evaluation (historyDt > 0) is committed right after it, so it updates the
     // springs in place; any other evaluation (getState, historyDt = 0) reads them and writes nothing.
     // A spring is valid only while its entry is active, so ending a contact just clears the flag.
-    const bool advance = history && historyDt > 0.0;
+    // (Advance: history && historyDt > 0, chosen by computePairs.)
+    constexpr bool advance = Advance;
     Vec3* xiStore = history ? pairXi.data() : nullptr;
     char* active = history ? pairActive.data() : nullptr;
     // Liquid bridges (only in a scene that has them): an entry is evaluated while its particles touch or a
     // bridge joins them, which forms on touching and holds until the gap exceeds the rupture distance.  The
-    // in-step evaluation updates the flags in place, as it does the springs.
-    const bool wet = anyBridge;
+    // in-step evaluation updates the flags in place, as it does the springs.  (Wet: anyBridge.)
+    constexpr bool wet = Wet;
     const bool advanceBridges = wet && historyDt > 0.0;
     char* bridge = wet ? pairBridge.data() : nullptr;
     const int* __restrict rowMat = rowMaterial.data();
@@ -63,6 +78,7 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     const int capacity = Batch + maxEntries;   // a batch closes once it holds Batch contacts
     if ((int) out.found.size() < 4 * capacity)
         out.found.resize(4 * capacity);
+    // batch b: the entries of its contacts, then their rows (written once per row, not per entry)
     int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
     // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
     // level holds beside the rows that pass 1 streams through.
@@ -78,6 +94,8 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     };
     int nextRow = begin;
     auto collectBatch = [&](int* __restrict batch) {
+        int* __restrict entries = batch;
+        int* __restrict rowsOf = batch + capacity;
         int count = 0;
         while (nextRow < end && count < Batch) {
             const int row = nextRow++;
@@ -90,8 +108,7 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
                 const double sumR = ri + radS[jRow];
                 const double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
                 const bool inContact = d2 < sumR * sumR;
-                batch[2 * count] = row;
-                batch[2 * count + 1] = e;
+                entries[count] = e;
                 if (advance)
                     active[e] &= (char) inContact;
                 if (wet) {
@@ -106,7 +123,8 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
             if (count > first)
                 prefetchParticle(row);
             for (int k = first; k < count; k++) {
-                const int e = batch[2 * k + 1];
+                const int e = entries[k];
+                rowsOf[k] = row;
                 if (history)
                     __builtin_prefetch(&xiStore[e], 1, 1);
                 prefetchParticle(index[e]);
@@ -121,9 +139,10 @@ void DemEngine::computePairs(int begin, int end, const EvaluationState& state, V
     int current = 0, currentCount = collectBatch(batches[0]);
     while (currentCount > 0) {
         const int nextCount = collectBatch(batches[1 - current]);
-        const int* __restrict batch = batches[current];
+        const int* __restrict batchEntries = batches[current];
+        const int* __restrict batchRows = batches[current] + capacity;
         for (int k = 0; k < currentCount; k++) {
-            const int row = batch[2 * k], e = batch[2 * k + 1];
+            const int row = batchRows[k], e = batchEntries[k];
             // i and j: the rows of the two particles
             const int i = row, jRow = index[e], j = jRow;
             const double ri = radS[row], rj = radS[jRow];
