@@ -244,10 +244,13 @@ def oblique_ode(speed, angle_deg, restitution, friction, cap="compressive"):
     separated.terminal, separated.direction = True, -1
 
     def starts_sliding(t, y):
+        # A stick phase entered from sliding starts with the force exactly at the limit; solve_ivp finds
+        # only strict sign changes after the start, so the limit is raised by a part in 1e9: a stick that
+        # cannot hold (the force at once grows past the limit) is then ended at once instead of missed.
         d, u, vt, w, xi = y
         fn, _, _ = normal(d, u)
         kt, etat = tangential_coefficients(d)
-        return abs(kt * xi + etat * (vt + (R - d) * w)) - limit(fn) if d > 1e-9 * R else -1.0
+        return abs(kt * xi + etat * (vt + (R - d) * w)) - limit(fn) * (1.0 + 1e-9) if d > 1e-9 * R else -1.0
     starts_sliding.terminal, starts_sliding.direction = True, 1
 
     def sticks_again(sign):
