@@ -262,7 +262,8 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
         row.update(build=(p["check_s"] + p["build_s"]) * per, pairs=p["pairs_s"] * per, walls=p["walls_s"] * per,
                    engine=p["total_s"] * per, builds=p["builds"], evaluations=p["evaluations"],
                    engine_threads=p["threads"], near_builds=p.get("near_builds"), pair_entries=p.get("pair_entries"),
-                   near_entries=p.get("near_entries"), wall_candidates=p.get("wall_candidates"))
+                   near_entries=p.get("near_entries"), wall_candidates=p.get("wall_candidates"),
+                   near_wall_entries=p.get("near_wall_entries"), near_wall_remakes=p.get("near_wall_remakes"))
         # one list rebuild, ms: the whole of it, and its pair list and wall candidates (the first build, from
         # scratch, counts among the latter two)
         if p["builds"]:

@@ -44,12 +44,12 @@ def against_the_walls(n=200, seed=3):
     return x, v, w, bowl, impeller
 
 
-def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=0.01):
+def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=0.01, rpm=250.0):
     scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
     mat = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling)
     scene.add_particles(x, radius=R, material=mat, velocities=v, angular_velocities=w)
     scene.add_mesh(bowl, mat, name="bowl")
-    scene.add_mesh(impeller, mat, motion=dem.Rotation(rpm=250.0, axis=MIPRO_AXIS), name="impeller")
+    scene.add_mesh(impeller, mat, motion=dem.Rotation(rpm=rpm, axis=MIPRO_AXIS), name="impeller")
     return scene
 
 
@@ -247,3 +247,72 @@ def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, pl
     loads_together, loads_apart = together.mean_mesh_loads(), apart.mean_mesh_loads()
     np.testing.assert_array_equal(loads_together["forces"], loads_apart["forces"])
     np.testing.assert_array_equal(loads_together["torques"], loads_apart["torques"])
+
+
+def beside_the_blades(n=80, seed=5):
+    """Particles a little way off the impeller's blades (up to 0.3 mm) and falling onto the bowl's floor from
+    up to 0.5 mm above it, apart from each other and from every triangle (SI): the turning blades reach the
+    first one after another, the others land within 200 steps."""
+    import trimesh
+
+    rng = np.random.default_rng(seed)
+    bowl, impeller = mipro_scene_meshes()
+    centres, normals = impeller.triangles_center, impeller.face_normals
+    blade = np.flatnonzero((np.hypot(centres[:, 0], centres[:, 2]) > 0.008) & (centres[:, 1] < 0.017))
+    picks = rng.choice(blade, n, replace=False)
+    a, rr = rng.uniform(0, 2 * np.pi, n // 2), rng.uniform(0.01, 0.03, n // 2)
+    x = np.concatenate([centres[picks] + normals[picks] * (R + rng.uniform(0.0, 0.3e-3, (n, 1))),
+                        np.column_stack([rr * np.cos(a), R + rng.uniform(0.15e-3, 0.5e-3, n // 2), rr * np.sin(a)])])
+    v = rng.normal(scale=0.02, size=x.shape)
+    v[n:, 1] = -rng.uniform(0.3, 0.6, n // 2)
+    clear = np.minimum(np.abs(trimesh.proximity.signed_distance(impeller, x)),
+                       np.abs(trimesh.proximity.signed_distance(bowl, x))) >= R
+    keep = []
+    for k in np.flatnonzero(clear):
+        if all(np.linalg.norm(x[k] - x[j]) > 2.05 * R for j in keep):
+            keep.append(k)
+    return x[keep], v[keep], rng.normal(scale=10.0, size=(len(keep), 3)), bowl, impeller
+
+
+@pytest.mark.parametrize("platform,threads", [("Reference", None), ("CPU", 2)])
+def test_near_wall_lists_remade_as_the_impeller_turns_miss_no_contact(platform, threads, tmp_path, monkeypatch):
+    """The wall loop reads, per particle, only the wall candidates within a small skin of touching, a list the
+    particle remakes once its own travel plus the impeller's turn could have used that skin up.  A checkpoint
+    loaded before every step makes every particle remake its list at every step, as if there were none.  Here
+    the blades sweep into particles that wait beside them (their tips cross that skin in about twenty steps,
+    the pair list's in about two hundred): the two runs must agree bit for bit, wall contacts and loads on
+    the meshes included, while the uninterrupted one remakes far fewer lists."""
+    import gc
+    import json
+    import warnings
+
+    scene = build(*beside_the_blades())
+    profile = tmp_path / "profile.jsonl"
+    monkeypatch.setenv("OPENMMDEM_PROFILE", str(profile))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        kept, remade = (scene.simulation(timestep=5.41e-6, platform=platform, threads=threads, check_placement=False)
+                        for _ in range(2))
+    monkeypatch.delenv("OPENMMDEM_PROFILE")
+
+    def walls(s):
+        return [s.contact_statistics[k] for k in ("wall_face_contacts", "wall_edge_contacts", "wall_vertex_contacts")]
+
+    counts_kept, counts_remade = [], []
+    for _ in range(200):
+        kept.step(1)
+        counts_kept.append(walls(kept))
+        remade.context.loadCheckpoint(remade.context.createCheckpoint())
+        remade.step(1)
+        counts_remade.append(walls(remade))
+    assert counts_kept == counts_remade
+    assert sum(map(sum, counts_kept[100:])) > 100   # the blades keep meeting particles
+    for a, b in [(kept.positions, remade.positions), (kept.velocities, remade.velocities),
+                 (kept.angular_velocities, remade.angular_velocities), (kept.forces, remade.forces)]:
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(kept.mean_mesh_loads()["torques"], remade.mean_mesh_loads()["torques"])
+    assert kept.contact_statistics["neighbor_list_builds"] < 10
+    del kept, remade
+    gc.collect()
+    remakes = sorted(json.loads(line)["near_wall_remakes"] for line in profile.read_text().splitlines())
+    assert len(remakes) == 2 and 0 < remakes[0] < 0.3 * remakes[1]

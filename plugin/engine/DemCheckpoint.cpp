@@ -156,6 +156,7 @@ void DemEngine::readCheckpoint(std::istream& in) {
         throw OpenMMException("DemForce checkpoint does not match this System (wall contact history)");
     wallCountTrial.assign(numParticles, 0);
     wallHistoryTrial.assign(wallHistory.size(), WallHistory());
+    resetNearWallLists();
     if (listsBuilt)
         setPartitions();
 }

@@ -8,7 +8,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <string>
 
@@ -28,11 +30,17 @@ double now() {
 DemEngine::~DemEngine() {
     if (!profile.enabled || profile.evaluations == 0)
         return;
+    long long nearWallEntries = 0, nearWallRemakes = 0;
+    for (const NearWall& w : nearWall)
+        nearWallEntries += std::max(w.count, 0);
+    for (const ThreadScratch& s : perThread)
+        nearWallRemakes += s.nearWallRemakes;
     std::ofstream out(profile.path, std::ios::app);
     out << "{\"particles\": " << numParticles << ", \"threads\": " << threadCount()
         << ", \"evaluations\": " << profile.evaluations << ", \"builds\": " << profile.builds
         << ", \"near_builds\": " << nearBuilds << ", \"pair_entries\": " << pairIndex.size()
-        << ", \"near_entries\": " << nearEntries << ", \"wall_candidates\": " << wallCandidates.size() / 2 << ", \"near_skin\": " << nearSkin
+        << ", \"near_entries\": " << nearEntries << ", \"wall_candidates\": " << wallCandidates.size() / 2
+        << ", \"near_wall_entries\": " << nearWallEntries << ", \"near_wall_remakes\": " << nearWallRemakes << ", \"near_skin\": " << nearSkin
         << ", \"total_s\": " << profile.total << ", \"check_s\": " << profile.check
         << ", \"build_s\": " << profile.build << ", \"pairs_s\": " << profile.pairs
         << ", \"walls_s\": " << profile.walls << ", \"pair_list_s\": " << profile.pairList
@@ -370,15 +378,16 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
     };
     setRowViews();
 
-    // One task, three phases separated by barriers: (1) the positions, velocities and spins gathered in row
+    // One task, phases separated by barriers: (1) the positions, velocities and spins gathered in row
     // order (from particle order; state kept in row order is read where it is) and the largest
     // displacement since the last build found, block by block (every thread then reaches the same verdict;
     // a rebuild leaves the task and comes back), (2) pair contacts in row order, thread 0 adding to the
-    // row-order forces and the others to their own buffers, (3) per particle, the forces and torques set
-    // from the row-order ones (from particle order) and the other threads' pair forces added in thread
-    // order (zeroing the buffers for the next evaluation), then the particle's wall contacts.  Each
-    // particle is written by one thread only in (3), and its pair forces are summed in the same order as
-    // if the pair loop wrote to the output arrays, whichever order the state is kept in.
+    // row-order forces and the others to their own buffers, (3) with threads, the other threads' pair
+    // forces added to the row-order ones in thread order, a block of rows per thread (zeroing the buffers
+    // for the next evaluation), (4) per particle, the forces and torques set from the row-order ones (from
+    // particle order), then the particle's wall contacts.  Each row and particle is written by one thread
+    // only in (3) and (4), and its pair forces are summed in the same order as if the pair loop wrote to
+    // the output arrays, whichever order the state is kept in.
     SpinBarrier barrier(T);
     bool check = !rebuild, stale = false, nearRemade = false;
     const double builtNearSkin = nextNearSkin;
@@ -432,13 +441,42 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
         barrier.wait();
         if (timing && t == 0)
             t3 = now();
+        // (3): in row order, so that the flags, buffers and forces are read in sequence; only the rows a
+        // thread's contacts touched (a few in a loose bed), found from its flags (eight at a time), instead
+        // of its whole buffers, which would take memory bandwidth the other loops need.
+        if (T > 1) {
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            Vec3* __restrict rowForceOut = state.rowForce;
+            Vec3* __restrict rowTorqueOut = state.rowTorque;
+            for (int u = 1; u < T; u++) {
+                Vec3* __restrict f = perThread[u].force.data();
+                Vec3* __restrict q = perThread[u].torque.data();
+                char* __restrict touched = perThread[u].touched.data();
+                for (int row = begin; row < end;) {
+                    std::uint64_t flags;
+                    if ((row & 7) == 0 && row + 8 <= end && (std::memcpy(&flags, touched + row, 8), flags == 0)) {
+                        row += 8;
+                        continue;
+                    }
+                    if (touched[row]) {
+                        rowForceOut[row] += f[row];
+                        rowTorqueOut[row] += q[row];
+                        f[row] = Vec3();
+                        q[row] = Vec3();
+                        touched[row] = 0;
+                    }
+                    row++;
+                }
+            }
+            barrier.wait();
+        }
         for (int b = t; b + 1 < (int) wallSplit.size(); b += T) {
             const int begin = wallSplit[b], end = wallSplit[b + 1];
             const int* __restrict rowOf = pairRowOf.data();
             Vec3* __restrict rowForceOut = state.rowForce;
             Vec3* __restrict rowTorqueOut = state.rowTorque;
-            // Each particle's force: thread 0's pair forces (in rowForce), then the other threads' in thread
-            // order, then its wall contacts.  From particle order they are written out per particle first.
+            // From particle order the forces are written out per particle first.
             Vec3* forces = state.forces;
             Vec3* torques = state.torques;
             if (!inRows) {
@@ -450,29 +488,6 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
                     }
                     forces[i] = rowForceOut[rowOf[i]];
                     torques[i] = rowTorqueOut[rowOf[i]];
-                }
-            }
-            // Only the particles a thread's contacts touched (a few in a loose bed): the flags are read
-            // instead of the whole buffers, which would take memory bandwidth the other loops need.
-            for (int u = 1; u < T; u++) {
-                Vec3* f = perThread[u].force.data();
-                Vec3* q = perThread[u].torque.data();
-                char* touched = perThread[u].touched.data();
-                for (int i = begin; i < end; i++) {
-                    const int row = rowOf[i];
-                    if (touched[row]) {
-                        if (inRows) {
-                            rowForceOut[row] += f[row];
-                            rowTorqueOut[row] += q[row];
-                        }
-                        else {
-                            forces[i] += f[row];
-                            torques[i] += q[row];
-                        }
-                        f[row] = Vec3();
-                        q[row] = Vec3();
-                        touched[row] = 0;
-                    }
                 }
             }
             if (!meshes.empty()) {

@@ -184,6 +184,7 @@ private:
     static constexpr int BlocksPerThread = 16;
     static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
     static constexpr double NearSkinFraction = 0.1;   // the near list's first skin, as a fraction of the pair list's
+    static constexpr double NearWallSkinFraction = 0.1;   // the near wall list's skin, as a fraction of the pair list's
     // xi: the tangential spring; bridged: a liquid bridge joins the particle to the mesh here
     struct WallHistory { int mesh, triangle, bridged; OpenMM::Vec3 normal, xi; };
     struct Mesh {
@@ -211,6 +212,7 @@ private:
         std::vector<char> touched;                // which rows of force and torque are not zero
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
+        std::vector<int> wallNear;                // the wall loop's particles (slots) near enough to a wall plane
         double energy, wallEnergy;
         double dissipation[6];   // this step's: normal damping, tangential damping, sliding, rolling, capillary, bridge viscous
         bool lawFault;           // a normal law gave NaN; its inputs:
@@ -221,6 +223,7 @@ private:
         double maxOverlap;
         double maxDisp2, maxNearDisp2;   // largest squared displacements since the list's and the near list's builds
         long long nearEntries;           // entries this thread put in the near list at its last build
+        long long nearWallRemakes = 0;   // particles whose near wall list this thread remade (for the profile)
     };
     /**
      * The particle-order arrays of one evaluation, and their row-order copies that the pair loop reads and
@@ -293,8 +296,17 @@ private:
     void computeWalls(int begin, int end, const int* at, const OpenMM::Vec3* x, const OpenMM::Vec3* vHist,
                       const OpenMM::Vec3* vDamp, const OpenMM::Vec3* wHist, const OpenMM::Vec3* wDamp,
                       OpenMM::Vec3* forces, OpenMM::Vec3* torques, ThreadScratch& out);
-    /** The wall contacts of particle i within `reach` of its centre (its radius; more where bridges reach across a gap). */
-    void findWallContacts(int i, const OpenMM::Vec3& x, double reach, std::vector<WallCandidate>& found, long long& dropped) const;
+    /** The wall contacts of particle i within `reach` of its centre (its radius; more where bridges reach across a
+        gap), among its `count` candidates (mesh, triangle) at `candidates`. */
+    void findWallContacts(int i, const OpenMM::Vec3& x, double reach, const int* candidates, int count,
+                          std::vector<WallCandidate>& found, long long& dropped) const;
+    /** Whether the near wall list of slot `slot` still holds every candidate that may lie within reach of x. */
+    bool nearWallHolds(int slot, const OpenMM::Vec3& x) const;
+    /** The near wall list of particle i (wallParticles[slot]) made anew at x, for contacts within `reach`; its
+        entries are at nearWallEntry[2 * wallStart[i]]. */
+    void remakeNearWall(int slot, int i, const OpenMM::Vec3& x, double reach, ThreadScratch& out);
+    /** Every particle's near wall list made anew at its next wall contacts (after the candidates changed). */
+    void resetNearWallLists();
     /** The laws and parameters of every pair of materials and of every (mesh, particle material) (DemContactModel.cpp). */
     void initializeContactModel(const OpenMM::System& system, const DemForce& force);
     /** anyBridge, anyWallBridge and the lists' extra reach, from the laws. */
@@ -372,6 +384,25 @@ private:
     // Liquid bridges, one flag per list entry (kept, like the springs, while the pair is apart); empty when dry.
     std::vector<char> pairBridge;
     std::vector<int> wallStart, wallCandidates;        // CSR of (mesh, triangle) pairs
+    // The near wall list: the candidates of each particle within nearWallSkin of its reach, a subsequence of
+    // them in their order, so that the wall contacts are found, and summed, in the same order as from all of
+    // them.  Each particle remakes its own (in the wall loop, on the thread that owns it) once its travel
+    // since then plus the largest travel of a turning mesh's points there could have used up that skin.
+    // Its entries are at nearWallEntry[2 * wallStart[i]]; what it was made at is kept per particle with
+    // candidates, in particle order (the wall loop's): wallParticles[slot] is the particle of a slot, and
+    // wallParticlesBefore[i] (numParticles + 1 of them) the number of those before particle i.
+    struct NearWall {
+        OpenMM::Vec3 at;    // the particle's position when it remade its list
+        int count;          // the list's length; -1: not made since the candidates were
+    };
+    std::vector<NearWall> nearWall;
+    std::vector<int> wallParticles, wallParticlesBefore, nearWallEntry;
+    // per slot and turning mesh (nearWallTurning of them): the mesh's angle then, and whether the particle
+    // has a candidate on it (else the mesh's turn cannot bring one of them nearer)
+    std::vector<double> nearWallAngle;
+    std::vector<char> nearWallTurns;
+    std::vector<int> nearWallTurning, nearWallTurnOf;  // the turning meshes; each mesh's place among them (-1)
+    double nearWallSkin = 0.0;
     std::vector<int> wallCount, wallCountTrial;
     std::vector<WallHistory> wallHistory, wallHistoryTrial;  // MaxWallContacts per wall slot
     std::vector<int> wallSlot;                         // each particle's slot, -1 for one without wall candidates

@@ -1,6 +1,7 @@
-// Wall contacts: the candidate triangles of each particle (found through the pair list's cell grid),
-// the finite-wall contact search with its seam rules, the contact law applied to each contact, and the
-// wall springs' slots (one block per particle near a wall), moved at each rebuild.
+// Wall contacts: the candidate triangles of each particle (found through the pair list's cell grid) and
+// the near ones among them (remade per particle as it moves), the finite-wall contact search with its seam
+// rules, the contact law applied to each contact, and the wall springs' slots (one block per particle near
+// a wall), moved at each rebuild.
 #include "ContactEvaluation.h"
 #include "DemEngine.h"
 #include "PerParticleLists.h"
@@ -100,10 +101,86 @@ void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
             return count;
         }, wallStart, wallCandidates);
     }
+    resetNearWallLists();
 }
 
-void DemEngine::findWallContacts(int i, const Vec3& x, double reach, std::vector<WallCandidate>& found,
-                                 long long& droppedOut) const {
+void DemEngine::resetNearWallLists() {
+    nearWallSkin = NearWallSkinFraction * skin;
+    nearWallTurning.clear();
+    nearWallTurnOf.assign(meshes.size(), -1);
+    for (size_t m = 0; m < meshes.size(); m++)
+        if (meshes[m].rotating) {
+            nearWallTurnOf[m] = (int) nearWallTurning.size();
+            nearWallTurning.push_back((int) m);
+        }
+    // (a checkpoint without lists has no candidates: the first evaluation builds them, and calls this again)
+    const bool built = wallStart.size() == (size_t) numParticles + 1;
+    wallParticles.clear();
+    wallParticlesBefore.assign(numParticles + 1, 0);
+    for (int i = 0; i < numParticles; i++) {
+        if (built && wallStart[i + 1] > wallStart[i])
+            wallParticles.push_back(i);
+        wallParticlesBefore[i + 1] = (int) wallParticles.size();
+    }
+    const int slots = (int) wallParticles.size();
+    nearWall.assign(slots, NearWall{Vec3(), -1});
+    nearWallEntry.resize(wallCandidates.size());
+    nearWallAngle.assign((size_t) slots * nearWallTurning.size(), 0.0);
+    nearWallTurns.assign(nearWallAngle.size(), 0);
+}
+
+inline bool DemEngine::nearWallHolds(int slot, const Vec3& x) const {
+    // A candidate left out was at least reach + nearWallSkin from the particle when the list was made.  Since
+    // then the particle has moved by |x - near.at| and every point of a mesh turned by |dθ| about its axis
+    // by at most |dθ| times its distance from the axis (at most maxAxisDistance, its nodes' largest), so while
+    // the two together stay below nearWallSkin the candidate is still beyond reach: findWallContacts would
+    // reject it by its distance.  The small margin keeps the round-off of the distances on the safe side; a
+    // non-finite travel fails the test.
+    const NearWall& near = nearWall[slot];
+    if (near.count < 0)
+        return false;
+    double left = (1.0 - 1e-6) * nearWallSkin;
+    const int turning = (int) nearWallTurning.size();
+    for (int r = 0; r < turning; r++)
+        if (nearWallTurns[(size_t) slot * turning + r]) {
+            const Mesh& mesh = meshes[nearWallTurning[r]];
+            left -= std::fabs(meshAngle(mesh) - nearWallAngle[(size_t) slot * turning + r]) * mesh.maxAxisDistance;
+        }
+    const Vec3 d = x - near.at;
+    return left > 0.0 && d.dot(d) < left * left;
+}
+
+void DemEngine::remakeNearWall(int slot, int i, const Vec3& x, double reach, ThreadScratch& out) {
+    const int turning = (int) nearWallTurning.size();
+    double* angle = turning > 0 ? &nearWallAngle[(size_t) slot * turning] : nullptr;
+    char* turns = turning > 0 ? &nearWallTurns[(size_t) slot * turning] : nullptr;
+    // Remade from all the candidates, at the elements of this evaluation: those that may lie within reach +
+    // nearWallSkin stay (a plane's distance is at most its triangle's, so the cheap test goes first).
+    const int first = wallStart[i], total = wallStart[i + 1] - first;
+    const int* all = &wallCandidates[2 * (size_t) first];
+    int* entry = &nearWallEntry[2 * (size_t) first];
+    const double outer = reach + nearWallSkin, outer2 = outer * outer;
+    std::fill_n(turns, turning, 0);
+    int count = 0;
+    for (int c = 0; c < total; c++) {
+        const int m = all[2 * c], t = all[2 * c + 1];
+        const Element& e = meshes[m].elements[t];
+        if (nearWallTurnOf[m] >= 0)
+            turns[nearWallTurnOf[m]] = 1;
+        if (std::fabs(planeDistance(e, x)) >= outer || closestDistanceSquared(e, x) >= outer2)
+            continue;
+        entry[2 * count] = m;
+        entry[2 * count + 1] = t;
+        count++;
+    }
+    for (int r = 0; r < turning; r++)
+        angle[r] = meshAngle(meshes[nearWallTurning[r]]);
+    nearWall[slot] = {x, count};
+    out.nearWallRemakes++;
+}
+
+void DemEngine::findWallContacts(int i, const Vec3& x, double reach, const int* candidates, int count,
+                                 std::vector<WallCandidate>& found, long long& droppedOut) const {
     found.clear();
     const double r = reach, r2 = r * r;
     // Two distances closer than this count as equal (round-off), and two contact points closer than
@@ -111,8 +188,8 @@ void DemEngine::findWallContacts(int i, const Vec3& x, double reach, std::vector
     const double radius2 = radius[i] * radius[i];
     double tol2 = 1e-14 * radius2;
     long long dropped = 0;
-    for (int c = wallStart[i]; c < wallStart[i + 1]; c++) {
-        int m = wallCandidates[2 * c], t = wallCandidates[2 * c + 1];
+    for (int c = 0; c < count; c++) {
+        int m = candidates[2 * c], t = candidates[2 * c + 1];
         const Mesh& mesh = meshes[m];
         const Element& e = mesh.elements[t];
         // Planar penetration test of the finite wall method.
@@ -174,12 +251,32 @@ void DemEngine::computeWalls(int begin, int end, const int* at, const Vec3* x, c
     const bool history = keepWallHistory;
     const bool wet = anyWallBridge;
     std::vector<WallCandidate>& scratch = out.wall;
-    for (int i = begin; i < end; i++) {
-        wallCountTrial[i] = 0;
-        if (wallStart[i] == wallStart[i + 1])
-            continue;
+    // Only the particles with candidates have wall contacts (and a trial count other than zero), and only
+    // those with a near wall candidate whose plane they reach (findWallContacts' first test): they are found
+    // first, in a quick pass over the particles with candidates (most of which touch no wall), whose reads of
+    // their positions, at random in memory, do not wait on each other.
+    std::fill(wallCountTrial.begin() + begin, wallCountTrial.begin() + end, 0);
+    std::vector<int>& nearPlane = out.wallNear;
+    nearPlane.clear();
+    for (int slot = wallParticlesBefore[begin]; slot < wallParticlesBefore[end]; slot++) {
+        const int i = wallParticles[slot];
+        const Vec3 xi = x[at != nullptr ? at[i] : i];
+        const double reach = wet ? radius[i] + wallBridgeReach[material[i]] : radius[i];
+        if (!nearWallHolds(slot, xi))
+            remakeNearWall(slot, i, xi, reach, out);
+        const int count = nearWall[slot].count;
+        const int* entry = &nearWallEntry[2 * (size_t) wallStart[i]];
+        for (int c = 0; c < count; c++)
+            if (!(std::fabs(planeDistance(meshes[entry[2 * c]].elements[entry[2 * c + 1]], xi)) >= reach)) {
+                nearPlane.push_back(slot);
+                break;
+            }
+    }
+    for (int slot : nearPlane) {
+        const int i = wallParticles[slot];
         const int k = at != nullptr ? at[i] : i;   // where particle i's state is
-        findWallContacts(i, x[k], wet ? radius[i] + wallBridgeReach[material[i]] : radius[i], scratch, out.dropped);
+        const double reach = wet ? radius[i] + wallBridgeReach[material[i]] : radius[i];
+        findWallContacts(i, x[k], reach, &nearWallEntry[2 * (size_t) wallStart[i]], nearWall[slot].count, scratch, out.dropped);
         WallHistory* oldHistory = history ? &wallHistory[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         WallHistory* newHistory = history ? &wallHistoryTrial[(size_t) wallSlot[i] * MaxWallContacts] : nullptr;
         bool used[MaxWallContacts] = {false};
