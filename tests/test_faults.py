@@ -175,6 +175,8 @@ def test_checkpoint_of_another_scene_is_refused_and_thread_counts_are_recorded(t
         summary = run_mipro(tiny(), out, RunOptions(platform="CPU", threads=1, progress=False,
                                                     checkpoint_every=0.001), log=None)
     assert summary["run"]["cpu_threads"] == 1
+    import trimesh
+    assert summary["run"]["packages"]["trimesh"] == trimesh.__version__   # the meshes' triangle order follows it
     with pytest.warns(ThreadCountWarning, match=r"run with 1 CPU threads and is resumed with 2: .*not bit "
                                                 r"for bit"):
         run_mipro(tiny(duration=0.006), out, RunOptions(platform="CPU", threads=2, progress=False,

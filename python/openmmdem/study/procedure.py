@@ -389,11 +389,34 @@ def _table2(params):
     return {k: getattr(params, k) for k in TABLE2_KEYS}
 
 
+def _package_versions():
+    """The versions of the packages besides OpenMM that a run's numbers depend on, by name.
+
+    The round-off of a run follows the order of the meshes' triangles, which trimesh sets, and numpy and
+    scipy make the fill; the same command with other versions gives another (equally valid) run.
+
+    Returns
+    -------
+    dict
+        Package name -> version string (None where the package is not installed).
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    versions = {}
+    for name in ("numpy", "scipy", "trimesh", "h5py"):
+        try:
+            versions[name] = version(name)
+        except PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 def _run_info(options, sim=None):
     info = {"platform": options.platform, "threads": options.threads,
             "save_fields": list(options.save_fields), "float32": bool(options.float32),
             "checkpoint_every": options.checkpoint_every, "monitor_every": options.monitor_every,
-            "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__}
+            "max_overlap": options.max_overlap, "openmm": openmm.__version__, "openmmdem": __version__,
+            "packages": _package_versions()}
     if sim is not None:   # the thread count the CPU platform really uses (None elsewhere)
         info["cpu_threads"] = sim.cpu_threads
     return info
