@@ -329,15 +329,20 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
         rowState.f = rows.force.data();
         rowState.q = rows.torque.data();
     }
-    auto firstHalfKickAndDrift = [=](const Arrays& k, int i) {
-        Vec3 a = k.force[i] * k.inverseMass[i] + (k.gravityScale != nullptr ? g * k.gravityScale[i] : g);
-        Vec3 alpha = k.torque[i] * k.inverseInertia[i];
-        k.v[i] += a * (0.5 * dt);
-        k.w[i] += alpha * (0.5 * dt);
-        k.x[i] += k.v[i] * dt;
+    // The acceleration's half kick (a dt/2), which serves the second half kick of a step and the first of
+    // the next alike.
+    auto halfKickOf = [=](const Arrays& k, int i) {
+        return (k.force[i] * k.inverseMass[i] + (k.gravityScale != nullptr ? g * k.gravityScale[i] : g)) * (0.5 * dt);
+    };
+    // The first half kick and the drift of particle i's v, w and x, and the velocities fed to the dashpots.
+    auto firstHalfKickAndDrift = [=](const Arrays& k, int i, const Vec3& halfKick, Vec3& v, Vec3& w, Vec3& x) {
+        const Vec3 alphaHalf = k.torque[i] * k.inverseInertia[i] * (0.5 * dt);
+        v += halfKick;
+        w += alphaHalf;
+        x += v * dt;
         if (predicted) {
-            k.vPredicted[i] = k.v[i] + a * (0.5 * dt);
-            k.wPredicted[i] = k.w[i] + alpha * (0.5 * dt);
+            k.vPredicted[i] = v + halfKick;
+            k.wPredicted[i] = w + alphaHalf;
         }
     };
     {
@@ -346,7 +351,7 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             int begin, end;
             blockOf(n, t, T, begin, end);
             for (int i = begin; i < end; i++)
-                firstHalfKickAndDrift(k, i);
+                firstHalfKickAndDrift(k, i, halfKickOf(k, i), k.v[i], k.w[i], k.x[i]);
         });
     }
     for (int step = 0; step < steps; step++) {
@@ -380,23 +385,15 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
             Vec3* __restrict x = k.x;
             Vec3* __restrict vel = k.v;
             Vec3* __restrict w = k.w;
-            const Vec3* __restrict force = k.force;
             const Vec3* __restrict torque = k.torque;
-            const double* __restrict invMass = k.inverseMass;
             const double* __restrict invInertia = k.inverseInertia;
-            const double* __restrict gScale = k.gravityScale;
             const double* __restrict travel2 = k.travel2;
             Vec3* __restrict xKept = k.xKept;
             Vec3* __restrict vKept = k.vKept;
             Vec3* __restrict wKept = k.wKept;
-            Vec3* __restrict vPredicted = k.vPredicted;
-            Vec3* __restrict wPredicted = k.wPredicted;
             for (int i = begin; i < end; i++) {
-                // The acceleration and its half kick serve both half kicks: the arithmetic of
-                // firstHalfKickAndDrift and of a step alone, each value computed once.
-                const Vec3 a = force[i] * invMass[i] + (gScale != nullptr ? g * gScale[i] : g);
-                const Vec3 halfKick = a * (0.5 * dt);
-                const Vec3 xi = x[i];
+                const Vec3 halfKick = halfKickOf(k, i);   // for both half kicks
+                Vec3 xi = x[i];
                 Vec3 vi = vel[i] + halfKick;
                 Vec3 wi = w[i] + torque[i] * (invInertia[i] * 0.5 * dt);
                 xKept[i] = xi;
@@ -409,14 +406,8 @@ void ReferenceIntegrateDemStepKernel::execute(ContextImpl& context, const DemInt
                     fast = std::min(fast, k.particle != nullptr ? k.particle[i] : i);
                 if (another) {
                     wKept[i] = wi;
-                    const Vec3 alphaHalf = torque[i] * invInertia[i] * (0.5 * dt);
-                    vi += halfKick;
-                    wi += alphaHalf;
-                    x[i] = xi + vi * dt;
-                    if (predicted) {
-                        vPredicted[i] = vi + halfKick;
-                        wPredicted[i] = wi + alphaHalf;
-                    }
+                    firstHalfKickAndDrift(k, i, halfKick, vi, wi, xi);
+                    x[i] = xi;
                     maxV2 = std::max(maxV2, vi.dot(vi));
                 }
                 vel[i] = vi;
