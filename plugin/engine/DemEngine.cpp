@@ -261,8 +261,12 @@ void DemEngine::buildNeighborLists(const std::vector<Vec3>& x) {
         profile.wallList += now() - pairDone;
     }
     positionsAtBuild.resize(numParticles);
-    for (int row = 0; row < numParticles; row++)
-        positionsAtBuild[row] = x[pairRowParticle[row]];
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(numParticles, t, threadCount(), begin, end);
+        for (int row = begin; row < end; row++)
+            positionsAtBuild[row] = x[pairRowParticle[row]];
+    });
     setPositionExtent();
     listsBuilt = true;
     setPartitions();
@@ -313,25 +317,44 @@ double DemEngine::computeRows(const DemRowState& rows, const std::map<std::strin
 void DemEngine::rebuildRows(const DemRowState& rows) {
     // The build itself works from particle order (the cell order, and so every sum, is then that of an
     // evaluation from particle order); the caller's arrays then follow their particles to the new rows.
-    rowScratch.resize(numParticles);
-    for (int row = 0; row < numParticles; row++)
-        rowScratch[pairRowParticle[row]] = rows.x[row];
+    const int n = numParticles, T = threadCount();
+    rowScratch.resize(n);
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(n, t, T, begin, end);
+        for (int row = begin; row < end; row++)
+            rowScratch[pairRowParticle[row]] = rows.x[row];
+    });
     oldRowOf = pairRowOf;
     buildNeighborLists(rowScratch);
-    for (int row = 0; row < numParticles; row++)
-        rows.x[row] = rowScratch[pairRowParticle[row]];
-    auto permute = [&](Vec3* a) {
-        for (int row = 0; row < numParticles; row++)
-            rowScratch[row] = a[oldRowOf[pairRowParticle[row]]];
-        std::copy(rowScratch.begin(), rowScratch.end(), a);
-    };
-    permute(rows.v);
+    // Each distinct array is gathered into a copy of its own, and copied back once every gather is done:
+    // rows on any thread read it anywhere.
+    Vec3* arrays[4];
+    int count = 0;
+    arrays[count++] = rows.v;
     if (rows.vDamp != nullptr && rows.vDamp != rows.v)
-        permute(rows.vDamp);
+        arrays[count++] = rows.vDamp;
     if (rows.w != nullptr)
-        permute(rows.w);
+        arrays[count++] = rows.w;
     if (rows.wDamp != nullptr && rows.wDamp != rows.w)
-        permute(rows.wDamp);
+        arrays[count++] = rows.wDamp;
+    rowPermuted.resize((size_t) count * n);
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(n, t, T, begin, end);
+        for (int row = begin; row < end; row++) {
+            const int p = pairRowParticle[row], old = oldRowOf[p];
+            rows.x[row] = rowScratch[p];
+            for (int k = 0; k < count; k++)
+                rowPermuted[(size_t) k * n + row] = arrays[k][old];
+        }
+    });
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(n, t, T, begin, end);
+        for (int k = 0; k < count; k++)
+            std::copy(rowPermuted.begin() + (size_t) k * n + begin, rowPermuted.begin() + (size_t) k * n + end, arrays[k] + begin);
+    });
 }
 
 double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, double>& parameters,

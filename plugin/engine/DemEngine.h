@@ -377,7 +377,8 @@ private:
     std::vector<OpenMM::Vec3> rowPositions;            // positions in row order, gathered at each evaluation
     const OpenMM::Vec3* rowX = nullptr;                // the positions the pair loop reads: rowPositions, or DemRowState's
     long long rowVersion = 0;                          // rowOrderVersion
-    std::vector<OpenMM::Vec3> rowScratch;              // rebuildRows' particle-order positions and permutations
+    std::vector<OpenMM::Vec3> rowScratch;              // rebuildRows' particle-order positions
+    std::vector<OpenMM::Vec3> rowPermuted;             // rebuildRows' permuted copies of the caller's arrays
     std::vector<int> oldRowOf;
     std::vector<OpenMM::Vec3> rowVHist, rowVDamp, rowWHist, rowWDamp, rowForce, rowTorque;  // EvaluationState's
     std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order

@@ -2,7 +2,6 @@
 // rebuild that carries the tangential springs over, and the per-entry constants.
 #include "DemEngine.h"
 #include "DemParallel.h"
-#include "PerParticleLists.h"
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
@@ -254,90 +253,145 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
     // gathered in row order (rowPositions), so the neighbours' positions lie together in memory too.
     newRowParticle = grid.sortedParticles;
     newRowOf.resize(numParticles);
-    for (int row = 0; row < numParticles; row++)
-        newRowOf[newRowParticle[row]] = row;
     // The radii and fixed flags in the grid's order, read along with its positions.
     sortedRadius.resize(numParticles);
     sortedFixed.resize(numParticles);
-    for (int k = 0; k < numParticles; k++) {
-        sortedRadius[k] = radius[grid.sortedParticles[k]];
-        sortedFixed[k] = mass[grid.sortedParticles[k]] == 0.0;
-    }
-    buildPerParticleLists([&](int row, ThreadScratch& s) {
-        const int i = newRowParticle[row];
-        int c[3];
-        grid.coordinates(x[i], c);
-        const Vec3 xi = x[i];
-        const double ri = radius[i];
-        const bool fixedI = mass[i] == 0.0;   // two fixed particles never need their contact
-        const double bridgeReach = pairBridgeReach;
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        for (int k = begin; k < end; k++) {
+            newRowOf[newRowParticle[k]] = k;
+            sortedRadius[k] = radius[newRowParticle[k]];
+            sortedFixed[k] = mass[newRowParticle[k]] == 0.0;
+        }
+    });
+    // Each pair is tested once, from the one of its two particles that comes first in the grid's order:
+    // a particle looks at the particles after it in its own cell and at the 13 of the 26 cells around whose
+    // index is larger (as 5 runs of consecutive cells), and a pair kept goes to the row of its lower
+    // particle number.  The test (distance, reach, fixed flags) gives the same bits from either side.
+    // Each thread collects the pairs of its block of rows and counts them per destination row; the counts,
+    // taken in thread order, place every thread's pairs; each row is then sorted by particle number (for
+    // carrying springs over), so the lists do not depend on the number of threads.
+    runOnThreads(pool, [&](int t) {
+        ThreadScratch& s = perThread[t];
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        s.entries.clear();
+        s.counts.assign(numParticles, 0);
         const int* __restrict start = grid.cellStart.data();
         const int* __restrict ids = grid.sortedParticles.data();
         const Vec3* __restrict xs = grid.sortedPositions.data();
         const double* __restrict rs = sortedRadius.data();
         const char* __restrict fixed = sortedFixed.data();
-        // the candidates: the 27 cells around, as up to 9 runs of 3 consecutive cells (ix, iy, z-1 .. z+1)
-        int runs[18], numRuns = 0, candidates = 0;
-        for (int ix = std::max(c[0] - 1, 0); ix <= std::min(c[0] + 1, grid.dims[0] - 1); ix++)
-            for (int iy = std::max(c[1] - 1, 0); iy <= std::min(c[1] + 1, grid.dims[1] - 1); iy++) {
-                int first = grid.index(ix, iy, std::max(c[2] - 1, 0)), last = grid.index(ix, iy, std::min(c[2] + 1, grid.dims[2] - 1));
-                runs[2 * numRuns] = start[first];
+        const int* dims = grid.dims;
+        const double bridgeReach = pairBridgeReach;
+        for (int row = begin; row < end; row++) {
+            const int i = ids[row];
+            int c[3];
+            grid.coordinates(xs[row], c);
+            const Vec3 xi = xs[row];
+            const double ri = rs[row];
+            const bool fixedI = fixed[row];   // two fixed particles never need their contact
+            int runs[10], numRuns = 0, candidates = 0;
+            auto addRun = [&](int first, int last) {   // the particles from first to (the end of cell) last
+                runs[2 * numRuns] = first;
                 runs[2 * numRuns + 1] = start[last + 1];
-                candidates += start[last + 1] - start[first];
+                candidates += start[last + 1] - first;
                 numRuns++;
+            };
+            addRun(row + 1, grid.index(c[0], c[1], std::min(c[2] + 1, dims[2] - 1)));
+            const int z0 = std::max(c[2] - 1, 0), z1 = std::min(c[2] + 1, dims[2] - 1);
+            if (c[1] + 1 < dims[1])
+                addRun(start[grid.index(c[0], c[1] + 1, z0)], grid.index(c[0], c[1] + 1, z1));
+            if (c[0] + 1 < dims[0])
+                for (int iy = std::max(c[1] - 1, 0); iy <= std::min(c[1] + 1, dims[1] - 1); iy++)
+                    addRun(start[grid.index(c[0] + 1, iy, z0)], grid.index(c[0] + 1, iy, z1));
+            if ((int) s.found.size() < candidates)
+                s.found.resize(candidates);
+            int* __restrict found = s.found.data();
+            // Without branches: whether a candidate is kept is as good as random, and a mispredicted
+            // branch on each cost more than the test itself.
+            int count = 0;
+            for (int r = 0; r < numRuns; r++)
+                for (int k = runs[2 * r]; k < runs[2 * r + 1]; k++) {
+                    const double d0 = xi[0] - xs[k][0], d1 = xi[1] - xs[k][1], d2 = xi[2] - xs[k][2];
+                    const double reach = ri + rs[k] + skin + bridgeReach;
+                    const bool keep = !(fixedI & (bool) fixed[k]) & (d0 * d0 + d1 * d1 + d2 * d2 < std::min(cutoff2, reach * reach));
+                    found[count] = k;
+                    count += keep;
+                }
+            for (int f = 0; f < count; f++) {
+                const int k = found[f], j = ids[k];
+                const int to = i < j ? row : k;   // (row, particle) of the pair's lower and upper particle
+                s.entries.push_back(to);
+                s.entries.push_back(i < j ? j : i);
+                s.counts[to]++;
             }
-        if ((int) s.found.size() < candidates)
-            s.found.resize(candidates);
-        int* __restrict found = s.found.data();
-        // Without branches: whether a candidate is kept is as good as random (its number against i, its
-        // distance), and a mispredicted branch on each cost more than the test itself.
-        int count = 0;
-        for (int r = 0; r < numRuns; r++)
-            for (int k = runs[2 * r]; k < runs[2 * r + 1]; k++) {
-                const int j = ids[k];
-                const double d0 = xi[0] - xs[k][0], d1 = xi[1] - xs[k][1], d2 = xi[2] - xs[k][2];
-                const double reach = ri + rs[k] + skin + bridgeReach;
-                const bool keep = (j > i) & !(fixedI & (bool) fixed[k]) &
-                                  (d0 * d0 + d1 * d1 + d2 * d2 < std::min(cutoff2, reach * reach));
-                found[count] = j;
-                count += keep;
-            }
-        sortShort(found, count);   // by particle number, for carrying springs over
-        for (int k = 0; k < count; k++)
-            s.entries.push_back(newRowOf[found[k]]);
-        return count;
-    }, newStart, newIndex);
+        }
+    });
+    // Where each thread's pairs of each row go: the rows' starts, and each thread's place within a row.
+    newStart.resize(numParticles + 1);
+    newStart[0] = 0;
+    for (int row = 0; row < numParticles; row++) {
+        int at = newStart[row];
+        for (int t = 0; t < T; t++) {
+            const int n = perThread[t].counts[row];
+            perThread[t].counts[row] = at;
+            at += n;
+        }
+        newStart[row + 1] = at;
+    }
+    newIndex.resize(newStart[numParticles]);
+    runOnThreads(pool, [&](int t) {
+        ThreadScratch& s = perThread[t];
+        for (size_t e = 0; e < s.entries.size(); e += 2)
+            newIndex[s.counts[s.entries[e]]++] = s.entries[e + 1];
+    });
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(numParticles, t, T, begin, end);
+        for (int row = begin; row < end; row++) {
+            int* entries = newIndex.data() + newStart[row];
+            const int count = newStart[row + 1] - newStart[row];
+            sortShort(entries, count);   // by particle number, for carrying springs over
+            for (int k = 0; k < count; k++)
+                entries[k] = newRowOf[entries[k]];
+        }
+    });
     // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
-    // scene keeps none).
+    // scene keeps none).  The thread of a row writes each of its entries, carried over or empty, so the new
+    // arrays need no clearing pass of their own.
     if (anyFriction || anyBridge) {
         if (anyFriction) {
-            newXi.assign(newIndex.size(), Vec3());
-            newActive.assign(newIndex.size(), 0);
+            newXi.resize(newIndex.size());
+            newActive.resize(newIndex.size());
         }
         if (anyBridge)
-            newBridge.assign(newIndex.size(), 0);
-        if (listsBuilt)
-            runOnThreads(pool, [&](int t) {
-                int begin, end;
-                blockOf(numParticles, t, T, begin, end);
-                for (int row = begin; row < end; row++) {
+            newBridge.resize(newIndex.size());
+        runOnThreads(pool, [&](int t) {
+            int begin, end;
+            blockOf(numParticles, t, T, begin, end);
+            for (int row = begin; row < end; row++) {
+                int a = 0, aEnd = 0;   // the particle's row in the old list (none before the first build)
+                if (listsBuilt) {
                     const int oldRow = pairRowOf[newRowParticle[row]];
-                    int a = pairStart[oldRow], aEnd = pairStart[oldRow + 1];
-                    for (int b = newStart[row]; b < newStart[row + 1]; b++) {
-                        const int j = newRowParticle[newIndex[b]];
-                        while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
-                            a++;
-                        if (a < aEnd && pairRowParticle[pairIndex[a]] == j) {
-                            if (anyFriction) {
-                                newXi[b] = pairXi[a];
-                                newActive[b] = pairActive[a];
-                            }
-                            if (anyBridge)
-                                newBridge[b] = pairBridge[a];
-                        }
-                    }
+                    a = pairStart[oldRow];
+                    aEnd = pairStart[oldRow + 1];
                 }
-            });
+                for (int b = newStart[row]; b < newStart[row + 1]; b++) {
+                    const int j = newRowParticle[newIndex[b]];
+                    while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
+                        a++;
+                    const bool carried = a < aEnd && pairRowParticle[pairIndex[a]] == j;
+                    if (anyFriction) {
+                        newXi[b] = carried ? pairXi[a] : Vec3();
+                        newActive[b] = carried ? pairActive[a] : 0;
+                    }
+                    if (anyBridge)
+                        newBridge[b] = carried ? pairBridge[a] : 0;
+                }
+            }
+        });
         if (anyFriction) {
             pairXi.swap(newXi);
             pairActive.swap(newActive);
@@ -359,22 +413,27 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
 
 void DemEngine::setPairRows() {
     rowVersion++;
+    const int rows = (int) pairRowParticle.size(), T = threadCount();
     pairRowOf.resize(numParticles);
-    for (int row = 0; row < (int) pairRowParticle.size(); row++)
-        pairRowOf[pairRowParticle[row]] = row;
-    rowPositions.resize(pairRowParticle.size());
+    rowPositions.resize(rows);
     for (std::vector<Vec3>* a : {&rowVHist, &rowVDamp, &rowWHist, &rowWDamp, &rowForce, &rowTorque})
-        a->resize(pairRowParticle.size());
-    rowRadius.resize(pairRowParticle.size());
-    rowInverseInertia.resize(pairRowParticle.size());
-    rowMass.resize(pairRowParticle.size());
-    rowMaterial.resize(pairRowParticle.size());
-    for (int row = 0; row < (int) pairRowParticle.size(); row++) {
-        rowRadius[row] = radius[pairRowParticle[row]];
-        rowInverseInertia[row] = inverseInertia[pairRowParticle[row]];
-        rowMass[row] = mass[pairRowParticle[row]];
-        rowMaterial[row] = material[pairRowParticle[row]];
-    }
+        a->resize(rows);
+    rowRadius.resize(rows);
+    rowInverseInertia.resize(rows);
+    rowMass.resize(rows);
+    rowMaterial.resize(rows);
+    runOnThreads(pool, [&](int t) {
+        int begin, end;
+        blockOf(rows, t, T, begin, end);
+        for (int row = begin; row < end; row++) {
+            const int p = pairRowParticle[row];
+            pairRowOf[p] = row;
+            rowRadius[row] = radius[p];
+            rowInverseInertia[row] = inverseInertia[p];
+            rowMass[row] = mass[p];
+            rowMaterial[row] = material[p];
+        }
+    });
     maxEntriesPerParticle = 0;
     for (int row = 0; row + 1 < (int) pairStart.size(); row++)
         maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);

@@ -1,8 +1,9 @@
 #ifndef OPENMMDEM_PERPARTICLELISTS_H_
 #define OPENMMDEM_PERPARTICLELISTS_H_
 
-// The engine's one way of building a CSR list per particle on its threads (the pair list and the wall
-// candidates), included by the two files that build one.
+// The engine's way of building a CSR list per particle on its threads, each particle's entries collected
+// on its own (the wall candidates; the pair list finds each pair once, from either particle, and places
+// them itself: DemEngine::buildPairList).
 #include "DemEngine.h"
 #include "DemParallel.h"
 
