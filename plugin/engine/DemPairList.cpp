@@ -347,39 +347,33 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
         for (size_t e = 0; e < s.entries.size(); e += 2)
             newIndex[s.counts[s.entries[e]]++] = s.entries[e + 1];
     });
+    // Each row sorted by particle number, and the committed tangential springs and liquid bridges carried
+    // over to its entries (a frictionless, dry scene keeps none) by a merge with the particle's row in the
+    // old list; then its entries become rows.  The thread of a row writes each of its entries, carried over
+    // or empty, so the new arrays need no clearing pass of their own.
+    const bool carry = anyFriction || anyBridge;
+    if (anyFriction) {
+        newXi.resize(newIndex.size());
+        newActive.resize(newIndex.size());
+    }
+    if (anyBridge)
+        newBridge.resize(newIndex.size());
     runOnThreads(pool, [&](int t) {
         int begin, end;
         blockOf(numParticles, t, T, begin, end);
         for (int row = begin; row < end; row++) {
             int* entries = newIndex.data() + newStart[row];
             const int count = newStart[row + 1] - newStart[row];
-            sortShort(entries, count);   // by particle number, for carrying springs over
-            for (int k = 0; k < count; k++)
-                entries[k] = newRowOf[entries[k]];
-        }
-    });
-    // Carry the committed tangential springs and liquid bridges over to the new list (a frictionless, dry
-    // scene keeps none).  The thread of a row writes each of its entries, carried over or empty, so the new
-    // arrays need no clearing pass of their own.
-    if (anyFriction || anyBridge) {
-        if (anyFriction) {
-            newXi.resize(newIndex.size());
-            newActive.resize(newIndex.size());
-        }
-        if (anyBridge)
-            newBridge.resize(newIndex.size());
-        runOnThreads(pool, [&](int t) {
-            int begin, end;
-            blockOf(numParticles, t, T, begin, end);
-            for (int row = begin; row < end; row++) {
+            sortShort(entries, count);
+            if (carry) {
                 int a = 0, aEnd = 0;   // the particle's row in the old list (none before the first build)
                 if (listsBuilt) {
                     const int oldRow = pairRowOf[newRowParticle[row]];
                     a = pairStart[oldRow];
                     aEnd = pairStart[oldRow + 1];
                 }
-                for (int b = newStart[row]; b < newStart[row + 1]; b++) {
-                    const int j = newRowParticle[newIndex[b]];
+                for (int k = 0; k < count; k++) {
+                    const int j = entries[k], b = newStart[row] + k;
                     while (a < aEnd && pairRowParticle[pairIndex[a]] < j)
                         a++;
                     const bool carried = a < aEnd && pairRowParticle[pairIndex[a]] == j;
@@ -391,19 +385,21 @@ void DemEngine::buildPairList(const std::vector<Vec3>& x, double cutoff) {
                         newBridge[b] = carried ? pairBridge[a] : 0;
                 }
             }
-        });
-        if (anyFriction) {
-            pairXi.swap(newXi);
-            pairActive.swap(newActive);
+            for (int k = 0; k < count; k++)
+                entries[k] = newRowOf[entries[k]];
         }
-        if (anyBridge)
-            pairBridge.swap(newBridge);
+    });
+    if (anyFriction) {
+        pairXi.swap(newXi);
+        pairActive.swap(newActive);
     }
-    if (!anyFriction) {
+    else {
         pairXi.clear();
         pairActive.clear();
     }
-    if (!anyBridge)
+    if (anyBridge)
+        pairBridge.swap(newBridge);
+    else
         pairBridge.clear();
     pairStart.swap(newStart);
     pairIndex.swap(newIndex);
