@@ -21,15 +21,27 @@ inline void normalLawVariables(const DemContactParameters& p, const DemContactIn
     v[NormalLawProgram::Beta] = -p.zeta;
 }
 
-__attribute__((always_inline)) inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
-                                        double historyDt, double guardDt) {
+/** The first part of one contact's evaluation (demBeginContact) with the scene's normal law. */
+__attribute__((always_inline)) inline void beginContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
+                                                        double historyDt, DemContactOutput& r, DemContactTrial& t) {
     if (p.normalLaw == DEM_NORMAL_CUSTOM) {
         double v[NormalLawProgram::NumVariables];
         normalLawVariables(p, in, v);
         // the whole normal force is the user's; a NaN comes back in normalForce for the caller to report
-        return demEvaluateContactWith(&p, &in, p.customLaw->evaluate(v), 0.0, 0.0, &xi, historyDt, guardDt);
+        demBeginContact(&p, &in, p.customLaw->evaluate(v), 0.0, 0.0, -1.0, &xi, historyDt, &r, &t);
     }
-    return demEvaluateContact(&p, &in, &xi, historyDt, guardDt);
+    else
+        demBeginContactBuiltIn(&p, &in, &xi, historyDt, &r, &t);
+}
+
+/** One contact evaluated by the scene's laws: beginContact, then demFinishContact. */
+__attribute__((always_inline)) inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
+                                        double historyDt, double guardDt) {
+    DemContactOutput r;
+    DemContactTrial t;
+    beginContact(p, in, xi, historyDt, r, t);
+    demFinishContact(&p, &in, &xi, historyDt, guardDt, &r, &t);
+    return r;
 }
 
 } // namespace ContactLaws

@@ -211,12 +211,22 @@ private:
         bool elementsValid = false;
     };
     struct WallCandidate { int mesh, triangle, feature; OpenMM::Vec3 point; double distance2; };
+    /** A contact of the pair loop's batch between the stages of its evaluation: its geometry and kinematics
+        (and the distance that says whether its spheres touch), then its law's first part and spring. */
+    struct PairContactStage {
+        ContactLaws::DemContactInput input;
+        double distance2, sumRadii;
+        ContactLaws::DemContactOutput output;
+        ContactLaws::DemContactTrial trial;
+        OpenMM::Vec3 xi;
+    };
     /** What one thread owns during an evaluation or a list build; sized once, reused every step. */
     struct ThreadScratch {
         std::vector<OpenMM::Vec3> force, torque;  // pair forces of threads > 0 (row order), kept zero between uses
         std::vector<char> touched;                // which rows of force and torque are not zero
         std::vector<WallCandidate> wall;
         std::vector<int> found, entries, counts;
+        std::vector<PairContactStage> pairStages;   // the pair loop's batch of contacts
         std::vector<int> wallNear;                // the wall loop's particles (slots) near enough to a wall plane
         double energy, wallEnergy;
         double dissipation[6];   // this step's: normal damping, tangential damping, sliding, rolling, capillary, bridge viscous

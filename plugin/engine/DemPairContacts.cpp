@@ -33,6 +33,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
     const double* __restrict massS = rowMass.data();
+    const double* __restrict inverseInertiaS = rowInverseInertia.data();
     const Vec3* __restrict vHist = state.rowVHist;
     const Vec3* __restrict vDamp = state.rowVDamp;
     const Vec3* __restrict wHist = state.rowWHist;
@@ -81,16 +82,31 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     // batch b: the entries of its contacts, then their rows (written once per row, not per entry)
     int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
     // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
-    // level holds beside the rows that pass 1 streams through.
+    // level holds beside the rows that pass 1 streams through.  A Vec3 (24 bytes) straddles two lines
+    // three times in eight: both are asked for.
+    auto prefetchVec3 = [](const Vec3* v, int forWrite) {
+        const char* first = reinterpret_cast<const char*>(v);
+        if (forWrite) {
+            __builtin_prefetch(first, 1, 1);
+            __builtin_prefetch(first + sizeof(Vec3) - 1, 1, 1);
+        }
+        else {
+            __builtin_prefetch(first, 0, 1);
+            __builtin_prefetch(first + sizeof(Vec3) - 1, 0, 1);
+        }
+    };
     auto prefetchParticle = [&](int p) {
-        __builtin_prefetch(&vHist[p], 0, 1);
-        __builtin_prefetch(&vDamp[p], 0, 1);
-        __builtin_prefetch(&forces[p], 1, 1);
-        __builtin_prefetch(&torque[p], 1, 1);
+        prefetchVec3(&vHist[p], 0);
+        prefetchVec3(&vDamp[p], 0);
+        prefetchVec3(&forces[p], 1);
+        prefetchVec3(&torque[p], 1);
         if (wHist != nullptr)
-            __builtin_prefetch(&wHist[p], 0, 1);
+            prefetchVec3(&wHist[p], 0);
         if (wDamp != nullptr)
-            __builtin_prefetch(&wDamp[p], 0, 1);
+            prefetchVec3(&wDamp[p], 0);
+        __builtin_prefetch(&massS[p], 0, 1);
+        __builtin_prefetch(&inverseInertiaS[p], 0, 1);
+        __builtin_prefetch(&rowMat[p], 0, 1);
     };
     int nextRow = begin;
     auto collectBatch = [&](int* __restrict batch) {
@@ -126,12 +142,15 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
                 const int e = entries[k];
                 rowsOf[k] = row;
                 if (history)
-                    __builtin_prefetch(&xiStore[e], 1, 1);
+                    prefetchVec3(&xiStore[e], 1);
                 prefetchParticle(index[e]);
             }
         }
         return count;
     };
+    if ((int) out.pairStages.size() < capacity)
+        out.pairStages.resize(capacity);
+    PairContactStage* __restrict stages = out.pairStages.data();
     double energy = 0.0, maxOverlap = out.maxOverlap;
     double normalDamping = 0.0, tangentialDamping = 0.0, sliding = 0.0, rolling = 0.0;
     double capillary = 0.0, bridgeViscous = 0.0;
@@ -141,6 +160,10 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         const int nextCount = collectBatch(batches[1 - current]);
         const int* __restrict batchEntries = batches[current];
         const int* __restrict batchRows = batches[current] + capacity;
+        // The batch's contacts in three stages, each run over all of them: their geometry and kinematics, the
+        // first part of their laws, the second part and the sums.  A stage's work per contact is short
+        // enough that the processor overlaps consecutive contacts' chains of square roots and divisions,
+        // which it cannot across one whole contact's evaluation.
         for (int k = 0; k < currentCount; k++) {
             const int row = batchRows[k], e = batchEntries[k];
             // i and j: the rows of the two particles
@@ -149,7 +172,9 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
             const double d = std::sqrt(d2), inverseD = 1.0 / d;
-            DemContactInput s;
+            DemContactInput& s = stages[k].input;
+            stages[k].distance2 = d2;
+            stages[k].sumRadii = sumR;
             s.normal = dx * inverseD;
             s.overlap = sumR - d;
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
@@ -161,7 +186,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             s.circleDistance = d;
             s.radiusI = ri;
             s.radiusJ = rj;
-            s.rollingInverseInertia = rowInverseInertia[row] + rowInverseInertia[jRow];
+            s.rollingInverseInertia = inverseInertiaS[row] + inverseInertiaS[jRow];
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
             s.dampingVelocity = vDamp[i] - vDamp[j];
@@ -175,11 +200,30 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
                 s.dampingVelocity += wi.cross(n * (-s.armI)) - wj.cross(n * s.armJ);
                 s.relativeSpin = wi - wj;
             }
-            const DemContactParameters& p = laws[rowMaterial[row] * materials + rowMaterial[jRow]];
-            Vec3 xi = history && active[e] ? xiStore[e] : Vec3();
+        }
+        for (int k = 0; k < currentCount; k++) {
+            const int row = batchRows[k], e = batchEntries[k], jRow = index[e];
+            PairContactStage& c = stages[k];
+            const DemContactParameters& p = laws[rowMat[row] * materials + rowMat[jRow]];
+            c.xi = history && active[e] ? xiStore[e] : Vec3();
             // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
+            if (!wet || c.distance2 < c.sumRadii * c.sumRadii)
+                beginContact(p, c.input, c.xi, historyDt, c.output, c.trial);
+        }
+        for (int k = 0; k < currentCount; k++) {
+            const int row = batchRows[k], e = batchEntries[k];
+            const int i = row, jRow = index[e], j = jRow;
+            PairContactStage& c = stages[k];
+            const DemContactInput& s = c.input;
+            const double d2 = c.distance2, sumR = c.sumRadii;
+            const DemContactParameters& p = laws[rowMat[row] * materials + rowMat[jRow]];
+            Vec3& xi = c.xi;
             const bool touching = !wet || d2 < sumR * sumR;
-            DemContactOutput r = touching ? evaluateContact(p, s, xi, historyDt, guardDt) : DemContactOutput();
+            DemContactOutput r = DemContactOutput();
+            if (touching) {
+                demFinishContact(&p, &s, &xi, historyDt, guardDt, &c.output, &c.trial);
+                r = c.output;
+            }
             if (r.normalForce != r.normalForce)
                 noteLawFault(p, s, out);
             if (wet && bridged(row, jRow, e, d2, sumR, touching)) {

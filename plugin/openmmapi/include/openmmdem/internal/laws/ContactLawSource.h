@@ -233,66 +233,91 @@ DEM_FN DemBridgeOutput demEvaluateBridge(const DemContactParameters* p, const De
 
 /* ------------------------------------------------------------------ one contact */
 
+/** What the first part of a contact's evaluation (demBeginContact) leaves for the second (demFinishContact). */
+typedef struct {
+    DEM_REAL3 force;        /* the applied normal force, then the total */
+    DEM_REAL3 ft;           /* the tangential force before the Coulomb limit */
+    DEM_REAL3 vtDamping;    /* the dashpot-fed tangential velocity */
+    DEM_REAL compressive;   /* the normal force the Coulomb and rolling limits use */
+    DEM_REAL kt, etaT, ftLen;
+} DemContactTrial;
+
 /**
- * Evaluate one contact.  elastic is the elastic normal force (the normal law's), stiffness its contact
- * stiffness, energy its stored energy; for DEM_NORMAL_CUSTOM, elastic is the whole normal force of the
- * user's law and the dashpot is off.  xi is the tangential spring (in: last committed value, out: the
- * value after this step); historyDt is the time over which it advances (0 when the state is only
- * looked at); guardDt is the step that keeps rolling friction from reversing the spin.  root is
- * sqrt(R* delta) where the normal law computed it (Hertz), for the Mindlin tangential law; negative if not.
+ * The first part of one contact's evaluation: the normal force and, with friction, the tangential spring
+ * rotated and advanced and the tangential force it gives before the Coulomb limit.  elastic is the elastic
+ * normal force (the normal law's), stiffness its contact stiffness, energy its stored energy; for
+ * DEM_NORMAL_CUSTOM, elastic is the whole normal force of the user's law and the dashpot is off.  xi is the
+ * tangential spring (in: last committed value, out: the value after this step, once demFinishContact has
+ * applied the limit); historyDt is the time over which it advances (0 when the state is only looked at).
+ * root is sqrt(R* delta) where the normal law computed it (Hertz), for the Mindlin tangential law; negative
+ * if not.  The two parts are separate so that a loop over many contacts can run each part over several of
+ * them in turn: each part's chain of square roots and divisions is then overlapped with other contacts'.
  */
-DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
-                                               DEM_REAL stiffness, DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi,
-                                               DEM_REAL historyDt, DEM_REAL guardDt) {
-    DemContactOutput r;
+DEM_FN void demBeginContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic, DEM_REAL stiffness,
+                            DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi, DEM_REAL historyDt, DemContactOutput* r,
+                            DemContactTrial* t) {
     const DEM_REAL3 n = in->normal;
     const DEM_REAL eta = p->normalLaw == DEM_NORMAL_CUSTOM ? 0.0 : demDampingCoefficient(p, in->effectiveMass, stiffness);
     const DEM_REAL vn = demDot(in->dampingVelocity, n);
     const DEM_REAL damping = -eta * vn;
-    r.normalForce = elastic + damping;
+    r->normalForce = elastic + damping;
     const DEM_REAL applied = (p->includeNormalSpring ? elastic : 0.0) + damping;
-    r.energy = p->includeNormalSpring && p->normalLaw != DEM_NORMAL_CUSTOM ? energy : 0.0;
-    r.normalDamping = eta * vn * vn * historyDt;
-    r.tangentialDamping = 0.0;
-    r.sliding = 0.0;
-    r.rolling = 0.0;
+    r->energy = p->includeNormalSpring && p->normalLaw != DEM_NORMAL_CUSTOM ? energy : 0.0;
+    r->normalDamping = eta * vn * vn * historyDt;
+    r->tangentialDamping = 0.0;
+    r->sliding = 0.0;
+    r->rolling = 0.0;
     /* Coulomb and rolling limits use the compressive part only: a tensile dashpot tail must not keep
        friction acting as the spheres separate. */
-    const DEM_REAL compressive = DEM_FMAX(r.normalForce, 0.0);
-    DEM_REAL3 force = demScale(n, applied);
-    DEM_REAL3 torqueI = DEM_MAKE3(0.0, 0.0, 0.0), torqueJ = DEM_MAKE3(0.0, 0.0, 0.0);
+    t->compressive = DEM_FMAX(r->normalForce, 0.0);
+    t->force = demScale(n, applied);
     if (p->friction > 0.0) {
-        DEM_REAL etaT;
-        const DEM_REAL kt = demTangentialStiffness(p, in, eta, root, &etaT);
+        t->kt = demTangentialStiffness(p, in, eta, root, &t->etaT);
         /* Rotate the stored spring into the current tangent plane, keeping its length. */
         DEM_REAL len2 = demDot(*xi, *xi);
         if (len2 > 0.0) {
-            DEM_REAL3 t = demSub(*xi, demScale(n, demDot(*xi, n)));
-            DEM_REAL tlen2 = demDot(t, t);
-            *xi = tlen2 > 0.0 ? demScale(t, DEM_SQRT(len2 / tlen2)) : DEM_MAKE3(0.0, 0.0, 0.0);
+            DEM_REAL3 tangent = demSub(*xi, demScale(n, demDot(*xi, n)));
+            DEM_REAL tlen2 = demDot(tangent, tangent);
+            *xi = tlen2 > 0.0 ? demScale(tangent, DEM_SQRT(len2 / tlen2)) : DEM_MAKE3(0.0, 0.0, 0.0);
         }
         const DEM_REAL3 vtHistory = demSub(in->historyVelocity, demScale(n, demDot(in->historyVelocity, n)));
-        const DEM_REAL3 vtDamping = demSub(in->dampingVelocity, demScale(n, vn));
+        t->vtDamping = demSub(in->dampingVelocity, demScale(n, vn));
         *xi = demAdd(*xi, demScale(vtHistory, historyDt));
         /* F_t = -k_t xi - eta_t v_t with the current k_t (Mindlin: xi is rescaled only at the cap). */
-        DEM_REAL3 ft = demSub(demScale(*xi, -kt), demScale(vtDamping, etaT));
-        const DEM_REAL ftLen = DEM_SQRT(demDot(ft, ft));
-        const DEM_REAL cap = p->friction * compressive;
+        t->ft = demSub(demScale(*xi, -t->kt), demScale(t->vtDamping, t->etaT));
+        t->ftLen = DEM_SQRT(demDot(t->ft, t->ft));
+    }
+}
+
+/**
+ * The second part of one contact's evaluation (after demBeginContact): the Coulomb limit on the tangential
+ * force, the torques and rolling friction, and the dissipated energies.  guardDt is the step that keeps
+ * rolling friction from reversing the spin.
+ */
+DEM_FN void demFinishContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi, DEM_REAL historyDt,
+                             DEM_REAL guardDt, DemContactOutput* r, DemContactTrial* t) {
+    const DEM_REAL3 n = in->normal;
+    DEM_REAL3 torqueI = DEM_MAKE3(0.0, 0.0, 0.0), torqueJ = DEM_MAKE3(0.0, 0.0, 0.0);
+    if (p->friction > 0.0) {
+        DEM_REAL3 ft = t->ft;
+        const DEM_REAL ftLen = t->ftLen;
+        const DEM_REAL cap = p->friction * t->compressive;
         const int slides = ftLen > cap;
         if (slides) {
             ft = ftLen > 0.0 ? demScale(ft, cap / ftLen) : DEM_MAKE3(0.0, 0.0, 0.0);
-            *xi = demScale(demAdd(ft, demScale(vtDamping, etaT)), -1.0 / kt);
+            *xi = demScale(demAdd(ft, demScale(t->vtDamping, t->etaT)), -1.0 / t->kt);
         }
-        const DEM_REAL lost = -demDot(ft, vtDamping) * historyDt;
+        const DEM_REAL lost = -demDot(ft, t->vtDamping) * historyDt;
         if (slides)
-            r.sliding = lost;
+            r->sliding = lost;
         else
-            r.tangentialDamping = lost;
-        force = demAdd(force, ft);
+            r->tangentialDamping = lost;
+        t->force = demAdd(t->force, ft);
         /* The contact point lies at -armI n from i and +armJ n from j. */
         torqueI = demCross(demScale(n, -in->armI), ft);
         torqueJ = demCross(demScale(n, in->armJ), demNeg(ft));
     }
+    const DEM_REAL compressive = t->compressive;
     if (p->rollingFriction > 0.0 && compressive > 0.0) {
         const DEM_REAL arm = demRollingArm(p, in);
         const DEM_REAL3 w = demSub(in->relativeSpin, demScale(n, demDot(in->relativeSpin, n)));
@@ -305,12 +330,22 @@ DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, co
             const DEM_REAL3 m = demScale(w, -magnitude / wLen);
             torqueI = demAdd(torqueI, m);
             torqueJ = demSub(torqueJ, m);
-            r.rolling = magnitude * wLen * historyDt;
+            r->rolling = magnitude * wLen * historyDt;
         }
     }
-    r.forceOnI = force;
-    r.torqueOnI = torqueI;
-    r.torqueOnJ = torqueJ;
+    r->forceOnI = t->force;
+    r->torqueOnI = torqueI;
+    r->torqueOnJ = torqueJ;
+}
+
+/** Evaluate one contact: demBeginContact and demFinishContact in one call (their arguments as there). */
+DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
+                                               DEM_REAL stiffness, DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi,
+                                               DEM_REAL historyDt, DEM_REAL guardDt) {
+    DemContactOutput r;
+    DemContactTrial t;
+    demBeginContact(p, in, elastic, stiffness, energy, root, xi, historyDt, &r, &t);
+    demFinishContact(p, in, xi, historyDt, guardDt, &r, &t);
     return r;
 }
 
@@ -321,9 +356,9 @@ DEM_FN DemContactOutput demEvaluateContactWith(const DemContactParameters* p, co
     return demEvaluateContactRoot(p, in, elastic, stiffness, energy, -1.0, xi, historyDt, guardDt);
 }
 
-/** Evaluate one contact with a built-in normal law (linear or Hertz). */
-DEM_FN DemContactOutput demEvaluateContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi,
-                                           DEM_REAL historyDt, DEM_REAL guardDt) {
+/** demBeginContact with a built-in normal law (linear or Hertz). */
+DEM_FN void demBeginContactBuiltIn(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi, DEM_REAL historyDt,
+                                   DemContactOutput* r, DemContactTrial* t) {
     DEM_REAL stiffness, energy, elastic, root = -1.0;
     switch (p->normalLaw) {
     case DEM_NORMAL_HERTZ:
@@ -334,5 +369,15 @@ DEM_FN DemContactOutput demEvaluateContact(const DemContactParameters* p, const 
         elastic = demNormalLinear(p, in->overlap, &stiffness, &energy);
         break;
     }
-    return demEvaluateContactRoot(p, in, elastic, stiffness, energy, root, xi, historyDt, guardDt);
+    demBeginContact(p, in, elastic, stiffness, energy, root, xi, historyDt, r, t);
+}
+
+/** Evaluate one contact with a built-in normal law (linear or Hertz). */
+DEM_FN DemContactOutput demEvaluateContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi,
+                                           DEM_REAL historyDt, DEM_REAL guardDt) {
+    DemContactOutput r;
+    DemContactTrial t;
+    demBeginContactBuiltIn(p, in, xi, historyDt, &r, &t);
+    demFinishContact(p, in, xi, historyDt, guardDt, &r, &t);
+    return r;
 }
