@@ -307,6 +307,8 @@ private:
     /** The near list of rows [begin, end) from the pair list, at the positions of rowPositions, with skin
      * `margin`; returns the number of entries it holds (DemPairList.cpp). */
     long long buildNearRows(int begin, int end, double margin);
+    template <bool Springs, bool Bridges>
+    long long buildNearRowsWith(int begin, int end, double margin);
     bool nearListNeedsRebuild(double maxNear2) const;
 
     void updateMeshElements(Mesh& mesh, double angle);

@@ -145,16 +145,25 @@ bool DemEngine::nearListNeedsRebuild(double maxNear2) const {
 }
 
 long long DemEngine::buildNearRows(int begin, int end, double margin) {
+    // The variants, chosen once per call: whether entries holding a spring or a bridge must stay.
+    if (anyFriction)
+        return anyBridge ? buildNearRowsWith<true, true>(begin, end, margin) : buildNearRowsWith<true, false>(begin, end, margin);
+    return anyBridge ? buildNearRowsWith<false, true>(begin, end, margin) : buildNearRowsWith<false, false>(begin, end, margin);
+}
+
+template <bool Springs, bool Bridges>
+long long DemEngine::buildNearRowsWith(int begin, int end, double margin) {
     // The same test as the pair loop's, with nearSkin added to the contact distance.  An entry still
     // holding a spring (possible at any distance only after positions were set from outside) or a liquid
     // bridge (which forms on touching and holds across a gap) stays in whatever its distance, so that the
-    // pair loop updates it as the whole row would.
+    // pair loop updates it as the whole row would.  The tests are combined without branches: whether an
+    // entry is kept is as good as random, and a mispredicted branch costs more than the whole test.
     const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
     const int* __restrict start = pairStart.data();
     const int* __restrict index = pairIndex.data();
-    const char* __restrict active = anyFriction ? pairActive.data() : nullptr;
-    const char* __restrict bridge = anyBridge ? pairBridge.data() : nullptr;
+    const char* __restrict active = Springs ? pairActive.data() : nullptr;
+    const char* __restrict bridge = Bridges ? pairBridge.data() : nullptr;
     int* __restrict first = nearBegin.data();
     int* __restrict count = nearCount.data();
     int* __restrict slots = nearEntry.data();
@@ -169,11 +178,14 @@ long long DemEngine::buildNearRows(int begin, int end, double margin) {
             const int jRow = index[e];
             const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
             const double reach = ri + radS[jRow];
-            const bool keep = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < reach * reach || (active != nullptr && active[e]) ||
-                              (bridge != nullptr && bridge[e]);
+            int keep = dx0 * dx0 + dx1 * dx1 + dx2 * dx2 < reach * reach;
+            if (Springs)
+                keep |= active[e];
+            if (Bridges)
+                keep |= bridge[e];
             out[2 * k] = e;
             out[2 * k + 1] = jRow;
-            k += keep;
+            k += keep != 0;
         }
         first[row] = offset;
         count[row] = k;
