@@ -1,8 +1,8 @@
 #ifndef OPENMMDEM_CONTACTEVALUATION_H_
 #define OPENMMDEM_CONTACTEVALUATION_H_
 
-// One contact evaluated by the scene's laws: the pair and wall loops call this and nothing else of the
-// contact model, so that adding a law never touches them.
+// One contact evaluated by the scene's laws: the pair and wall loops call this (whole, or in its two parts)
+// and nothing else of the contact model, so that adding a law never touches them.
 #include "openmmdem/internal/NormalLawProgram.h"
 #include "openmmdem/internal/ContactLaws.h"
 
@@ -34,13 +34,19 @@ __attribute__((always_inline)) inline void beginContact(const DemContactParamete
         demBeginContactBuiltIn(&p, &in, &xi, historyDt, &r, &t);
 }
 
-/** One contact evaluated by the scene's laws: beginContact, then demFinishContact. */
+/** The second part (demFinishContact), after beginContact. */
+__attribute__((always_inline)) inline void finishContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
+                                                         double historyDt, double guardDt, DemContactOutput& r, DemContactTrial& t) {
+    demFinishContact(&p, &in, &xi, historyDt, guardDt, &r, &t);
+}
+
+/** One contact evaluated by the scene's laws: beginContact, then finishContact. */
 __attribute__((always_inline)) inline DemContactOutput evaluateContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
                                         double historyDt, double guardDt) {
     DemContactOutput r;
     DemContactTrial t;
     beginContact(p, in, xi, historyDt, r, t);
-    demFinishContact(&p, &in, &xi, historyDt, guardDt, &r, &t);
+    finishContact(p, in, xi, historyDt, guardDt, r, t);
     return r;
 }
 

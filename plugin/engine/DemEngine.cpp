@@ -83,6 +83,9 @@ void DemEngine::setPartitions() {
     const int blocks = T == 1 ? 1 : BlocksPerThread * T;
     splitByWeight(pairStart, numParticles, blocks, pairSplit);
     splitByWeight(wallWeight, numParticles, blocks, wallSplit);
+    // The near list is packed block by block, and the pair loop walks each block's entries as one run:
+    // new blocks need it made anew (the same contacts are found, in the same order, from any near list).
+    nearValid = false;
 }
 
 void DemEngine::resetScratch(ThreadScratch& s) const {

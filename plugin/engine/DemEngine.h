@@ -187,6 +187,7 @@ public:
 private:
     static constexpr int MaxWallContacts = 8;
     static constexpr int BlocksPerThread = 16;
+    static constexpr int NearEntryInts = 3;   // a near-list entry: pair-list entry, partner's row, row
     static constexpr int PairBatch = 32;      // contacts the pair loop's first pass collects ahead of the second
     static constexpr double NearSkinFraction = 0.1;   // the near list's first skin, as a fraction of the pair list's
     static constexpr double NearWallSkinFraction = 0.1;   // the near wall list's skin, as a fraction of the pair list's
@@ -395,14 +396,14 @@ private:
     std::vector<OpenMM::Vec3> rowVHist, rowVDamp, rowWHist, rowWDamp, rowForce, rowTorque;  // EvaluationState's
     std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order
     std::vector<int> rowMaterial;
-    int maxEntriesPerParticle = 0;
     // The near list: the entries of each row within nearSkin of touching (and those holding a spring), a
     // subsequence of the row in its order, so the contacts are found and summed in the same order as from
     // the whole row.  It is rebuilt from the pair list, without the cell grid, whenever a particle may have
     // moved half of nearSkin since its build; the pair loop's first pass then reads a few entries per row
-    // instead of all (most of a row is skin).  Row r's entries are nearEntry[2 * (nearBegin[r] + k)],
-    // k < nearCount[r], each (entry e, its row), packed row after row within each block of rows that one
-    // thread builds (a block's entries start where its rows' entries start in the pair list).
+    // instead of all (most of a row is skin).  Row r's entries are nearEntry[NearEntryInts * (nearBegin[r] + k)],
+    // k < nearCount[r], each (entry e, its partner's row, row r), packed row after row within each block
+    // of rows that one thread builds (a block's entries start where its rows' entries start in the pair
+    // list), so that the pair loop walks a block's entries as one run, whatever the rows' lengths.
     std::vector<int> nearBegin, nearCount, nearEntry;
     std::vector<OpenMM::Vec3> positionsAtNear;  // in row order
     bool nearValid = false;

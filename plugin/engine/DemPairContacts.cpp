@@ -66,90 +66,73 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         const double reach = sumR + rupture;
         return rupture > 0.0 && (touching || (bridge[e] && d2 <= reach * reach));
     };
-    // Pass 1 finds the touching entries of consecutive rows without branches (most near-list entries are not
-    // in contact, and a branch on each would be mispredicted a good part of the time) and collects
-    // them, as (row, entry), into a batch of at least PairBatch contacts, asking for what their evaluation
-    // will read: the springs, scattered over an array with one slot per list entry, and the partners'
-    // velocities, forces and torques.  Pass 2 evaluates the previous batch
-    // only after the next one is collected, so that all of it is on its way from memory meanwhile.  A batch
-    // counts contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed
-    // number of rows ahead left too few loads in flight to hide the memory of a large system.
-    const int maxEntries = maxEntriesPerParticle;
+    // Pass 1 walks the block's near-list entries as one run (a loop per row would end, at a mispredicted
+    // branch, after a number of entries that varies from row to row) and finds the touching ones without
+    // branches (most entries are not in contact, and a branch on each would be mispredicted a good part
+    // of the time).  It collects them, as (entry, row), into a batch of PairBatch contacts, then asks for
+    // what their evaluation will read: the springs, scattered over an array with one slot per list entry,
+    // and both particles' velocities, forces and torques.  Pass 2 evaluates the previous batch only after
+    // the next one is collected, so that all of it is on its way from memory meanwhile.  A batch counts
+    // contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed number of
+    // rows ahead left too few loads in flight to hide the memory of a large system.
     constexpr int Batch = PairBatch;
-    const int capacity = Batch + maxEntries;   // a batch closes once it holds Batch contacts
-    if ((int) out.found.size() < 4 * capacity)
-        out.found.resize(4 * capacity);
-    // batch b: the entries of its contacts, then their rows (written once per row, not per entry)
-    int* batches[2] = {out.found.data(), out.found.data() + 2 * capacity};
+    if ((int) out.found.size() < 4 * Batch)
+        out.found.resize(4 * Batch);
+    // batch b: the entries of its contacts, then their rows
+    int* batches[2] = {out.found.data(), out.found.data() + 2 * Batch};
     // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
-    // level holds beside the rows that pass 1 streams through.  A Vec3 (24 bytes) straddles two lines
-    // three times in eight: both are asked for.
-    auto prefetchVec3 = [](const Vec3* v, int forWrite) {
-        const char* first = reinterpret_cast<const char*>(v);
-        if (forWrite) {
-            __builtin_prefetch(first, 1, 1);
-            __builtin_prefetch(first + sizeof(Vec3) - 1, 1, 1);
-        }
-        else {
-            __builtin_prefetch(first, 0, 1);
-            __builtin_prefetch(first + sizeof(Vec3) - 1, 0, 1);
-        }
-    };
+    // level holds beside the rows that pass 1 streams through.  The rows' own state needs no asking: pass 1
+    // goes through the rows in order, which the hardware follows.
     auto prefetchParticle = [&](int p) {
-        prefetchVec3(&vHist[p], 0);
-        prefetchVec3(&vDamp[p], 0);
-        prefetchVec3(&forces[p], 1);
-        prefetchVec3(&torque[p], 1);
+        __builtin_prefetch(&vHist[p], 0, 1);
+        __builtin_prefetch(&vDamp[p], 0, 1);
+        __builtin_prefetch(&forces[p], 1, 1);
+        __builtin_prefetch(&torque[p], 1, 1);
         if (wHist != nullptr)
-            prefetchVec3(&wHist[p], 0);
+            __builtin_prefetch(&wHist[p], 0, 1);
         if (wDamp != nullptr)
-            prefetchVec3(&wDamp[p], 0);
+            __builtin_prefetch(&wDamp[p], 0, 1);
         __builtin_prefetch(&massS[p], 0, 1);
         __builtin_prefetch(&inverseInertiaS[p], 0, 1);
         __builtin_prefetch(&rowMat[p], 0, 1);
     };
-    int nextRow = begin;
+    // The block's run of near-list entries (DemEngine.h)
+    int next = end > begin ? nearBegin[begin] : 0;
+    const int last = end > begin ? nearBegin[end - 1] + nearCount[end - 1] : 0;
     auto collectBatch = [&](int* __restrict batch) {
         int* __restrict entries = batch;
-        int* __restrict rowsOf = batch + capacity;
+        int* __restrict rowsOf = batch + Batch;
         int count = 0;
-        while (nextRow < end && count < Batch) {
-            const int row = nextRow++;
-            const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row];
-            const int first = count;
-            const int* __restrict nearRow = near + 2 * (size_t) nearBegin[row];
-            for (int k = 0, kEnd = nearCount[row]; k < kEnd; k++) {
-                const int e = nearRow[2 * k], jRow = nearRow[2 * k + 1];
-                const double dx0 = xi0 - xs[jRow][0], dx1 = xi1 - xs[jRow][1], dx2 = xi2 - xs[jRow][2];
-                const double sumR = ri + radS[jRow];
-                const double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
-                const bool inContact = d2 < sumR * sumR;
-                entries[count] = e;
-                if (advance)
-                    active[e] &= (char) inContact;
-                if (wet) {
-                    const bool joined = bridged(row, jRow, e, d2, sumR, inContact);
-                    if (advanceBridges)
-                        bridge[e] = (char) joined;
-                    count += inContact || joined;
-                }
-                else
-                    count += inContact;
+        for (; next < last && count < Batch; next++) {
+            const int* __restrict entry = near + NearEntryInts * (size_t) next;
+            const int e = entry[0], jRow = entry[1], row = entry[2];
+            const double dx0 = xs[row][0] - xs[jRow][0], dx1 = xs[row][1] - xs[jRow][1], dx2 = xs[row][2] - xs[jRow][2];
+            const double sumR = radS[row] + radS[jRow];
+            const double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
+            const bool inContact = d2 < sumR * sumR;
+            entries[count] = e;
+            rowsOf[count] = row;
+            if (advance)
+                active[e] &= (char) inContact;
+            if (wet) {
+                const bool joined = bridged(row, jRow, e, d2, sumR, inContact);
+                if (advanceBridges)
+                    bridge[e] = (char) joined;
+                count += inContact || joined;
             }
-            if (count > first)
-                prefetchParticle(row);
-            for (int k = first; k < count; k++) {
-                const int e = entries[k];
-                rowsOf[k] = row;
-                if (history)
-                    prefetchVec3(&xiStore[e], 1);
-                prefetchParticle(index[e]);
-            }
+            else
+                count += inContact;
+        }
+        for (int k = 0; k < count; k++) {
+            const int e = entries[k];
+            if (history)
+                __builtin_prefetch(&xiStore[e], 1, 1);
+            prefetchParticle(index[e]);
         }
         return count;
     };
-    if ((int) out.pairStages.size() < capacity)
-        out.pairStages.resize(capacity);
+    if ((int) out.pairStages.size() < Batch)
+        out.pairStages.resize(Batch);
     PairContactStage* __restrict stages = out.pairStages.data();
     double energy = 0.0, maxOverlap = out.maxOverlap;
     double normalDamping = 0.0, tangentialDamping = 0.0, sliding = 0.0, rolling = 0.0;
@@ -159,7 +142,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     while (currentCount > 0) {
         const int nextCount = collectBatch(batches[1 - current]);
         const int* __restrict batchEntries = batches[current];
-        const int* __restrict batchRows = batches[current] + capacity;
+        const int* __restrict batchRows = batches[current] + Batch;
         // The batch's contacts in three stages, each run over all of them: their geometry and kinematics, the
         // first part of their laws, the second part and the sums.  A stage's work per contact is short
         // enough that the processor overlaps consecutive contacts' chains of square roots and divisions,
@@ -221,7 +204,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             const bool touching = !wet || d2 < sumR * sumR;
             DemContactOutput r = DemContactOutput();
             if (touching) {
-                demFinishContact(&p, &s, &xi, historyDt, guardDt, &c.output, &c.trial);
+                finishContact(p, s, xi, historyDt, guardDt, c.output, c.trial);
                 r = c.output;
             }
             if (r.normalForce != r.normalForce)

@@ -172,7 +172,7 @@ long long DemEngine::buildNearRowsWith(int begin, int end, double margin) {
     long long total = 0;
     for (int row = begin; row < end; row++) {
         const double xi0 = xs[row][0], xi1 = xs[row][1], xi2 = xs[row][2], ri = radS[row] + margin;
-        int* __restrict out = slots + 2 * (size_t) offset;
+        int* __restrict out = slots + NearEntryInts * (size_t) offset;
         int k = 0;
         for (int e = start[row]; e < start[row + 1]; e++) {
             const int jRow = index[e];
@@ -183,8 +183,9 @@ long long DemEngine::buildNearRowsWith(int begin, int end, double margin) {
                 keep |= active[e];
             if (Bridges)
                 keep |= bridge[e];
-            out[2 * k] = e;
-            out[2 * k + 1] = jRow;
+            out[NearEntryInts * k] = e;
+            out[NearEntryInts * k + 1] = jRow;
+            out[NearEntryInts * k + 2] = row;
             k += keep != 0;
         }
         first[row] = offset;
@@ -442,13 +443,10 @@ void DemEngine::setPairRows() {
             rowMaterial[row] = material[p];
         }
     });
-    maxEntriesPerParticle = 0;
-    for (int row = 0; row + 1 < (int) pairStart.size(); row++)
-        maxEntriesPerParticle = std::max(maxEntriesPerParticle, pairStart[row + 1] - pairStart[row]);
     // A new pair list (or one read from a checkpoint): the near list is made from it at the next evaluation.
     nearCount.assign(pairRowParticle.size(), 0);
     nearBegin.assign(pairRowParticle.size(), 0);
-    nearEntry.resize(2 * pairIndex.size());
+    nearEntry.resize(NearEntryInts * pairIndex.size());
     positionsAtNear.resize(pairRowParticle.size());
     nearValid = false;
 }
