@@ -214,6 +214,19 @@ def test_a_sphere_faster_than_half_its_radius_per_step_is_reported():
     slow.simulation(timestep=dt).step(3)
 
 
+def too_fast_in_one_call_and_a_step_per_call(make):
+    """Two simulations from `make()` run until a step fails the too-fast check: one in a single call of
+    step(1000), the other one step per call; both stop at the same time."""
+    together, apart = make(), make()
+    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
+        together.step(1000)
+    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
+        for _ in range(1000):
+            apart.step(1)
+    assert together.time == apart.time
+    return together, apart
+
+
 def test_a_step_that_fails_its_check_mid_call_leaves_exactly_its_own_end_state():
     """step(n) takes the next step's first half kick in the same pass as a step's last one; when the end
     state of a step fails the check (here a sphere falling ever faster), that state is put back exactly,
@@ -229,16 +242,38 @@ def test_a_step_that_fails_its_check_mid_call_leaves_exactly_its_own_end_state()
         scene.add_particles([[0, 0.5, 0], [0.01, 0.5, 0]], radius=1e-3, material=mat)
         return scene.simulation(timestep=dt)
 
-    together, apart = falling(), falling()
-    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
-        together.step(1000)
-    with pytest.raises(openmm.OpenMMException, match="of its radius per step"):
-        for _ in range(1000):
-            apart.step(1)
+    together, apart = too_fast_in_one_call_and_a_step_per_call(falling)
     assert 50 < round(together.time / dt) < 70
-    assert together.time == apart.time
     np.testing.assert_array_equal(together.positions, apart.positions)
     np.testing.assert_array_equal(together.velocities, apart.velocities)
     # and it goes on from there: a slower time step is the user's way out
     together.integrator.setStepSize(together.integrator.getStepSize() / 4)
     together.step(5)
+
+
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_a_failed_check_mid_call_puts_back_the_velocities_and_spins_of_touching_particles_exactly(platform):
+    """As above, for a falling cluster whose particles touch, slide and spin when the first of them gets
+    too fast.  A multi-step call keeps the state in the engine's row order and, when a step's end fails the
+    check, recomputes that step's end velocities and spins from those before its second half kick: the
+    forces and torques of the contacts must go into it as they went into the step, to the bit."""
+    mat = dem.Material(density=1750.0, restitution=0.5, friction=0.5)
+    m = dem.contact.sphere_mass(1e-3, 1750.0)
+    dt = 0.1 * math.sqrt(m / 1e4)
+    g = 0.5e-3 / dt / (60 * dt)
+    rng = np.random.default_rng(7)
+    lattice = np.stack(np.meshgrid(*[np.arange(4)] * 3, indexing="ij"), -1).reshape(-1, 3) * 2.1e-3
+    # about 0.05 radius per step each way: many pairs collide within the call
+    velocities = rng.uniform(-1, 1, lattice.shape) * 0.05e-3 / dt
+    spins = rng.uniform(-1, 1, lattice.shape) * 0.05 / dt
+
+    def falling():
+        scene = dem.Scene(gravity=(0, -g, 0))
+        scene.add_particles(lattice, radius=1e-3, material=mat, velocities=velocities, angular_velocities=spins)
+        return scene.simulation(timestep=dt, platform=platform)
+
+    together, apart = too_fast_in_one_call_and_a_step_per_call(falling)
+    assert 20 < round(together.time / dt) < 70
+    assert together.contact_statistics["pair_contacts"] > 0 and np.abs(together.torques).max() > 0
+    for name in ("positions", "velocities", "angular_velocities", "torques"):
+        np.testing.assert_array_equal(getattr(together, name), getattr(apart, name), err_msg=name)
