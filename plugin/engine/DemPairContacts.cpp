@@ -155,9 +155,14 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), sumR = ri + rj;
             const double d = std::sqrt(d2), inverseD = 1.0 / d;
-            DemContactInput& s = stages[k].input;
-            stages[k].distance2 = d2;
-            stages[k].sumRadii = sumR;
+            PairContactStage& c = stages[k];
+            DemContactInput& s = c.input;
+            c.jRow = jRow;
+            c.law = &laws[rowMat[row] * materials + rowMat[jRow]];
+            c.distance2 = d2;
+            c.sumRadii = sumR;
+            // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
+            c.touching = !wet || d2 < sumR * sumR;
             s.normal = dx * inverseD;
             s.overlap = sumR - d;
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
@@ -185,23 +190,21 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             }
         }
         for (int k = 0; k < currentCount; k++) {
-            const int row = batchRows[k], e = batchEntries[k], jRow = index[e];
+            const int e = batchEntries[k];
             PairContactStage& c = stages[k];
-            const DemContactParameters& p = laws[rowMat[row] * materials + rowMat[jRow]];
             c.xi = history && active[e] ? xiStore[e] : Vec3();
-            // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
-            if (!wet || c.distance2 < c.sumRadii * c.sumRadii)
-                beginContact(p, c.input, c.xi, historyDt, c.output, c.trial);
+            if (c.touching)
+                beginContact(*c.law, c.input, c.xi, historyDt, c.output, c.trial);
         }
         for (int k = 0; k < currentCount; k++) {
             const int row = batchRows[k], e = batchEntries[k];
-            const int i = row, jRow = index[e], j = jRow;
             PairContactStage& c = stages[k];
+            const int i = row, jRow = c.jRow, j = jRow;
             const DemContactInput& s = c.input;
             const double d2 = c.distance2, sumR = c.sumRadii;
-            const DemContactParameters& p = laws[rowMat[row] * materials + rowMat[jRow]];
+            const DemContactParameters& p = *c.law;
             Vec3& xi = c.xi;
-            const bool touching = !wet || d2 < sumR * sumR;
+            const bool touching = c.touching;
             DemContactOutput r = DemContactOutput();
             if (touching) {
                 finishContact(p, s, xi, historyDt, guardDt, c.output, c.trial);
