@@ -220,7 +220,8 @@ private:
         bool touching;
         const ContactLaws::DemContactParameters* law;
         ContactLaws::DemContactInput input;
-        double distance2, sumRadii;
+        OpenMM::Vec3 separation;   // x_i - x_j
+        double distance2, distance, inverseDistance, sumRadii;
         ContactLaws::DemContactOutput output;
         ContactLaws::DemContactTrial trial;
         OpenMM::Vec3 xi;

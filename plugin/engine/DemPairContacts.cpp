@@ -147,19 +147,29 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         // first part of their laws, the second part and the sums.  A stage's work per contact is short
         // enough that the processor overlaps consecutive contacts' chains of square roots and divisions,
         // which it cannot across one whole contact's evaluation.
+        // The distances first, over all of the batch: their square roots and divisions do not wait on each other.
         for (int k = 0; k < currentCount; k++) {
-            const int row = batchRows[k], e = batchEntries[k];
-            // i and j: the rows of the two particles
-            const int i = row, jRow = index[e], j = jRow;
-            const double ri = radS[row], rj = radS[jRow];
-            Vec3 dx = xs[row] - xs[jRow];
-            const double d2 = dx.dot(dx), sumR = ri + rj;
-            const double d = std::sqrt(d2), inverseD = 1.0 / d;
+            const int row = batchRows[k], jRow = index[batchEntries[k]];
             PairContactStage& c = stages[k];
-            DemContactInput& s = c.input;
+            const Vec3 dx = xs[row] - xs[jRow];
+            const double d2 = dx.dot(dx), d = std::sqrt(d2);
             c.jRow = jRow;
-            c.law = &laws[rowMat[row] * materials + rowMat[jRow]];
+            c.separation = dx;
             c.distance2 = d2;
+            c.distance = d;
+            c.inverseDistance = 1.0 / d;
+        }
+        for (int k = 0; k < currentCount; k++) {
+            const int row = batchRows[k];
+            PairContactStage& c = stages[k];
+            // i and j: the rows of the two particles
+            const int i = row, jRow = c.jRow, j = jRow;
+            const double ri = radS[row], rj = radS[jRow];
+            const Vec3 dx = c.separation;
+            const double d2 = c.distance2, sumR = ri + rj;
+            const double d = c.distance, inverseD = c.inverseDistance;
+            DemContactInput& s = c.input;
+            c.law = &laws[rowMat[row] * materials + rowMat[jRow]];
             c.sumRadii = sumR;
             // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
             c.touching = !wet || d2 < sumR * sumR;
