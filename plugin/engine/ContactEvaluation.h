@@ -34,7 +34,12 @@ __attribute__((always_inline)) inline void beginContact(const DemContactParamete
         demBeginContactBuiltIn(&p, &in, &xi, historyDt, &r, &t);
 }
 
-/** The second part (demFinishContact), after beginContact. */
+/** Between the two parts (demMeasureContact). */
+__attribute__((always_inline)) inline void measureContact(const DemContactParameters& p, DemContactTrial& t) {
+    demMeasureContact(&p, &t);
+}
+
+/** The second part (demFinishContact), after beginContact and measureContact. */
 __attribute__((always_inline)) inline void finishContact(const DemContactParameters& p, const DemContactInput& in, OpenMM::Vec3& xi,
                                                          double historyDt, double guardDt, DemContactOutput& r, DemContactTrial& t) {
     demFinishContact(&p, &in, &xi, historyDt, guardDt, &r, &t);
@@ -46,6 +51,7 @@ __attribute__((always_inline)) inline DemContactOutput evaluateContact(const Dem
     DemContactOutput r;
     DemContactTrial t;
     beginContact(p, in, xi, historyDt, r, t);
+    measureContact(p, t);
     finishContact(p, in, xi, historyDt, guardDt, r, t);
     return r;
 }

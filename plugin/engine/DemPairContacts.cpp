@@ -207,6 +207,11 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
                 beginContact(*c.law, c.input, c.xi, historyDt, c.output, c.trial);
         }
         for (int k = 0; k < currentCount; k++) {
+            PairContactStage& c = stages[k];
+            if (c.touching)
+                measureContact(*c.law, c.trial);
+        }
+        for (int k = 0; k < currentCount; k++) {
             const int row = batchRows[k], e = batchEntries[k];
             PairContactStage& c = stages[k];
             const int i = row, jRow = c.jRow, j = jRow;

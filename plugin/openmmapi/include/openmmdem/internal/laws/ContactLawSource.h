@@ -285,12 +285,18 @@ DEM_FN void demBeginContact(const DemContactParameters* p, const DemContactInput
         *xi = demAdd(*xi, demScale(vtHistory, historyDt));
         /* F_t = -k_t xi - eta_t v_t with the current k_t (Mindlin: xi is rescaled only at the cap). */
         t->ft = demSub(demScale(*xi, -t->kt), demScale(t->vtDamping, t->etaT));
-        t->ftLen = DEM_SQRT(demDot(t->ft, t->ft));
     }
 }
 
+/** Between demBeginContact and demFinishContact: the length of the tangential force before the Coulomb
+    limit (on its own, so that a loop over many contacts has their square roots in a row). */
+DEM_FN void demMeasureContact(const DemContactParameters* p, DemContactTrial* t) {
+    if (p->friction > 0.0)
+        t->ftLen = DEM_SQRT(demDot(t->ft, t->ft));
+}
+
 /**
- * The second part of one contact's evaluation (after demBeginContact): the Coulomb limit on the tangential
+ * The second part of one contact's evaluation (after demBeginContact and demMeasureContact): the Coulomb limit on the tangential
  * force, the torques and rolling friction, and the dissipated energies.  guardDt is the step that keeps
  * rolling friction from reversing the spin.
  */
@@ -345,6 +351,7 @@ DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, co
     DemContactOutput r;
     DemContactTrial t;
     demBeginContact(p, in, elastic, stiffness, energy, root, xi, historyDt, &r, &t);
+    demMeasureContact(p, &t);
     demFinishContact(p, in, xi, historyDt, guardDt, &r, &t);
     return r;
 }
@@ -378,6 +385,7 @@ DEM_FN DemContactOutput demEvaluateContact(const DemContactParameters* p, const 
     DemContactOutput r;
     DemContactTrial t;
     demBeginContactBuiltIn(p, in, xi, historyDt, &r, &t);
+    demMeasureContact(p, &t);
     demFinishContact(p, in, xi, historyDt, guardDt, &r, &t);
     return r;
 }
