@@ -143,11 +143,11 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         const int nextCount = collectBatch(batches[1 - current]);
         const int* __restrict batchEntries = batches[current];
         const int* __restrict batchRows = batches[current] + Batch;
-        // The batch's contacts in three stages, each run over all of them: their geometry and kinematics, the
-        // first part of their laws, the second part and the sums.  A stage's work per contact is short
-        // enough that the processor overlaps consecutive contacts' chains of square roots and divisions,
-        // which it cannot across one whole contact's evaluation.
-        // The distances first, over all of the batch: their square roots and divisions do not wait on each other.
+        // The batch's contacts in stages, each run over all of them: their distances; the rest of their
+        // geometry and kinematics; the first part of their laws; the tangential forces' lengths; the second
+        // part and the sums.  A stage's work per contact is short enough that the processor overlaps
+        // consecutive contacts' chains of square roots and divisions, which it cannot across one whole
+        // contact's evaluation; the distances and the lengths are square roots that wait on nothing else.
         for (int k = 0; k < currentCount; k++) {
             const int row = batchRows[k], jRow = index[batchEntries[k]];
             PairContactStage& c = stages[k];
