@@ -211,6 +211,29 @@ def _step_with_progress(sim, seconds, what, chunk=500):
 WET_BRIDGE = dict(volume=1e-11, surface_tension=0.072, contact_angle=0.0)
 
 
+def interleaved_chunks(bed, cases, threads, steps, chunk=100, warmup=20):
+    """Time the (label, variant) cases in one run, their simulations alive side by side and stepped in turn,
+    `chunk` steps each, until each has done `steps`: a burst of the machine's noise (seconds long on a shared
+    machine) then falls on every case alike.  Returns {label: row}; each row also has "chunk_ratios", the
+    time of each of its chunks over the first case's chunk of the same round."""
+    live = {label: start_case(bed, "CPU", "native", threads, **variant) for label, variant in cases}
+    for case in live.values():
+        case["sim"].step(warmup)
+    times = {label: [] for label in live}
+    for done in range(0, steps, chunk):
+        for label, case in live.items():
+            n = min(chunk, steps - done)
+            start = time.perf_counter()
+            case["sim"].step(n)
+            times[label].append(time.perf_counter() - start)
+    first = next(iter(times.values()))
+    rows = {}
+    for label in list(live):
+        rows[label] = finish_case(live.pop(label), steps, sum(times[label]))
+        rows[label]["chunk_ratios"] = [t / t0 for t, t0 in zip(times[label], first)]
+    return rows
+
+
 def interleaved_medians(bed, cases, threads, steps):
     """Time each (label, variant) case three times, the cases interleaved (a shared machine drifts), and
     return {label: the median run}."""
@@ -223,6 +246,22 @@ def interleaved_medians(bed, cases, threads, steps):
 
 def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **variant):
     """Time `steps` steps at 250 RPM; returns a dict for the table (`properties`: the platform's)."""
+    case = start_case(bed, platform, path, threads, properties, **variant)
+    sim = case["sim"]
+    sim.step(warmup)
+    counted = sim.device_counters
+    start = time.perf_counter()
+    sim.step(steps)
+    wall = time.perf_counter() - start
+    if counted is not None:   # a GPU platform: what the timed steps asked of the device, per step
+        after = sim.device_counters
+        counted = {k: (after[k] - counted[k]) / steps for k in after if k != "steps"}
+    del sim
+    return finish_case(case, steps, wall, counted)
+
+
+def start_case(bed, platform, path, threads, properties=None, **variant):
+    """The case's simulation from the bed, its engine profiling to a file: a dict for finish_case."""
     x, v, w, angle, scale = bed
     n = len(x) * variant.get("tiles", 1) ** 2
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
@@ -237,14 +276,15 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
                                    properties=properties)
     finally:
         del os.environ["OPENMMDEM_PROFILE"]
-    sim.step(warmup)
-    counted = sim.device_counters
-    start = time.perf_counter()
-    sim.step(steps)
-    wall = time.perf_counter() - start
-    if counted is not None:   # a GPU platform: what the timed steps asked of the device, per step
-        after = sim.device_counters
-        counted = {k: (after[k] - counted[k]) / steps for k in after if k != "steps"}
+    return dict(sim=sim, profile=profile, n=n, scale=scale, platform=platform, path=path, threads=threads, variant=variant)
+
+
+def finish_case(case, steps, wall, counted=None):
+    """The table's row of a case of start_case timed for `steps` steps in `wall` seconds.  Its simulation is
+    taken out of `case` and closed, so that the engine writes its profile: hold no other reference to it."""
+    sim = case.pop("sim")
+    profile, n, scale, platform, path, threads, variant = (case[k] for k in ("profile", "n", "scale", "platform", "path",
+                                                                              "threads", "variant"))
     stats = sim.contact_statistics
     x_end = sim.positions
     outside = int(np.sum((np.hypot(x_end[:, 0], x_end[:, 2]) > 0.036 * scale + RADIUS) | (x_end[:, 1] < -RADIUS)))
@@ -366,7 +406,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="1,000 particles, few steps (a smoke test, < 60 s)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="time each CPU case this many times and keep the fastest (other jobs on a shared "
-                         "machine slow single runs down by up to 2x)")
+                         "machine slow single runs down by up to 2x); the --tiles and --contact-models tables step "
+                         "their cases in turn instead, a chunk of steps at a time, which this machine's noise "
+                         "falls on alike")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--tiles", type=int, default=0,
                     help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
@@ -444,31 +486,36 @@ def main(argv=None):
         # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
         k = args.tiles if args.tiles > 1 else 2
         bed = bed_for(sizes[0], extra_stir)
+        chunk = max(1, steps // 20)
         print(f"\nThe bed of {sizes[0]} stirred for {extra_stir:g} s, tiled in copies of its bowl (CPU native, {cores} "
-              f"threads, {steps} steps" + (f", fastest of {args.repeat}" if args.repeat > 1 else "") + "): ns per particle-step")
-        tile_runs = {1: [], k: []}
-        for _ in range(max(1, args.repeat)):
-            for copies in (1, k):   # interleaved
-                tile_runs[copies].append(run_case(bed, "CPU", "native", cores, steps, tiles=copies))
+              f"threads, {steps} steps, the two stepped in turn {chunk} steps at a time): ns per particle-step, and the "
+              f"cost per particle-step against the single bed's (the whole run's; the median and middle half of the chunks')")
+        tile_rows = interleaved_chunks(bed, [(1, {"tiles": 1}), (k, {"tiles": k})], cores, steps, chunk=chunk)
         for copies in (1, k):
-            r = max(tile_runs[copies], key=lambda row: row["rate"])
-            print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  (build {r['build']:.3f}, "
-                  f"pairs {r['pairs']:.3f}, walls {r['walls']:.3f}, other {r['other']:.3f} ms/step; "
-                  f"{r['stats']['pair_contacts']} pair contacts, {r['builds']} builds)")
+            r = tile_rows[copies]
+            # a chunk's time ratio over the particle ratio: the cost per particle-step against the single bed's
+            q1, q2, q3 = np.percentile(r["chunk_ratios"], [25, 50, 75]) / copies**2
+            print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  x{tile_rows[1]['rate'] / r['rate']:5.2f} "
+                  f"(chunks {q2:4.2f}, {q1:4.2f}-{q3:4.2f})  (build {r['build']:.3f}, pairs {r['pairs']:.3f}, walls "
+                  f"{r['walls']:.3f}, other {r['other']:.3f} ms/step; {r['stats']['pair_contacts']} pair contacts, "
+                  f"{r['builds']} builds)")
     if args.contact_models or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, extra_stir, cores, log)
+        chunk = max(1, steps // 20)
         print(f"\nContact models: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps from the same bed stirred "
-              f"for {extra_stir:g} s at dt {DT:g} s, the cases interleaved, median of 3 (the contacts differ because the "
-              f"physics does)")
-        medians = interleaved_medians(bed, CONTACT_MODELS, cores, steps)
+              f"for {extra_stir:g} s at dt {DT:g} s, the cases stepped in turn {chunk} steps at a time (the contacts "
+              f"differ because the physics does); cost: the whole run's, and the median and middle half of the "
+              f"chunks' against the first case's chunk of the same turn")
+        rows = interleaved_chunks(bed, CONTACT_MODELS, cores, steps, chunk=chunk)
         base = None
-        for label, r in medians.items():
+        for label, r in rows.items():
             base = base or r["rate"]
             st = r["stats"]
-            print(f"  {label:<44}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f}  pairs "
-                  f"{r.get('pairs', float('nan')):6.3f} walls {r.get('walls', float('nan')):6.3f} ms/step  contacts "
-                  f"{st['pair_contacts']:>6} pairs  max overlap {st['max_overlap'] / (2 * RADIUS):.2%} of d  "
-                  f"outside the bowl {r['outside']}")
+            q1, q2, q3 = np.percentile(r["chunk_ratios"], [25, 50, 75])
+            print(f"  {label:<44}{r['rate']:>11.3g} p-steps/s  cost x{base / r['rate']:5.2f} (chunks {q2:4.2f}, "
+                  f"{q1:4.2f}-{q3:4.2f})  pairs {r.get('pairs', float('nan')):6.3f} walls {r.get('walls', float('nan')):6.3f} "
+                  f"ms/step  contacts {st['pair_contacts']:>6} pairs  max overlap {st['max_overlap'] / (2 * RADIUS):.2%} "
+                  f"of d  outside the bowl {r['outside']}")
     if args.omissions or args.quick:
         bed = stirred_bed(sizes[0], args.cache, settle, stir, cores, log)
         print(f"\nModel only what a scene requires: N = {sizes[0]}, CPU native, {cores} threads, {steps} steps "

@@ -194,6 +194,8 @@ def test_quick_benchmark_runs(tmp_path):
     assert "stirred for 0.001 s" in out.stdout and "stirred for 0.003 s" in out.stdout
     tiles = [line for line in out.stdout.splitlines() if " particles: " in line and " ns " in line]
     assert len(tiles) == 2 and "4000 particles" in tiles[1]
+    models = [line for line in out.stdout.splitlines() if "cost x" in line and "(chunks " in line]
+    assert len(models) == 3 and "cost x 1.00 (chunks 1.00, 1.00-1.00)" in models[0]
 
 
 @pytest.mark.parametrize("platform,threads", [("Reference", None), ("CPU", 2)])
