@@ -399,8 +399,14 @@ private:
     std::vector<OpenMM::Vec3> rowPermuted;             // rebuildRows' permuted copies of the caller's arrays
     std::vector<int> oldRowOf;
     std::vector<OpenMM::Vec3> rowVHist, rowVDamp, rowWHist, rowWDamp, rowForce, rowTorque;  // EvaluationState's
-    std::vector<double> rowRadius, rowInverseInertia, rowMass;  // constants of the particles, in row order
-    std::vector<int> rowMaterial;
+    std::vector<double> rowRadius;   // the particles' radii in row order (the near list's test reads only these)
+    /** What a contact reads of a particle besides its radius, in row order: in one record, so that a
+        partner's is one cache line, not three. */
+    struct alignas(32) RowConstants {
+        double mass, inverseInertia;
+        int material;
+    };
+    std::vector<RowConstants> rowConstants;
     // The near list: the entries of each row within nearSkin of touching (and those holding a spring), a
     // subsequence of the row in its order, so the contacts are found and summed in the same order as from
     // the whole row.  It is rebuilt from the pair list, without the cell grid, whenever a particle may have

@@ -32,8 +32,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     // torques written, laid out along the list.
     const Vec3* __restrict xs = rowX;
     const double* __restrict radS = rowRadius.data();
-    const double* __restrict massS = rowMass.data();
-    const double* __restrict inverseInertiaS = rowInverseInertia.data();
+    const RowConstants* __restrict constantsS = rowConstants.data();
     const Vec3* __restrict vHist = state.rowVHist;
     const Vec3* __restrict vDamp = state.rowVDamp;
     const Vec3* __restrict wHist = state.rowWHist;
@@ -59,10 +58,9 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     constexpr bool wet = Wet;
     const bool advanceBridges = wet && historyDt > 0.0;
     char* bridge = wet ? pairBridge.data() : nullptr;
-    const int* __restrict rowMat = rowMaterial.data();
     // whether the entry's pair is joined by a bridge now (the committed flag, or a touch that forms one)
     auto bridged = [&](int row, int jRow, int e, double d2, double sumR, bool touching) {
-        const double rupture = laws[rowMat[row] * materials + rowMat[jRow]].ruptureDistance;
+        const double rupture = laws[constantsS[row].material * materials + constantsS[jRow].material].ruptureDistance;
         const double reach = sumR + rupture;
         return rupture > 0.0 && (touching || (bridge[e] && d2 <= reach * reach));
     };
@@ -92,9 +90,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             __builtin_prefetch(&wHist[p], 0, 1);
         if (wDamp != nullptr)
             __builtin_prefetch(&wDamp[p], 0, 1);
-        __builtin_prefetch(&massS[p], 0, 1);
-        __builtin_prefetch(&inverseInertiaS[p], 0, 1);
-        __builtin_prefetch(&rowMat[p], 0, 1);
+        __builtin_prefetch(&constantsS[p], 0, 1);
     };
     // The block's run of near-list entries (DemEngine.h)
     int next = end > begin ? nearBegin[begin] : 0;
@@ -169,7 +165,8 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             const double d2 = c.distance2, sumR = ri + rj;
             const double d = c.distance, inverseD = c.inverseDistance;
             DemContactInput& s = c.input;
-            c.law = &laws[rowMat[row] * materials + rowMat[jRow]];
+            const RowConstants &ci = constantsS[row], &cj = constantsS[jRow];
+            c.law = &laws[ci.material * materials + cj.material];
             c.sumRadii = sumR;
             // wet: an entry may be a bridge across a gap, without a contact (and without a spring)
             c.touching = !wet || d2 < sumR * sumR;
@@ -177,14 +174,14 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             s.overlap = sumR - d;
             s.armI = 0.5 * (d2 + ri * ri - rj * rj) * inverseD;   // contactPlaneDistance without a division
             s.armJ = d - s.armI;
-            const double mi = massS[row], mj = massS[jRow];
+            const double mi = ci.mass, mj = cj.mass;
             // a fixed particle (mass 0) is infinitely heavy, as a wall: m* is the other's mass
             s.effectiveMass = mi == 0.0 || mj == 0.0 ? mi + mj : mi * mj / (mi + mj);
             s.effectiveRadius = ri * rj / sumR;
             s.circleDistance = d;
             s.radiusI = ri;
             s.radiusJ = rj;
-            s.rollingInverseInertia = inverseInertiaS[row] + inverseInertiaS[jRow];
+            s.rollingInverseInertia = ci.inverseInertia + cj.inverseInertia;
             const Vec3& n = s.normal;
             s.historyVelocity = vHist[i] - vHist[j];
             s.dampingVelocity = vDamp[i] - vDamp[j];

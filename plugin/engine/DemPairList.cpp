@@ -428,9 +428,7 @@ void DemEngine::setPairRows() {
     for (std::vector<Vec3>* a : {&rowVHist, &rowVDamp, &rowWHist, &rowWDamp, &rowForce, &rowTorque})
         a->resize(rows);
     rowRadius.resize(rows);
-    rowInverseInertia.resize(rows);
-    rowMass.resize(rows);
-    rowMaterial.resize(rows);
+    rowConstants.resize(rows);
     runOnThreads(pool, [&](int t) {
         int begin, end;
         blockOf(rows, t, T, begin, end);
@@ -438,9 +436,7 @@ void DemEngine::setPairRows() {
             const int p = pairRowParticle[row];
             pairRowOf[p] = row;
             rowRadius[row] = radius[p];
-            rowInverseInertia[row] = inverseInertia[p];
-            rowMass[row] = mass[p];
-            rowMaterial[row] = material[p];
+            rowConstants[row] = {mass[p], inverseInertia[p], material[p]};
         }
     });
     // A new pair list (or one read from a checkpoint): the near list is made from it at the next evaluation.
