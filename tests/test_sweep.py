@@ -157,7 +157,9 @@ def test_scheduler_and_two_workers_same_physics_and_a_killed_worker_resumes(loca
 def test_ctrl_c_leaves_every_run_consistent_and_the_next_sweep_resumes(tmp_path):
     import h5py
 
-    opts = dict(TINY, duration=0.3)
+    # long enough that the interrupt reaches the runs before they end, also on a loaded machine (at 0.3 s
+    # both runs once finished first while another test suite shared the cores)
+    opts = dict(TINY, duration=1.0)
     names = ["rpm=100", "rpm=400"]
     argv = ["sweep", "--vary", "rpm=100,400", *_argv(opts), "--out", str(tmp_path), "--metrics", "max_overlap",
             "--workers", "2"]
@@ -180,7 +182,7 @@ def test_ctrl_c_leaves_every_run_consistent_and_the_next_sweep_resumes(tmp_path)
         assert statuses[n] in ("interrupted", "complete"), (n, (run / "run.log").read_text()[-2000:], err)
         done = json.loads((run / "checkpoint.json").read_text())["frames_written"]
         with h5py.File(run / "frames.h5", "r") as f:
-            assert done <= len(f["time"]) <= 301 and np.all(np.isfinite(f["positions"][:]))
+            assert done <= len(f["time"]) <= 1001 and np.all(np.isfinite(f["positions"][:]))
     assert "interrupted" in statuses.values(), statuses
     again = sweep(spec(options=opts, vary={"rpm": [100, 400]}, metrics=["max_overlap"]), out=tmp_path,
                   workers=2, plots=False, log=None)
