@@ -415,7 +415,8 @@ def main(argv=None):
                          "its own bowl: the same physics per particle, so a growing cost per particle is the code's")
     ap.add_argument("--contact-models", action="store_true",
                     help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
-                         "Hertz-Mindlin with its normal force given as an expression, interleaved (median of 3)")
+                         "Hertz-Mindlin with its normal force given as an expression, the cases stepped in turn a chunk of steps "
+                         "at a time")
     ap.add_argument("--list-factors", default=None,
                     help="also time the first size with these comma-separated neighbour-list factors k_ab (the "
                          "list's skin is (k_ab - 1) x the diameter; default 1.5), interleaved, fastest of --repeat")

@@ -1,7 +1,7 @@
 #ifndef OPENMMDEM_CONTACTEVALUATION_H_
 #define OPENMMDEM_CONTACTEVALUATION_H_
 
-// One contact evaluated by the scene's laws: the pair and wall loops call this (whole, or in its two parts)
+// One contact evaluated by the scene's laws: the pair and wall loops call this (whole, or in its parts)
 // and nothing else of the contact model, so that adding a law never touches them.
 #include "openmmdem/internal/NormalLawProgram.h"
 #include "openmmdem/internal/ContactLaws.h"
@@ -34,7 +34,7 @@ __attribute__((always_inline)) inline void beginContact(const DemContactParamete
         demBeginContactBuiltIn(&p, &in, &xi, historyDt, &r, &t);
 }
 
-/** Between the two parts (demMeasureContact). */
+/** Between the first part and the last (demMeasureContact). */
 __attribute__((always_inline)) inline void measureContact(const DemContactParameters& p, DemContactTrial& t) {
     demMeasureContact(&p, &t);
 }

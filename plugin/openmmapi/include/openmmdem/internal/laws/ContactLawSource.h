@@ -250,8 +250,9 @@ typedef struct {
  * tangential spring (in: last committed value, out: the value after this step, once demFinishContact has
  * applied the limit); historyDt is the time over which it advances (0 when the state is only looked at).
  * root is sqrt(R* delta) where the normal law computed it (Hertz), for the Mindlin tangential law; negative
- * if not.  The two parts are separate so that a loop over many contacts can run each part over several of
- * them in turn: each part's chain of square roots and divisions is then overlapped with other contacts'.
+ * if not.  The parts (this one, demMeasureContact, demFinishContact) are separate so that a loop over many
+ * contacts can run each part over several of them in turn: each part's chain of square roots and divisions
+ * is then overlapped with other contacts'.
  */
 DEM_FN void demBeginContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic, DEM_REAL stiffness,
                             DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi, DEM_REAL historyDt, DemContactOutput* r,
@@ -296,8 +297,8 @@ DEM_FN void demMeasureContact(const DemContactParameters* p, DemContactTrial* t)
 }
 
 /**
- * The second part of one contact's evaluation (after demBeginContact and demMeasureContact): the Coulomb limit on the tangential
- * force, the torques and rolling friction, and the dissipated energies.  guardDt is the step that keeps
+ * The last part of one contact's evaluation (after demBeginContact and demMeasureContact): the Coulomb limit
+ * on the tangential force, the torques and rolling friction, and the dissipated energies.  guardDt is the step that keeps
  * rolling friction from reversing the spin.
  */
 DEM_FN void demFinishContact(const DemContactParameters* p, const DemContactInput* in, DEM_REAL3* xi, DEM_REAL historyDt,
@@ -344,7 +345,7 @@ DEM_FN void demFinishContact(const DemContactParameters* p, const DemContactInpu
     r->torqueOnJ = torqueJ;
 }
 
-/** Evaluate one contact: demBeginContact and demFinishContact in one call (their arguments as there). */
+/** Evaluate one contact: demBeginContact, demMeasureContact and demFinishContact in one call (their arguments as there). */
 DEM_FN DemContactOutput demEvaluateContactRoot(const DemContactParameters* p, const DemContactInput* in, DEM_REAL elastic,
                                                DEM_REAL stiffness, DEM_REAL energy, DEM_REAL root, DEM_REAL3* xi,
                                                DEM_REAL historyDt, DEM_REAL guardDt) {
