@@ -76,17 +76,25 @@ def fill(n, scale, seed=1):
     return fill_block(n, RADIUS, region, seed=seed)
 
 
-def tile_offsets(tiles, spacing=0.08):
-    """Where the copies of a scene go when it is tiled ``tiles`` x ``tiles`` side by side (``spacing`` m
-    apart, more than a bowl's width)."""
-    return np.array([(spacing * a, 0.0, spacing * b) for a in range(tiles) for b in range(tiles)])
+def tile_offsets(tiles, spacing=0.08, rows=None):
+    """Where the copies of a scene go when it is tiled ``tiles`` x ``rows`` side by side (``rows`` defaults
+    to ``tiles``; ``spacing`` m apart, more than a bowl's width)."""
+    rows = tiles if rows is None else rows
+    return np.array([(spacing * a, 0.0, spacing * b) for a in range(tiles) for b in range(rows)])
+
+
+def tile_count(variant):
+    """How many copies of the bed a benchmark case's variant holds (its ``tiles`` x ``tile_rows``)."""
+    tiles = variant.get("tiles", 1)
+    return tiles * variant.get("tile_rows", tiles)
 
 
 def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction=0.0, moving=True, walls=True,
-               impeller_angle=0.0, tiles=1, contact_model="linear", normal_law=None, liquid_bridge=None,
+               impeller_angle=0.0, tiles=1, tile_rows=None, contact_model="linear", normal_law=None, liquid_bridge=None,
                neighbor_list_factor=1.5):
-    """The Mi-Pro bed; with tiles > 1, tiles x tiles copies of it side by side, each in its own bowl with its
-    own impeller (the same physics per particle at tiles**2 times the particles).  With
+    """The Mi-Pro bed; with tiles > 1, tiles x tile_rows copies of it side by side (tile_rows defaults to
+    tiles), each in its own bowl with its own impeller (the same physics per particle at that many times the
+    particles).  With
     contact_model="hertz_mindlin" every material has E = 1e7 Pa and nu = 0.3 (HERTZ_MODULI)."""
     hertz = contact_model == "hertz_mindlin"
     scene = dem.Scene(stiffness=None if hertz else 1e4, normal_force=normal_force, contact_model=contact_model,
@@ -96,7 +104,7 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
                            name="granule", liquid_bridge=liquid_bridge, **moduli)
     steel = dem.Material(density=7800.0, restitution=0.9, friction=friction, rolling_friction=rolling_friction,
                          name="steel", **moduli)
-    offsets = tile_offsets(tiles)
+    offsets = tile_offsets(tiles, rows=tile_rows)
     scene.add_particles(np.concatenate([x + o for o in offsets]), radius=RADIUS, material=granule,
                         velocities=None if v is None else np.concatenate([v] * len(offsets)),
                         angular_velocities=None if w is None else np.concatenate([w] * len(offsets)))
@@ -108,7 +116,7 @@ def make_scene(x, v, w, scale, rpm, normal_force, friction=0.3, rolling_friction
             impeller = impeller.copy()
             impeller.vertices = rotate_about_axis(impeller.vertices, impeller_angle, MIPRO_AXIS)
         for k, o in enumerate(offsets):
-            suffix = f" {k}" if tiles > 1 else ""
+            suffix = f" {k}" if len(offsets) > 1 else ""
             scene.add_mesh(bowl.copy().apply_translation(o), steel, name="bowl" + suffix)
             scene.add_mesh(impeller.copy().apply_translation(o), steel,
                            motion=dem.Rotation(rpm=rpm, axis=MIPRO_AXIS, origin=o) if moving else None, name="impeller" + suffix)
@@ -263,7 +271,7 @@ def run_case(bed, platform, path, threads, steps, warmup=20, properties=None, **
 def start_case(bed, platform, path, threads, properties=None, **variant):
     """The case's simulation from the bed, its engine profiling to a file: a dict for finish_case."""
     x, v, w, angle, scale = bed
-    n = len(x) * variant.get("tiles", 1) ** 2
+    n = len(x) * tile_count(variant)
     profile = tempfile.NamedTemporaryFile(prefix="openmmdem-profile-", suffix=".jsonl", delete=False)
     profile.close()
     os.environ["OPENMMDEM_PROFILE"] = profile.name
@@ -295,7 +303,7 @@ def finish_case(case, steps, wall, counted=None):
     os.remove(profile.name)
     p = lines[-1] if lines else None
     row = dict(N=n, platform=platform, path=path, threads=threads if platform == "CPU" else 1, steps=steps,
-               wall=wall, rate=n * steps / wall, stats=stats, device_per_step=counted, outside=outside if variant.get("tiles", 1) == 1 else None)
+               wall=wall, rate=n * steps / wall, stats=stats, device_per_step=counted, outside=outside if tile_count(variant) == 1 else None)
     if p is not None:
         # The engine timed the warm-up steps too: per-evaluation means (one evaluation per step).
         per = 1e3 / p["evaluations"]
@@ -411,8 +419,9 @@ def main(argv=None):
                          "falls on alike")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--tiles", type=int, default=0,
-                    help="also time the first size's bed alone and as TILES x TILES copies side by side, each in "
-                         "its own bowl: the same physics per particle, so a growing cost per particle is the code's")
+                    help="also time the first size's bed alone, as TILES copies in a row and as TILES x TILES copies "
+                         "side by side, each in its own bowl: the same physics per particle, so a growing cost per "
+                         "particle is the code's or the memory's")
     ap.add_argument("--contact-models", action="store_true",
                     help="also time the first size with the linear model, Hertz-Mindlin (E = 1e7 Pa, nu = 0.3) and "
                          "Hertz-Mindlin with its normal force given as an expression, the cases stepped in turn a chunk of steps "
@@ -482,21 +491,26 @@ def main(argv=None):
     # The extra tables time the last state: the stirred one with --stirred.
     extra_stir = stirs[-1]
     if args.tiles > 1 or args.quick:
-        # The bed of the first size and tiles x tiles copies of it, each in its own bowl: every copy has the
-        # same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
-        # memory's) doing, not the physics'.  A larger bowl at the same RPM stirs its bed harder.
+        # The bed of the first size, k copies of it in a row and k x k copies, each in its own bowl: every copy
+        # has the same contacts, walls and rebuilds, so what the cost per particle does is the code's (and the
+        # memory's) doing, not the physics'.  The row has the single bed's cross-section across the cell grid's
+        # slowest axis, the square k times it: if the cost per particle followed the shape, not the number of
+        # particles, the row would cost as the single bed.  A larger bowl at the same RPM stirs harder.
         k = args.tiles if args.tiles > 1 else 2
         bed = bed_for(sizes[0], extra_stir)
         chunk = max(1, steps // 20)
         print(f"\nThe bed of {sizes[0]} stirred for {extra_stir:g} s, tiled in copies of its bowl (CPU native, {cores} "
-              f"threads, {steps} steps, the two stepped in turn {chunk} steps at a time): ns per particle-step, and the "
+              f"threads, {steps} steps, the three stepped in turn {chunk} steps at a time): ns per particle-step, and the "
               f"cost per particle-step against the single bed's (the whole run's; the median and middle half of the chunks')")
-        tile_rows = interleaved_chunks(bed, [(1, {"tiles": 1}), (k, {"tiles": k})], cores, steps, chunk=chunk)
-        for copies in (1, k):
-            r = tile_rows[copies]
+        shapes = [("1x1", {"tiles": 1}), (f"{k}x1", {"tiles": k, "tile_rows": 1}), (f"{k}x{k}", {"tiles": k})]
+        tile_rows = interleaved_chunks(bed, shapes, cores, steps, chunk=chunk)
+        single = tile_rows["1x1"]
+        for shape, variant in shapes:
+            r = tile_rows[shape]
+            copies = tile_count(variant)
             # a chunk's time ratio over the particle ratio: the cost per particle-step against the single bed's
-            q1, q2, q3 = np.percentile(r["chunk_ratios"], [25, 50, 75]) / copies**2
-            print(f"  {copies}x{copies} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  x{tile_rows[1]['rate'] / r['rate']:5.2f} "
+            q1, q2, q3 = np.percentile(r["chunk_ratios"], [25, 50, 75]) / copies
+            print(f"  {shape} = {r['N']:>7} particles: {1e9 / r['rate']:6.1f} ns  x{single['rate'] / r['rate']:5.2f} "
                   f"(chunks {q2:4.2f}, {q1:4.2f}-{q3:4.2f})  (build {r['build']:.3f}, pairs {r['pairs']:.3f}, walls "
                   f"{r['walls']:.3f}, other {r['other']:.3f} ms/step; {r['stats']['pair_contacts']} pair contacts, "
                   f"{r['builds']} builds)")

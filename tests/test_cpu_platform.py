@@ -193,7 +193,9 @@ def test_quick_benchmark_runs(tmp_path):
     assert len(rows) == 10 and any(" CPU " in r and " native " in r for r in rows)
     assert "stirred for 0.001 s" in out.stdout and "stirred for 0.003 s" in out.stdout
     tiles = [line for line in out.stdout.splitlines() if " particles: " in line and " ns " in line]
-    assert len(tiles) == 2 and "4000 particles" in tiles[1]
+    # the bed alone, two copies in a row and 2 x 2 copies
+    assert len(tiles) == 3 and "2000 particles" in tiles[1] and "4000 particles" in tiles[2]
+    assert "x 1.00 (chunks 1.00, 1.00-1.00)" in tiles[0]
     models = [line for line in out.stdout.splitlines() if "cost x" in line and "(chunks " in line]
     assert len(models) == 3 and "cost x 1.00 (chunks 1.00, 1.00-1.00)" in models[0]
 

@@ -95,6 +95,10 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     // The block's run of near-list entries (DemEngine.h)
     int next = end > begin ? nearBegin[begin] : 0;
     const int last = end > begin ? nearBegin[end - 1] + nearCount[end - 1] : 0;
+    // The partner's position and radius of the entry PartnerAhead entries on are asked for too: a partner's
+    // row lies up to a cross-section of the cell grid ahead of its entry's row, beyond the rows that the
+    // hardware has streamed in, and in a bed larger than the cache each such read would wait on memory.
+    constexpr int PartnerAhead = 32;
     auto collectBatch = [&](int* __restrict batch) {
         int* __restrict entries = batch;
         int* __restrict rowsOf = batch + Batch;
@@ -102,6 +106,11 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         for (; next < last && count < Batch; next++) {
             const int* __restrict entry = near + NearEntryInts * (size_t) next;
             const int e = entry[0], jRow = entry[1], row = entry[2];
+            if (next + PartnerAhead < last) {
+                const int partnerAhead = entry[NearEntryInts * PartnerAhead + 1];
+                __builtin_prefetch(&xs[partnerAhead]);
+                __builtin_prefetch(&radS[partnerAhead]);
+            }
             const double dx0 = xs[row][0] - xs[jRow][0], dx1 = xs[row][1] - xs[jRow][1], dx2 = xs[row][2] - xs[jRow][2];
             const double sumR = radS[row] + radS[jRow];
             const double d2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2;
