@@ -44,8 +44,8 @@ def against_the_walls(n=200, seed=3):
     return x, v, w, bowl, impeller
 
 
-def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=0.01, rpm=250.0):
-    scene = dem.Scene(stiffness=1e4, normal_force=normal_force)
+def build(x, v, w, bowl, impeller, normal_force="native", friction=0.3, rolling=0.01, rpm=250.0, neighbor_list_factor=1.5):
+    scene = dem.Scene(stiffness=1e4, normal_force=normal_force, neighbor_list_factor=neighbor_list_factor)
     mat = dem.Material(density=1750.0, restitution=0.9, friction=friction, rolling_friction=rolling)
     scene.add_particles(x, radius=R, material=mat, velocities=v, angular_velocities=w)
     scene.add_mesh(bowl, mat, name="bowl")
@@ -264,6 +264,51 @@ def test_list_rebuilds_inside_one_call_equal_steps_one_call_at_a_time(frozen, pl
     gc.collect()
     counts = json.loads(profile.read_text().splitlines()[-1])
     assert 0 < counts["unmeasured"] < counts["evaluations"]
+
+
+@pytest.mark.parametrize("platform,threads", [("Reference", None), ("CPU", 2)])
+def test_impeller_turned_only_where_particles_reach_equals_turned_whole(platform, threads):
+    """Between list builds the engine turns, at each step, only the impeller's triangles that a contact
+    search can read: each particle's wall candidates, the triangles across their edges and those around
+    their vertices.  With a skin so small that the lists are built at every step, every triangle is turned
+    at every step; the contacts found, and their order, do not depend on the skin.  While the blades sweep
+    into the particles beside them, the two runs must agree bit for bit, wall contacts and loads included."""
+    import warnings
+
+    state = beside_the_blades()
+    runs = []
+    for factor in (1.5, 1.0001):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            runs.append(build(*state, neighbor_list_factor=factor).simulation(
+                timestep=5.41e-6, platform=platform, threads=threads, check_placement=False))
+    lazy, whole = runs
+
+    def walls(s):
+        return [s.contact_statistics[k] for k in ("wall_face_contacts", "wall_edge_contacts", "wall_vertex_contacts")]
+
+    counts_lazy, counts_whole = [], []
+    for _ in range(150):
+        lazy.step(1)
+        whole.step(1)
+        counts_lazy.append(walls(lazy))
+        counts_whole.append(walls(whole))
+    assert counts_lazy == counts_whole
+    assert sum(map(sum, counts_lazy[75:])) > 50   # the blades keep meeting particles
+    assert lazy.contact_statistics["neighbor_list_builds"] < 10
+    assert whole.contact_statistics["neighbor_list_builds"] > 140
+    for a, b in [(lazy.positions, whole.positions), (lazy.velocities, whole.velocities),
+                 (lazy.angular_velocities, whole.angular_velocities), (lazy.forces, whole.forces),
+                 (lazy.torques, whole.torques)]:
+        np.testing.assert_array_equal(a, b)
+    for key in ("forces", "torques"):
+        a, b = lazy.mean_mesh_loads()[key], whole.mean_mesh_loads()[key]
+        if threads is None:
+            np.testing.assert_array_equal(a, b)
+        else:
+            # the threads' shares of the wall loop follow the lists, and so the skin: the loads on a mesh are
+            # the same contacts' forces summed in another order
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
 
 
 def beside_the_blades(n=80, seed=5):

@@ -119,6 +119,7 @@ void DemEngine::readCheckpoint(std::istream& in) {
         readValue(in, mesh.stepsSinceBase);
         readValue(in, mesh.angleAtBuild);
         mesh.elementsValid = false;
+        mesh.reachableValid = false;
     }
     char built;
     readValue(in, built);

@@ -371,12 +371,13 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
     bool rebuild = !listsBuilt;
     if (rebuild)
         buildNeighborLists(*state.x);
-    // The turning meshes' elements are turned in phase 1 below, a block of triangles per thread: done here,
-    // on one thread, the impeller alone would leave the other threads idle for longer than they wait
-    // spinning before they sleep, and each step would pay for waking them.
+    // The turning meshes' reachable elements (the only ones a contact search reads until the next build)
+    // are turned in phase 1 below, a block of triangles per thread: done here, on one thread, the impeller
+    // alone would leave the other threads idle for longer than they wait spinning before they sleep, and
+    // each step would pay for waking them.
     turningMeshes.clear();
     for (size_t m = 0; m < meshes.size(); m++)
-        if (prepareMeshElements(meshes[m], meshAngle(meshes[m])))
+        if (prepareReachableElements(meshes[m], meshAngle(meshes[m])))
             turningMeshes.push_back((int) m);
     meshOmega.resize(meshes.size());
     for (size_t m = 0; m < meshes.size(); m++)
@@ -426,9 +427,10 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
         ThreadScratch& s = perThread[t];
         {
             for (int m : turningMeshes) {
+                const std::vector<int>& reachable = meshes[m].reachable;
                 int begin, end;
-                blockOf((int) meshes[m].elements.size(), t, T, begin, end);
-                rotateMeshElements(meshes[m], meshAngle(meshes[m]), begin, end);
+                blockOf((int) reachable.size(), t, T, begin, end);
+                rotateMeshElements(meshes[m], meshAngle(meshes[m]), reachable.data(), begin, end);
             }
             int begin, end;
             blockOf(numParticles, t, T, begin, end);
@@ -533,8 +535,8 @@ double DemEngine::evaluate(EvaluationState& state, const std::map<std::string, d
     };
     runOnThreads(pool, task);
     for (int m : turningMeshes) {
-        meshes[m].elementsAngle = meshAngle(meshes[m]);
-        meshes[m].elementsValid = true;
+        meshes[m].reachableAngle = meshAngle(meshes[m]);
+        meshes[m].reachableValid = true;
     }
     turningMeshes.clear();   // the rerun after a rebuild finds them turned
     if (stale) {

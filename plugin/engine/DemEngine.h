@@ -209,7 +209,13 @@ private:
         double angleBase = 0.0, omegaBase = 0.0, dtBase = 0.0;
         long long stepsSinceBase = 0;
         double elementsAngle = 0.0, angleAtBuild = 0.0;
-        bool elementsValid = false;
+        bool elementsValid = false;   // every element is at elementsAngle
+        // A turning mesh's triangles that a wall contact search can read until the next list build: the
+        // particles' candidates, the triangles across their edges and those around their vertices (set
+        // with the wall candidates).  Between builds only these are turned at each step.
+        std::vector<int> reachable;
+        double reachableAngle = 0.0;
+        bool reachableValid = false;  // every reachable element is at reachableAngle
     };
     struct WallCandidate { int mesh, triangle, feature; OpenMM::Vec3 point; double distance2; };
     /** A contact of the pair loop's batch between the stages of its evaluation: its partner's row, law,
@@ -317,10 +323,16 @@ private:
     long long buildNearRowsWith(int begin, int end, double margin);
     bool nearListNeedsRebuild(double maxNear2) const;
 
+    /** Every element of the mesh at `angle` (for a list build, which may read any of them). */
     void updateMeshElements(Mesh& mesh, double angle);
     /** Ready mesh.elements for `angle`; true when they must still be turned (rotateMeshElements), false when done. */
     bool prepareMeshElements(Mesh& mesh, double angle);
-    void rotateMeshElements(Mesh& mesh, double angle, int begin, int end) const;
+    /** prepareMeshElements for the step's evaluation, which reads only the mesh's reachable elements. */
+    bool prepareReachableElements(Mesh& mesh, double angle);
+    /** Turn the elements which[begin..end) (which null: begin..end themselves) to `angle`. */
+    void rotateMeshElements(Mesh& mesh, double angle, const int* which, int begin, int end) const;
+    /** Each turning mesh's reachable triangles, from the wall candidates. */
+    void setReachableElements();
     double meshAngle(const Mesh& mesh) const;
     OpenMM::Vec3 meshAngularVelocity(const Mesh& mesh, const std::map<std::string, double>& parameters) const;
     /** The contacts of rows [begin, end), their forces and torques added to force and torque (row order). */

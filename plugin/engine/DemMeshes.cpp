@@ -104,10 +104,25 @@ void DemEngine::advanceMeshAngles(const std::map<std::string, double>& parameter
 
 void DemEngine::updateMeshElements(Mesh& mesh, double angle) {
     if (prepareMeshElements(mesh, angle)) {
-        rotateMeshElements(mesh, angle, 0, (int) mesh.elements.size());
+        rotateMeshElements(mesh, angle, nullptr, 0, (int) mesh.elements.size());
         mesh.elementsAngle = angle;
         mesh.elementsValid = true;
     }
+    mesh.reachableAngle = angle;
+    mesh.reachableValid = true;
+}
+
+bool DemEngine::prepareReachableElements(Mesh& mesh, double angle) {
+    if (mesh.reachableValid && angle == mesh.reachableAngle)
+        return false;
+    if (!prepareMeshElements(mesh, angle)) {
+        mesh.reachableAngle = angle;   // all of them are at the angle already
+        mesh.reachableValid = true;
+        return false;
+    }
+    // once the reachable elements are turned, the others are left behind at the last angle
+    mesh.elementsValid = false;
+    return true;
 }
 
 bool DemEngine::prepareMeshElements(Mesh& mesh, double angle) {
@@ -130,14 +145,15 @@ bool DemEngine::prepareMeshElements(Mesh& mesh, double angle) {
     return true;
 }
 
-void DemEngine::rotateMeshElements(Mesh& mesh, double angle, int begin, int end) const {
+void DemEngine::rotateMeshElements(Mesh& mesh, double angle, const int* which, int begin, int end) const {
     // Rotate the element vectors of angle 0 about the axis (the package's sense: +x towards +z for +y):
     // the same elements as building them from rotated nodes up to round-off, without a square root or a
     // division, and always from the reference, so nothing drifts.
     const Vec3 o = mesh.origin, a = mesh.axis;
     const double c = std::cos(angle), s = -std::sin(angle);
     auto direction = [&](const Vec3& d) { return d * c + a.cross(d) * s + a * (a.dot(d) * (1.0 - c)); };
-    for (int t = begin; t < end; t++) {
+    for (int k = begin; k < end; k++) {
+        const int t = which != nullptr ? which[k] : k;
         const Element& r = mesh.referenceElements[t];
         Element& e = mesh.elements[t];
         for (int k = 0; k < 3; k++) {
@@ -147,5 +163,39 @@ void DemEngine::rotateMeshElements(Mesh& mesh, double angle, int begin, int end)
         }
         e.normal = direction(r.normal);
         e.reference = o + direction(r.reference - o);
+    }
+}
+
+void DemEngine::setReachableElements() {
+    // What findWallContacts and remakeNearWall read: a particle's candidates, and for its seam rules the
+    // triangle across each edge of a candidate and the triangles around each of its vertices.
+    std::vector<std::vector<char>> marked(meshes.size());
+    for (size_t m = 0; m < meshes.size(); m++)
+        if (meshes[m].rotating)
+            marked[m].assign(meshes[m].triangles.size() / 3, 0);
+    const bool built = wallStart.size() == (size_t) numParticles + 1;
+    const size_t candidates = built ? wallCandidates.size() / 2 : 0;
+    for (size_t c = 0; c < candidates; c++) {
+        const int m = wallCandidates[2 * c], t = wallCandidates[2 * c + 1];
+        if (!meshes[m].rotating)
+            continue;
+        const Mesh& mesh = meshes[m];
+        std::vector<char>& mark = marked[m];
+        mark[t] = 1;
+        for (int k = 0; k < 3; k++) {
+            const int across = mesh.edgeNeighbor[3 * t + k], vertex = mesh.triangles[3 * t + k];
+            if (across >= 0)
+                mark[across] = 1;
+            for (int f = mesh.fanStart[vertex]; f < mesh.fanStart[vertex + 1]; f++)
+                mark[mesh.fan[f]] = 1;
+        }
+    }
+    for (size_t m = 0; m < meshes.size(); m++) {
+        Mesh& mesh = meshes[m];
+        mesh.reachable.clear();
+        for (size_t t = 0; t < marked[m].size(); t++)
+            if (marked[m][t])
+                mesh.reachable.push_back((int) t);
+        mesh.reachableValid = false;   // a new set: turned at the next evaluation
     }
 }

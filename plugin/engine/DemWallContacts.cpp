@@ -105,6 +105,7 @@ void DemEngine::buildWallCandidates(const std::vector<Vec3>& x) {
 }
 
 void DemEngine::resetNearWallLists() {
+    setReachableElements();
     nearWallSkin = NearWallSkinFraction * skin;
     nearWallTurning.clear();
     nearWallTurnOf.assign(meshes.size(), -1);
