@@ -152,8 +152,8 @@ void DemEngine::rotateMeshElements(Mesh& mesh, double angle, const int* which, i
     const Vec3 o = mesh.origin, a = mesh.axis;
     const double c = std::cos(angle), s = -std::sin(angle);
     auto direction = [&](const Vec3& d) { return d * c + a.cross(d) * s + a * (a.dot(d) * (1.0 - c)); };
-    for (int k = begin; k < end; k++) {
-        const int t = which != nullptr ? which[k] : k;
+    for (int j = begin; j < end; j++) {
+        const int t = which != nullptr ? which[j] : j;
         const Element& r = mesh.referenceElements[t];
         Element& e = mesh.elements[t];
         for (int k = 0; k < 3; k++) {
