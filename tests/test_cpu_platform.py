@@ -271,8 +271,10 @@ def test_impeller_turned_only_where_particles_reach_equals_turned_whole(platform
     """Between list builds the engine turns, at each step, only the impeller's triangles that a contact
     search can read: each particle's wall candidates, the triangles across their edges and those around
     their vertices.  With a skin so small that the lists are built at every step, every triangle is turned
-    at every step; the contacts found, and their order, do not depend on the skin.  While the blades sweep
-    into the particles beside them, the two runs must agree bit for bit, wall contacts and loads included."""
+    at every step.  The contacts found do not depend on the skin; a build renumbers the rows, which in a
+    dense bed changes the order in which a particle's pair forces are summed, but these particles start
+    apart and meet the blades and the floor one by one.  While the blades sweep into them, the two runs
+    must agree bit for bit, wall contacts and loads included."""
     import warnings
 
     state = beside_the_blades()
