@@ -503,10 +503,10 @@ def main(argv=None):
               f"threads, {steps} steps, the three stepped in turn {chunk} steps at a time): ns per particle-step, and the "
               f"cost per particle-step against the single bed's (the whole run's; the median and middle half of the chunks')")
         shapes = [("1x1", {"tiles": 1}), (f"{k}x1", {"tiles": k, "tile_rows": 1}), (f"{k}x{k}", {"tiles": k})]
-        tile_rows = interleaved_chunks(bed, shapes, cores, steps, chunk=chunk)
-        single = tile_rows["1x1"]
+        tiled = interleaved_chunks(bed, shapes, cores, steps, chunk=chunk)
+        single = tiled["1x1"]
         for shape, variant in shapes:
-            r = tile_rows[shape]
+            r = tiled[shape]
             copies = tile_count(variant)
             # a chunk's time ratio over the particle ratio: the cost per particle-step against the single bed's
             q1, q2, q3 = np.percentile(r["chunk_ratios"], [25, 50, 75]) / copies
