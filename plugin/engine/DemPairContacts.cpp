@@ -37,7 +37,6 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     const Vec3* __restrict vDamp = state.rowVDamp;
     const Vec3* __restrict wHist = state.rowWHist;
     const Vec3* __restrict wDamp = state.rowWDamp;
-    const int* __restrict index = pairIndex.data();
     // Pass 1 walks the near list (DemEngine.h): each row's entries that may touch, in the row's order.
     const int* __restrict near = nearEntry.data();
     const int* __restrict nearCount = this->nearCount.data();
@@ -74,10 +73,11 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     // contacts, not rows: in a loose, stirred bed only one row in five has a contact, and a fixed number of
     // rows ahead left too few loads in flight to hide the memory of a large system.
     constexpr int Batch = PairBatch;
-    if ((int) out.found.size() < 4 * Batch)
-        out.found.resize(4 * Batch);
-    // batch b: the entries of its contacts, then their rows
-    int* batches[2] = {out.found.data(), out.found.data() + 2 * Batch};
+    if ((int) out.found.size() < 6 * Batch)
+        out.found.resize(6 * Batch);
+    // batch b: the entries of its contacts, their rows, then their partners' rows (from the near list, so
+    // that no contact reads the pair list's partner index, an array as long as the whole list)
+    int* batches[2] = {out.found.data(), out.found.data() + 3 * Batch};
     // Into the second-level cache (locality 1): a batch asks for a few hundred lines, more than the first
     // level holds beside the rows that pass 1 streams through.  The rows' own state needs no asking: pass 1
     // goes through the rows in order, which the hardware follows.
@@ -102,6 +102,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
     auto collectBatch = [&](int* __restrict batch) {
         int* __restrict entries = batch;
         int* __restrict rowsOf = batch + Batch;
+        int* __restrict partnersOf = batch + 2 * Batch;
         int count = 0;
         for (; next < last && count < Batch; next++) {
             const int* __restrict entry = near + NearEntryInts * (size_t) next;
@@ -117,6 +118,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             const bool inContact = d2 < sumR * sumR;
             entries[count] = e;
             rowsOf[count] = row;
+            partnersOf[count] = jRow;
             if (advance)
                 active[e] &= (char) inContact;
             if (wet) {
@@ -132,7 +134,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             const int e = entries[k];
             if (history)
                 __builtin_prefetch(&xiStore[e], 1, 1);
-            prefetchParticle(index[e]);
+            prefetchParticle(partnersOf[k]);
         }
         return count;
     };
@@ -148,13 +150,14 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         const int nextCount = collectBatch(batches[1 - current]);
         const int* __restrict batchEntries = batches[current];
         const int* __restrict batchRows = batches[current] + Batch;
+        const int* __restrict batchPartners = batches[current] + 2 * Batch;
         // The batch's contacts in stages, each run over all of them: their distances; the rest of their
         // geometry and kinematics; the first part of their laws; the tangential forces' lengths; the second
         // part and the sums.  A stage's work per contact is short enough that the processor overlaps
         // consecutive contacts' chains of square roots and divisions, which it cannot across one whole
         // contact's evaluation; the distances and the lengths are square roots that wait on nothing else.
         for (int k = 0; k < currentCount; k++) {
-            const int row = batchRows[k], jRow = index[batchEntries[k]];
+            const int row = batchRows[k], jRow = batchPartners[k];
             PairContactStage& c = stages[k];
             const Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), d = std::sqrt(d2);
