@@ -218,11 +218,10 @@ private:
         bool reachableValid = false;  // every reachable element is at reachableAngle
     };
     struct WallCandidate { int mesh, triangle, feature; OpenMM::Vec3 point; double distance2; };
-    /** A contact of the pair loop's batch between the stages of its evaluation: its partner's row, law,
-        geometry and kinematics (and the distance that says whether its spheres touch), then its law's
-        first part and spring. */
+    /** A contact of the pair loop's batch between the stages of its evaluation (its two rows are in the
+        batch): its law, geometry and kinematics (and the distance that says whether its spheres touch),
+        then its law's first part and spring. */
     struct PairContactStage {
-        int jRow;
         bool touching;
         const ContactLaws::DemContactParameters* law;
         ContactLaws::DemContactInput input;

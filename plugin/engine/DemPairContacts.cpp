@@ -161,7 +161,6 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             PairContactStage& c = stages[k];
             const Vec3 dx = xs[row] - xs[jRow];
             const double d2 = dx.dot(dx), d = std::sqrt(d2);
-            c.jRow = jRow;
             c.separation = dx;
             c.distance2 = d2;
             c.distance = d;
@@ -171,7 +170,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
             const int row = batchRows[k];
             PairContactStage& c = stages[k];
             // i and j: the rows of the two particles
-            const int i = row, jRow = c.jRow, j = jRow;
+            const int i = row, jRow = batchPartners[k], j = jRow;
             const double ri = radS[row], rj = radS[jRow];
             const Vec3 dx = c.separation;
             const double d2 = c.distance2, sumR = ri + rj;
@@ -223,7 +222,7 @@ void DemEngine::computePairsWith(int begin, int end, const EvaluationState& stat
         for (int k = 0; k < currentCount; k++) {
             const int row = batchRows[k], e = batchEntries[k];
             PairContactStage& c = stages[k];
-            const int i = row, jRow = c.jRow, j = jRow;
+            const int i = row, jRow = batchPartners[k], j = jRow;
             const DemContactInput& s = c.input;
             const double d2 = c.distance2, sumR = c.sumRadii;
             const DemContactParameters& p = *c.law;
